@@ -1,0 +1,216 @@
+//! The validated, resolved graph that the executor runs.
+//!
+//! Produced by [`crate::graph::load_graph`] (from a TOML file) after every check
+//! has passed; nothing here can be inconsistent: every input names an existing
+//! node and port with a compatible schema, the graph is acyclic, and every
+//! node's params are checked against its plugin's declaration.
+
+use crate::node::PluginFactory;
+use crate::params::Params;
+use crate::plugin::PortSchemas;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// How nodes are placed in processes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RuntimeMode {
+    /// Every node is a thread of this process.
+    Threads,
+    /// Every node is its own process (shared-memory transport).
+    Processes,
+}
+
+/// What happens when a queue is full.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QueuePolicy {
+    /// The producer waits: nothing is lost (backpressure).
+    Block,
+    /// The oldest queued message is dropped and counted (freshness first).
+    DropOldest,
+}
+
+/// Queue of one edge, on the consumer side.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct QueueConfig {
+    /// Messages the queue holds.
+    pub depth: usize,
+    /// Full-queue behaviour.
+    pub policy: QueuePolicy,
+}
+
+impl Default for QueueConfig {
+    fn default() -> Self {
+        QueueConfig {
+            depth: 4,
+            policy: QueuePolicy::Block,
+        }
+    }
+}
+
+/// How a node with several inputs decides when to fire.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SyncPolicy {
+    /// Fire when every input has a message with the same key; unmatched older
+    /// messages are dropped and counted.
+    Exact(SyncKey),
+    /// Fire on every new message once every input has had one, with the latest
+    /// message of each other input.
+    Latest,
+}
+
+/// What `exact` synchronisation matches on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SyncKey {
+    /// Header sequence numbers.
+    Sequence,
+    /// Header timestamps.
+    Timestamp,
+}
+
+/// Restart behaviour of a node that fails.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RestartPolicy {
+    /// A failure fails the run (after a clean shutdown of the rest).
+    Never,
+    /// Recreate the node up to `max_restarts` times, waiting `backoff_ms` (doubled
+    /// after each restart) before each.
+    OnFailure {
+        /// Restarts allowed before the failure fails the run.
+        max_restarts: u32,
+        /// Initial wait before a restart.
+        backoff_ms: u64,
+    },
+}
+
+/// Where a source fires.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SourceRate {
+    /// As fast as downstream accepts.
+    Unlimited,
+    /// At this many frames per second.
+    Hz(f64),
+}
+
+/// Where in the graph file something was written: for messages at run time.
+#[derive(Clone, Debug, PartialEq, Eq, Default)]
+pub struct SourceLocation {
+    /// Graph file.
+    pub file: PathBuf,
+    /// 1-based line.
+    pub line: usize,
+    /// 1-based column.
+    pub column: usize,
+}
+
+impl std::fmt::Display for SourceLocation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}:{}", self.file.display(), self.line, self.column)
+    }
+}
+
+/// One connected input of a node.
+#[derive(Clone, Debug)]
+pub struct Edge {
+    /// Consumer port name (the key in `inputs`).
+    pub port: String,
+    /// Index of the producing node in [`Graph::nodes`].
+    pub from_node: usize,
+    /// Producer port name.
+    pub from_port: String,
+    /// Queue on this edge.
+    pub queue: QueueConfig,
+}
+
+/// A node, resolved.
+#[derive(Clone)]
+pub struct GraphNode {
+    /// Unique id from the graph file.
+    pub id: String,
+    /// The `plugin =` value as written.
+    pub plugin_ref: String,
+    /// The plugin that makes this node.
+    pub factory: Arc<dyn PluginFactory>,
+    /// Checked params, defaults filled in.
+    pub params: Params,
+    /// Connected inputs, in the plugin's declared input order (unconnected
+    /// optional inputs are absent).
+    pub inputs: Vec<Edge>,
+    /// Schemas of the connected inputs (producer side), by consumer port.
+    pub input_schemas: PortSchemas,
+    /// Resolved output schemas, by port.
+    pub output_schemas: PortSchemas,
+    /// Source rate (only meaningful for sources).
+    pub rate: SourceRate,
+    /// Multi-input synchronisation.
+    pub sync: SyncPolicy,
+    /// Restart behaviour.
+    pub restart: RestartPolicy,
+    /// Whether this node runs in its own process (process isolation).
+    pub isolate: bool,
+    /// Where the node's table starts in the graph file.
+    pub location: SourceLocation,
+}
+
+impl std::fmt::Debug for GraphNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GraphNode")
+            .field("id", &self.id)
+            .field("plugin", &self.plugin_ref)
+            .field("params", &self.params)
+            .field("inputs", &self.inputs)
+            .finish()
+    }
+}
+
+/// The `[runtime]` table.
+#[derive(Clone, Debug)]
+pub struct RuntimeConfig {
+    /// Threads or processes.
+    pub mode: RuntimeMode,
+    /// Extra plugin folders (resolved against the graph's folder).
+    pub plugin_path: Vec<PathBuf>,
+    /// Log filter (`info`, `debug`, `radarflow=trace`...).
+    pub log_level: String,
+}
+
+impl Default for RuntimeConfig {
+    fn default() -> Self {
+        RuntimeConfig {
+            mode: RuntimeMode::Threads,
+            plugin_path: Vec::new(),
+            log_level: String::from("info"),
+        }
+    }
+}
+
+/// A validated graph.
+#[derive(Clone, Debug)]
+pub struct Graph {
+    /// `[graph] name`.
+    pub name: String,
+    /// `[graph] description`.
+    pub description: String,
+    /// The file it was loaded from (empty for graphs built in code).
+    pub file: PathBuf,
+    /// `[runtime]`.
+    pub runtime: RuntimeConfig,
+    /// Nodes in file order.
+    pub nodes: Vec<GraphNode>,
+    /// Node indices in a topological order (producers before consumers).
+    pub topo_order: Vec<usize>,
+}
+
+impl Graph {
+    /// The node with id `id`.
+    pub fn node(&self, id: &str) -> Option<&GraphNode> {
+        self.nodes.iter().find(|n| n.id == id)
+    }
+
+    /// Folder of the graph file, for resolving relative paths.
+    pub fn dir(&self) -> PathBuf {
+        self.file
+            .parent()
+            .map(|p| p.to_path_buf())
+            .unwrap_or_default()
+    }
+}

@@ -1,0 +1,38 @@
+//! radarflow-core: the runtime under radarflow.
+//!
+//! - [`message`]: typed N-d tensors in one buffer, shared without copying.
+//! - [`kinds`]: the structured message kinds of a radar pipeline (radar
+//!   volume, depth image, point cloud, pose, velocity, planes).
+//! - [`plugin`], [`params`], [`node`], [`registry`]: what a stage implements
+//!   and how the runtime finds it.
+//! - [`abi`]: the versioned C ABI for plugins in shared libraries.
+//! - [`graph`]: the TOML graph file, its validation and diagnostics.
+//! - [`executor`]: running a graph, one thread per node.
+
+#![warn(missing_docs)]
+
+pub mod abi;
+pub mod graph;
+pub mod message;
+pub mod node;
+pub mod params;
+pub mod plugin;
+pub mod registry;
+
+pub use message::Message;
+pub use node::{Node, PluginFactory, PluginOrigin};
+pub use plugin::{Flow, Inputs, NodeContext, Outputs, Plugin, PluginDescriptor, PluginError, PortSpec};
+pub use registry::PluginRegistry;
+
+/// Everything a plugin author needs, in one import.
+pub mod prelude {
+    pub use crate::message::{
+        DType, Dim, Element, Message, MessageHeader, OutputMessage, PortSchema, Shape,
+        TensorSchema, FrameId,
+    };
+    pub use crate::params::{ParamKind, ParamSpec, ParamValue, Params};
+    pub use crate::plugin::{
+        Flow, Inputs, NodeContext, Outputs, Plugin, PluginDescriptor, PluginError, PortSchemas,
+        PortSpec,
+    };
+}

@@ -1,0 +1,406 @@
+//! Node parameters: what a plugin declares it takes, and the checked values a
+//! node is created with.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt;
+
+/// The type of a parameter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ParamKind {
+    /// `true` / `false`.
+    Bool,
+    /// A signed integer.
+    Int,
+    /// A float; integer literals are accepted and widened.
+    Float,
+    /// A string.
+    String,
+    /// An array of integers (shapes, bin ranges).
+    IntList,
+    /// An array of floats (integers accepted).
+    FloatList,
+    /// An array of strings.
+    StringList,
+}
+
+impl ParamKind {
+    /// How the kind is named in error messages and docs.
+    pub fn name(self) -> &'static str {
+        match self {
+            ParamKind::Bool => "a boolean",
+            ParamKind::Int => "an integer",
+            ParamKind::Float => "a number",
+            ParamKind::String => "a string",
+            ParamKind::IntList => "an array of integers",
+            ParamKind::FloatList => "an array of numbers",
+            ParamKind::StringList => "an array of strings",
+        }
+    }
+}
+
+/// A parameter value, as written in a graph file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ParamValue {
+    /// Boolean.
+    Bool(bool),
+    /// Integer.
+    Int(i64),
+    /// Float.
+    Float(f64),
+    /// String.
+    String(String),
+    /// Array.
+    List(Vec<ParamValue>),
+}
+
+impl ParamValue {
+    /// The TOML-ish type name of this value, for error messages.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            ParamValue::Bool(_) => "boolean",
+            ParamValue::Int(_) => "integer",
+            ParamValue::Float(_) => "float",
+            ParamValue::String(_) => "string",
+            ParamValue::List(_) => "array",
+        }
+    }
+
+    /// Converts to `kind` if the value has that type (ints widen to floats).
+    /// Returns `None` on a type mismatch.
+    pub fn coerce(&self, kind: ParamKind) -> Option<ParamValue> {
+        let list = |pred: &dyn Fn(&ParamValue) -> Option<ParamValue>| match self {
+            ParamValue::List(items) => items
+                .iter()
+                .map(pred)
+                .collect::<Option<Vec<_>>>()
+                .map(ParamValue::List),
+            _ => None,
+        };
+        match (kind, self) {
+            (ParamKind::Bool, ParamValue::Bool(_))
+            | (ParamKind::Int, ParamValue::Int(_))
+            | (ParamKind::Float, ParamValue::Float(_))
+            | (ParamKind::String, ParamValue::String(_)) => Some(self.clone()),
+            (ParamKind::Float, ParamValue::Int(i)) => Some(ParamValue::Float(*i as f64)),
+            (ParamKind::IntList, _) => list(&|v| v.coerce(ParamKind::Int)),
+            (ParamKind::FloatList, _) => list(&|v| v.coerce(ParamKind::Float)),
+            (ParamKind::StringList, _) => list(&|v| v.coerce(ParamKind::String)),
+            _ => None,
+        }
+    }
+}
+
+impl fmt::Display for ParamValue {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ParamValue::Bool(b) => write!(f, "{b}"),
+            ParamValue::Int(i) => write!(f, "{i}"),
+            ParamValue::Float(x) => write!(f, "{x:?}"),
+            ParamValue::String(s) => write!(f, "{s:?}"),
+            ParamValue::List(items) => {
+                f.write_str("[")?;
+                for (i, v) in items.iter().enumerate() {
+                    if i > 0 {
+                        f.write_str(", ")?;
+                    }
+                    write!(f, "{v}")?;
+                }
+                f.write_str("]")
+            }
+        }
+    }
+}
+
+/// A declared parameter: name, type, default and documentation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ParamSpec {
+    /// Key in the node's `params` table.
+    pub name: String,
+    /// Expected type.
+    pub kind: ParamKind,
+    /// Value used when the graph leaves it out; `None` makes it required.
+    pub default: Option<ParamValue>,
+    /// What the parameter does, shown by `radarflow plugins NAME`.
+    pub doc: String,
+    /// For string parameters: the allowed values, if restricted.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub choices: Vec<String>,
+    /// For numbers: inclusive lower and upper bounds, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range: Option<(f64, f64)>,
+}
+
+impl ParamSpec {
+    /// A required parameter.
+    pub fn required(name: &str, kind: ParamKind, doc: &str) -> ParamSpec {
+        ParamSpec {
+            name: name.to_string(),
+            kind,
+            default: None,
+            doc: doc.to_string(),
+            choices: Vec::new(),
+            range: None,
+        }
+    }
+
+    /// An optional parameter with a default.
+    pub fn optional(name: &str, kind: ParamKind, default: ParamValue, doc: &str) -> ParamSpec {
+        ParamSpec {
+            default: Some(default),
+            ..ParamSpec::required(name, kind, doc)
+        }
+    }
+
+    /// Restricts a string parameter to `choices`.
+    pub fn with_choices(mut self, choices: &[&str]) -> ParamSpec {
+        self.choices = choices.iter().map(|c| c.to_string()).collect();
+        self
+    }
+
+    /// Bounds a numeric parameter (every element, for lists).
+    pub fn with_range(mut self, min: f64, max: f64) -> ParamSpec {
+        self.range = Some((min, max));
+        self
+    }
+
+    /// Checks a given value: type, choices and range. On success returns the
+    /// value coerced to the declared kind; on failure a sentence for the user.
+    pub fn check(&self, value: &ParamValue) -> Result<ParamValue, String> {
+        let v = value.coerce(self.kind).ok_or_else(|| {
+            format!(
+                "param `{}` must be {}, found {} `{value}`",
+                self.name,
+                self.kind.name(),
+                value.type_name()
+            )
+        })?;
+        if !self.choices.is_empty() {
+            if let ParamValue::String(s) = &v {
+                if !self.choices.iter().any(|c| c == s) {
+                    return Err(format!(
+                        "param `{}` = {s:?} is not one of: {}",
+                        self.name,
+                        self.choices.join(", ")
+                    ));
+                }
+            }
+        }
+        if let Some((lo, hi)) = self.range {
+            let nums: Vec<f64> = match &v {
+                ParamValue::Int(i) => vec![*i as f64],
+                ParamValue::Float(x) => vec![*x],
+                ParamValue::List(items) => items
+                    .iter()
+                    .filter_map(|i| match i {
+                        ParamValue::Int(i) => Some(*i as f64),
+                        ParamValue::Float(x) => Some(*x),
+                        _ => None,
+                    })
+                    .collect(),
+                _ => vec![],
+            };
+            if let Some(bad) = nums.iter().find(|x| !(lo..=hi).contains(*x) || x.is_nan()) {
+                return Err(format!(
+                    "param `{}` = {bad} is outside {lo}..={hi}",
+                    self.name
+                ));
+            }
+        }
+        Ok(v)
+    }
+}
+
+/// Checked parameter values of one node, defaults filled in.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Params(BTreeMap<String, ParamValue>);
+
+/// A parameter missing or of the wrong type when a plugin reads it.
+///
+/// Graph validation makes this rare: it happens only when a plugin reads a
+/// parameter it did not declare.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamError(pub String);
+
+impl fmt::Display for ParamError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ParamError {}
+
+impl Params {
+    /// No parameters.
+    pub fn new() -> Params {
+        Params::default()
+    }
+
+    /// Sets a value (used by graph loading and tests).
+    pub fn insert(&mut self, name: &str, value: ParamValue) {
+        self.0.insert(name.to_string(), value);
+    }
+
+    /// Builder form of [`Params::insert`].
+    pub fn with(mut self, name: &str, value: ParamValue) -> Params {
+        self.insert(name, value);
+        self
+    }
+
+    /// The raw value, if set.
+    pub fn get(&self, name: &str) -> Option<&ParamValue> {
+        self.0.get(name)
+    }
+
+    /// All values in key order.
+    pub fn iter(&self) -> impl Iterator<Item = (&str, &ParamValue)> {
+        self.0.iter().map(|(k, v)| (k.as_str(), v))
+    }
+
+    fn need(&self, name: &str) -> Result<&ParamValue, ParamError> {
+        self.0
+            .get(name)
+            .ok_or_else(|| ParamError(format!("param `{name}` is not set")))
+    }
+
+    fn mistyped(name: &str, want: &str, got: &ParamValue) -> ParamError {
+        ParamError(format!(
+            "param `{name}` must be {want}, found {} `{got}`",
+            got.type_name()
+        ))
+    }
+
+    /// A boolean parameter.
+    pub fn bool(&self, name: &str) -> Result<bool, ParamError> {
+        match self.need(name)? {
+            ParamValue::Bool(b) => Ok(*b),
+            v => Err(Self::mistyped(name, "a boolean", v)),
+        }
+    }
+
+    /// An integer parameter.
+    pub fn int(&self, name: &str) -> Result<i64, ParamError> {
+        match self.need(name)? {
+            ParamValue::Int(i) => Ok(*i),
+            v => Err(Self::mistyped(name, "an integer", v)),
+        }
+    }
+
+    /// A non-negative integer parameter as `usize`.
+    pub fn usize(&self, name: &str) -> Result<usize, ParamError> {
+        let i = self.int(name)?;
+        usize::try_from(i).map_err(|_| ParamError(format!("param `{name}` must be >= 0, found {i}")))
+    }
+
+    /// A float parameter (integers widen).
+    pub fn f64(&self, name: &str) -> Result<f64, ParamError> {
+        match self.need(name)? {
+            ParamValue::Float(x) => Ok(*x),
+            ParamValue::Int(i) => Ok(*i as f64),
+            v => Err(Self::mistyped(name, "a number", v)),
+        }
+    }
+
+    /// A string parameter.
+    pub fn str(&self, name: &str) -> Result<&str, ParamError> {
+        match self.need(name)? {
+            ParamValue::String(s) => Ok(s),
+            v => Err(Self::mistyped(name, "a string", v)),
+        }
+    }
+
+    /// An array of non-negative integers (a shape, say).
+    pub fn usize_list(&self, name: &str) -> Result<Vec<usize>, ParamError> {
+        match self.need(name)? {
+            ParamValue::List(items) => items
+                .iter()
+                .map(|v| match v {
+                    ParamValue::Int(i) if *i >= 0 => Ok(*i as usize),
+                    v => Err(Self::mistyped(name, "an array of non-negative integers", v)),
+                })
+                .collect(),
+            v => Err(Self::mistyped(name, "an array of integers", v)),
+        }
+    }
+
+    /// An array of floats (integers widen).
+    pub fn f64_list(&self, name: &str) -> Result<Vec<f64>, ParamError> {
+        match self.need(name)? {
+            ParamValue::List(items) => items
+                .iter()
+                .map(|v| match v {
+                    ParamValue::Float(x) => Ok(*x),
+                    ParamValue::Int(i) => Ok(*i as f64),
+                    v => Err(Self::mistyped(name, "an array of numbers", v)),
+                })
+                .collect(),
+            v => Err(Self::mistyped(name, "an array of numbers", v)),
+        }
+    }
+
+    /// An array of strings.
+    pub fn str_list(&self, name: &str) -> Result<Vec<&str>, ParamError> {
+        match self.need(name)? {
+            ParamValue::List(items) => items
+                .iter()
+                .map(|v| match v {
+                    ParamValue::String(s) => Ok(s.as_str()),
+                    v => Err(Self::mistyped(name, "an array of strings", v)),
+                })
+                .collect(),
+            v => Err(Self::mistyped(name, "an array of strings", v)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_coerce_ints_to_floats_and_reject_mismatches() {
+        let spec = ParamSpec::required("gain", ParamKind::Float, "");
+        assert_eq!(spec.check(&ParamValue::Int(2)).unwrap(), ParamValue::Float(2.0));
+        let e = spec.check(&ParamValue::String("x".into())).unwrap_err();
+        assert_eq!(e, "param `gain` must be a number, found string `\"x\"`");
+        let shape = ParamSpec::required("shape", ParamKind::IntList, "");
+        assert!(shape.check(&ParamValue::List(vec![ParamValue::Float(1.5)])).is_err());
+    }
+
+    #[test]
+    fn choices_and_ranges_are_enforced() {
+        let mode = ParamSpec::required("mode", ParamKind::String, "").with_choices(&["lsq", "robust"]);
+        let e = mode.check(&ParamValue::String("ransac".into())).unwrap_err();
+        assert!(e.contains("lsq, robust"), "{e}");
+        let rate = ParamSpec::required("p", ParamKind::Float, "").with_range(0.0, 1.0);
+        assert!(rate.check(&ParamValue::Float(1.5)).unwrap_err().contains("outside 0..=1"));
+        assert!(rate.check(&ParamValue::Float(0.5)).is_ok());
+    }
+
+    #[test]
+    fn typed_getters_read_values() {
+        let p = Params::new()
+            .with("n", ParamValue::Int(3))
+            .with("shape", ParamValue::List(vec![ParamValue::Int(2), ParamValue::Int(4)]))
+            .with("name", ParamValue::String("a".into()));
+        assert_eq!(p.usize("n").unwrap(), 3);
+        assert_eq!(p.f64("n").unwrap(), 3.0);
+        assert_eq!(p.usize_list("shape").unwrap(), vec![2, 4]);
+        assert!(p.int("name").is_err());
+        assert!(p.str("missing").unwrap_err().0.contains("not set"));
+    }
+
+    #[test]
+    fn params_round_trip_through_json() {
+        let p = Params::new()
+            .with("x", ParamValue::Float(1.0))
+            .with("k", ParamValue::Int(1))
+            .with("l", ParamValue::List(vec![ParamValue::Bool(true)]));
+        let json = serde_json::to_string(&p).unwrap();
+        let back: Params = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, p);
+    }
+}
