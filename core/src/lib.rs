@@ -12,6 +12,7 @@
 #![warn(missing_docs)]
 
 pub mod abi;
+pub mod executor;
 pub mod graph;
 pub mod message;
 pub mod node;
@@ -21,14 +22,16 @@ pub mod registry;
 
 pub use message::Message;
 pub use node::{Node, PluginFactory, PluginOrigin};
-pub use plugin::{Flow, Inputs, NodeContext, Outputs, Plugin, PluginDescriptor, PluginError, PortSpec};
+pub use plugin::{
+    Flow, Inputs, NodeContext, Outputs, Plugin, PluginDescriptor, PluginError, PortSpec,
+};
 pub use registry::PluginRegistry;
 
 /// Everything a plugin author needs, in one import.
 pub mod prelude {
     pub use crate::message::{
-        DType, Dim, Element, Message, MessageHeader, OutputMessage, PortSchema, Shape,
-        TensorSchema, FrameId,
+        DType, Dim, Element, FrameId, Message, MessageHeader, OutputMessage, PortSchema, Shape,
+        TensorSchema,
     };
     pub use crate::params::{ParamKind, ParamSpec, ParamValue, Params};
     pub use crate::plugin::{

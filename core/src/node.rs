@@ -6,7 +6,9 @@
 //! ([`crate::abi::LibraryFactory`]).
 
 use crate::params::Params;
-use crate::plugin::{Flow, Inputs, NodeContext, Outputs, Plugin, PluginDescriptor, PluginError, PortSchemas};
+use crate::plugin::{
+    Flow, Inputs, NodeContext, Outputs, Plugin, PluginDescriptor, PluginError, PortSchemas,
+};
 use std::any::Any;
 use std::marker::PhantomData;
 use std::panic::{AssertUnwindSafe, catch_unwind};

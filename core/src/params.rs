@@ -177,16 +177,15 @@ impl ParamSpec {
                 value.type_name()
             )
         })?;
-        if !self.choices.is_empty() {
-            if let ParamValue::String(s) = &v {
-                if !self.choices.iter().any(|c| c == s) {
-                    return Err(format!(
-                        "param `{}` = {s:?} is not one of: {}",
-                        self.name,
-                        self.choices.join(", ")
-                    ));
-                }
-            }
+        if !self.choices.is_empty()
+            && let ParamValue::String(s) = &v
+            && !self.choices.iter().any(|c| c == s)
+        {
+            return Err(format!(
+                "param `{}` = {s:?} is not one of: {}",
+                self.name,
+                self.choices.join(", ")
+            ));
         }
         if let Some((lo, hi)) = self.range {
             let nums: Vec<f64> = match &v {
@@ -292,7 +291,8 @@ impl Params {
     /// A non-negative integer parameter as `usize`.
     pub fn usize(&self, name: &str) -> Result<usize, ParamError> {
         let i = self.int(name)?;
-        usize::try_from(i).map_err(|_| ParamError(format!("param `{name}` must be >= 0, found {i}")))
+        usize::try_from(i)
+            .map_err(|_| ParamError(format!("param `{name}` must be >= 0, found {i}")))
     }
 
     /// A float parameter (integers widen).
@@ -363,20 +363,34 @@ mod tests {
     #[test]
     fn specs_coerce_ints_to_floats_and_reject_mismatches() {
         let spec = ParamSpec::required("gain", ParamKind::Float, "");
-        assert_eq!(spec.check(&ParamValue::Int(2)).unwrap(), ParamValue::Float(2.0));
+        assert_eq!(
+            spec.check(&ParamValue::Int(2)).unwrap(),
+            ParamValue::Float(2.0)
+        );
         let e = spec.check(&ParamValue::String("x".into())).unwrap_err();
         assert_eq!(e, "param `gain` must be a number, found string `\"x\"`");
         let shape = ParamSpec::required("shape", ParamKind::IntList, "");
-        assert!(shape.check(&ParamValue::List(vec![ParamValue::Float(1.5)])).is_err());
+        assert!(
+            shape
+                .check(&ParamValue::List(vec![ParamValue::Float(1.5)]))
+                .is_err()
+        );
     }
 
     #[test]
     fn choices_and_ranges_are_enforced() {
-        let mode = ParamSpec::required("mode", ParamKind::String, "").with_choices(&["lsq", "robust"]);
-        let e = mode.check(&ParamValue::String("ransac".into())).unwrap_err();
+        let mode =
+            ParamSpec::required("mode", ParamKind::String, "").with_choices(&["lsq", "robust"]);
+        let e = mode
+            .check(&ParamValue::String("ransac".into()))
+            .unwrap_err();
         assert!(e.contains("lsq, robust"), "{e}");
         let rate = ParamSpec::required("p", ParamKind::Float, "").with_range(0.0, 1.0);
-        assert!(rate.check(&ParamValue::Float(1.5)).unwrap_err().contains("outside 0..=1"));
+        assert!(
+            rate.check(&ParamValue::Float(1.5))
+                .unwrap_err()
+                .contains("outside 0..=1")
+        );
         assert!(rate.check(&ParamValue::Float(0.5)).is_ok());
     }
 
@@ -384,7 +398,10 @@ mod tests {
     fn typed_getters_read_values() {
         let p = Params::new()
             .with("n", ParamValue::Int(3))
-            .with("shape", ParamValue::List(vec![ParamValue::Int(2), ParamValue::Int(4)]))
+            .with(
+                "shape",
+                ParamValue::List(vec![ParamValue::Int(2), ParamValue::Int(4)]),
+            )
             .with("name", ParamValue::String("a".into()));
         assert_eq!(p.usize("n").unwrap(), 3);
         assert_eq!(p.f64("n").unwrap(), 3.0);

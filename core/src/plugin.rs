@@ -38,7 +38,9 @@
 //! }
 //! ```
 
-use crate::message::{LayoutError, Message, MessageError, MessageHeader, OutputMessage, PortSchema};
+use crate::message::{
+    LayoutError, Message, MessageError, MessageHeader, OutputMessage, PortSchema,
+};
 use crate::params::{ParamError, ParamSpec, Params};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

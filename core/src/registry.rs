@@ -60,19 +60,26 @@ fn is_library_file(path: &Path) -> bool {
     )
 }
 
+/// The outcome of loading one shared library.
+pub type LoadResult = Result<Arc<dyn PluginFactory>, LoadError>;
+
 /// The set of plugins a graph can use.
 #[derive(Default)]
 pub struct PluginRegistry {
     builtin: BTreeMap<String, Arc<dyn PluginFactory>>,
     search_path: Vec<PathBuf>,
-    libraries: Mutex<BTreeMap<PathBuf, Result<Arc<dyn PluginFactory>, LoadError>>>,
+    libraries: Mutex<BTreeMap<PathBuf, LoadResult>>,
 }
 
 impl PluginRegistry {
     /// An empty registry whose search path is `RADARFLOW_PLUGIN_PATH`.
     pub fn new() -> PluginRegistry {
         let search_path = std::env::var_os(PLUGIN_PATH_ENV)
-            .map(|v| std::env::split_paths(&v).filter(|p| !p.as_os_str().is_empty()).collect())
+            .map(|v| {
+                std::env::split_paths(&v)
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .collect()
+            })
             .unwrap_or_default();
         PluginRegistry {
             search_path,
@@ -88,7 +95,8 @@ impl PluginRegistry {
     /// Registers any factory under its descriptor's name (replacing one of the
     /// same name).
     pub fn register_factory(&mut self, factory: Arc<dyn PluginFactory>) -> &mut Self {
-        self.builtin.insert(factory.descriptor().name.clone(), factory);
+        self.builtin
+            .insert(factory.descriptor().name.clone(), factory);
         self
     }
 
@@ -116,7 +124,7 @@ impl PluginRegistry {
 
     /// Every shared library in the search path, loaded; failures are returned
     /// beside the successes so `radarflow plugins` can show them.
-    pub fn scan(&self) -> Vec<(PathBuf, Result<Arc<dyn PluginFactory>, LoadError>)> {
+    pub fn scan(&self) -> Vec<(PathBuf, LoadResult)> {
         let mut found = Vec::new();
         for dir in &self.search_path {
             let Ok(entries) = std::fs::read_dir(dir) else {
@@ -155,10 +163,10 @@ impl PluginRegistry {
             return Ok(f.clone());
         }
         for (_, r) in self.scan() {
-            if let Ok(f) = r {
-                if f.descriptor().name == reference {
-                    return Ok(f);
-                }
+            if let Ok(f) = r
+                && f.descriptor().name == reference
+            {
+                return Ok(f);
             }
         }
         Err(ResolveError::UnknownName {
@@ -184,10 +192,10 @@ impl PluginRegistry {
     pub fn all(&self) -> Vec<Arc<dyn PluginFactory>> {
         let mut all: Vec<Arc<dyn PluginFactory>> = self.builtin.values().cloned().collect();
         for (_, r) in self.scan() {
-            if let Ok(f) = r {
-                if !self.builtin.contains_key(&f.descriptor().name) {
-                    all.push(f);
-                }
+            if let Ok(f) = r
+                && !self.builtin.contains_key(&f.descriptor().name)
+            {
+                all.push(f);
             }
         }
         all

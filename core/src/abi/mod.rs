@@ -20,7 +20,9 @@ pub enum LoadError {
 impl std::fmt::Display for LoadError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            LoadError::Open { path, reason } => write!(f, "cannot load plugin library {path}: {reason}"),
+            LoadError::Open { path, reason } => {
+                write!(f, "cannot load plugin library {path}: {reason}")
+            }
         }
     }
 }

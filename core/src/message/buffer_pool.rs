@@ -36,10 +36,9 @@ impl BufferPool {
     pub fn take(&self, len: usize) -> PooledBuffer {
         let reused = {
             let mut free = self.inner.free.lock().unwrap_or_else(|p| p.into_inner());
-            match free.iter().rposition(|b| b.capacity() >= len) {
-                Some(i) => Some(free.swap_remove(i)),
-                None => None,
-            }
+            free.iter()
+                .rposition(|b| b.capacity() >= len)
+                .map(|i| free.swap_remove(i))
         };
         PooledBuffer {
             block: Some(reused.unwrap_or_else(|| AlignedBlock::zeroed(len))),
@@ -115,7 +114,11 @@ mod tests {
         drop(a);
         assert_eq!(pool.idle(), 1);
         let b = pool.take(1000);
-        assert_eq!(b.bytes().as_ptr() as usize, addr, "a large enough idle buffer is reused");
+        assert_eq!(
+            b.bytes().as_ptr() as usize,
+            addr,
+            "a large enough idle buffer is reused"
+        );
         assert_eq!(b.bytes().len(), 1000);
         assert_eq!(pool.idle(), 0);
     }

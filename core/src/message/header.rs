@@ -29,7 +29,11 @@ impl FrameId {
 
     /// The name, or `""` for an unset frame.
     pub fn as_str(&self) -> &str {
-        let end = self.bytes.iter().position(|&b| b == 0).unwrap_or(FRAME_ID_CAPACITY);
+        let end = self
+            .bytes
+            .iter()
+            .position(|&b| b == 0)
+            .unwrap_or(FRAME_ID_CAPACITY);
         // A FrameId is only built from a &str cut at a NUL-free boundary, or
         // read back from such bytes; fall back to "" rather than panic.
         std::str::from_utf8(&self.bytes[..end]).unwrap_or("")

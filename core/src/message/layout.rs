@@ -73,7 +73,10 @@ impl fmt::Display for LayoutError {
                 tensor,
                 schema,
                 given,
-            } => write!(f, "tensor `{tensor}`: shape {given:?} does not fit {schema}"),
+            } => write!(
+                f,
+                "tensor `{tensor}`: shape {given:?} does not fit {schema}"
+            ),
             LayoutError::Unresolved { tensor, schema } => write!(
                 f,
                 "tensor `{tensor}` has open axes {schema}: lend it with explicit shapes"
@@ -124,7 +127,10 @@ impl MessageLayout {
             })?;
             parts.push((t.name.as_str(), t.dtype, shape));
         }
-        let refs: Vec<_> = parts.iter().map(|(n, d, s)| (*n, *d, s.as_slice())).collect();
+        let refs: Vec<_> = parts
+            .iter()
+            .map(|(n, d, s)| (*n, *d, s.as_slice()))
+            .collect();
         Ok(MessageLayout::new(&refs))
     }
 

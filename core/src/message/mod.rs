@@ -350,7 +350,10 @@ mod tests {
     #[test]
     fn typed_access_checks_names_and_dtypes() {
         let mut out = two_tensor_message();
-        out.tensor_mut::<f32>("a").unwrap().data_mut().copy_from_slice(&[1., 2., 3., 4.]);
+        out.tensor_mut::<f32>("a")
+            .unwrap()
+            .data_mut()
+            .copy_from_slice(&[1., 2., 3., 4.]);
         out.tensor_mut::<u8>("m").unwrap().data_mut()[3] = 9;
         let msg = out.freeze();
         assert_eq!(msg.tensor::<f32>("a").unwrap().at(&[1, 0]), 3.0);

@@ -219,10 +219,12 @@ impl PortSchema {
     /// be there with the same dtype and a fitting shape. Returns a sentence
     /// naming the first difference.
     pub fn check_accepts(&self, given: &PortSchema) -> Result<(), String> {
-        if let (Some(want), Some(got)) = (&self.kind, &given.kind) {
-            if want != got {
-                return Err(format!("expects a `{want}` message but gets a `{got}` message"));
-            }
+        if let (Some(want), Some(got)) = (&self.kind, &given.kind)
+            && want != got
+        {
+            return Err(format!(
+                "expects a `{want}` message but gets a `{got}` message"
+            ));
         }
         let Some(want) = &self.tensors else {
             return Ok(());
@@ -253,12 +255,9 @@ impl PortSchema {
     /// Largest message size in bytes (tensor data, before alignment padding),
     /// if every axis is bounded.
     pub fn max_payload_bytes(&self) -> Option<usize> {
-        self.tensors
-            .as_ref()?
-            .iter()
-            .try_fold(0usize, |acc, t| {
-                t.shape.max_elements().map(|n| acc + n * t.dtype.size())
-            })
+        self.tensors.as_ref()?.iter().try_fold(0usize, |acc, t| {
+            t.shape.max_elements().map(|n| acc + n * t.dtype.size())
+        })
     }
 }
 
@@ -304,7 +303,11 @@ mod tests {
         assert!(!want.accepts(&Shape::fixed(&[128, 16])));
         assert!(!Shape::fixed(&[4]).accepts(&Shape::parse("[*]").unwrap()));
         assert!(Shape::parse("[<=10]").unwrap().accepts(&Shape::fixed(&[7])));
-        assert!(!Shape::parse("[<=10]").unwrap().accepts(&Shape::parse("[*]").unwrap()));
+        assert!(
+            !Shape::parse("[<=10]")
+                .unwrap()
+                .accepts(&Shape::parse("[*]").unwrap())
+        );
     }
 
     #[test]
@@ -324,7 +327,11 @@ mod tests {
         assert!(err.contains("volume: u8 [64, 64]"), "{err}");
         assert!(PortSchema::any().check_accepts(&got).is_ok());
         let kinded = PortSchema::of_kind("pose", vec![]);
-        assert!(kinded.check_accepts(&PortSchema::of_kind("velocity", vec![])).is_err());
+        assert!(
+            kinded
+                .check_accepts(&PortSchema::of_kind("velocity", vec![]))
+                .is_err()
+        );
     }
 
     #[test]

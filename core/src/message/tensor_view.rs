@@ -68,7 +68,11 @@ impl<'a, T: Copy> TensorViewMut<'a, T> {
 }
 
 fn flat_index(shape: &[usize], index: &[usize]) -> usize {
-    assert_eq!(shape.len(), index.len(), "index rank differs from tensor rank");
+    assert_eq!(
+        shape.len(),
+        index.len(),
+        "index rank differs from tensor rank"
+    );
     let mut flat = 0;
     for (&len, &i) in shape.iter().zip(index) {
         assert!(i < len, "index {index:?} out of bounds for shape {shape:?}");

@@ -1,1 +1,190 @@
+//! `stats-sink`: summarises every tensor of every message it receives.
+//!
+//! For each message: per tensor the element count, sum, min, max and mean
+//! (computed in f64 whatever the dtype), and the header. Written as JSON lines
+//! to `output` when set, logged every `every` frames, and totalled at the end
+//! with the sequence gaps seen (messages lost upstream).
 
+use radarflow_core::prelude::*;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+
+/// The `stats-sink` plugin.
+pub struct StatsSink {
+    id: String,
+    out: Option<(String, BufWriter<File>)>,
+    every: u64,
+    frames: u64,
+    last_seq: Option<u64>,
+    gaps: u64,
+}
+
+/// Summary of one tensor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TensorStats {
+    /// Elements.
+    pub count: usize,
+    /// Sum.
+    pub sum: f64,
+    /// Minimum (`NaN` for an empty tensor).
+    pub min: f64,
+    /// Maximum (`NaN` for an empty tensor).
+    pub max: f64,
+}
+
+impl TensorStats {
+    fn of<T: Element>(data: &[T], to_f64: impl Fn(T) -> f64) -> TensorStats {
+        let mut s = TensorStats {
+            count: data.len(),
+            sum: 0.0,
+            min: f64::NAN,
+            max: f64::NAN,
+        };
+        for &x in data {
+            let v = to_f64(x);
+            s.sum += v;
+            s.min = if s.min.is_nan() { v } else { s.min.min(v) };
+            s.max = if s.max.is_nan() { v } else { s.max.max(v) };
+        }
+        s
+    }
+
+    /// Mean (`NaN` for an empty tensor).
+    pub fn mean(&self) -> f64 {
+        self.sum / self.count as f64
+    }
+}
+
+/// Summarises tensor `name` of `msg`, whatever its dtype.
+pub fn tensor_stats(msg: &Message, name: &str) -> Result<TensorStats, PluginError> {
+    let dtype = msg
+        .layout()
+        .tensor(name)
+        .map(|t| t.dtype)
+        .ok_or_else(|| PluginError::new(format!("no tensor `{name}`")))?;
+    Ok(match dtype {
+        DType::F32 => TensorStats::of(msg.tensor::<f32>(name)?.data(), f64::from),
+        DType::F64 => TensorStats::of(msg.tensor::<f64>(name)?.data(), |x| x),
+        DType::I16 => TensorStats::of(msg.tensor::<i16>(name)?.data(), f64::from),
+        DType::U8 => TensorStats::of(msg.tensor::<u8>(name)?.data(), f64::from),
+        DType::U16 => TensorStats::of(msg.tensor::<u16>(name)?.data(), f64::from),
+        DType::U32 => TensorStats::of(msg.tensor::<u32>(name)?.data(), f64::from),
+    })
+}
+
+fn json_num(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x}")
+    } else {
+        "null".into()
+    }
+}
+
+impl Plugin for StatsSink {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new(
+            "stats-sink",
+            "Per-frame statistics of every tensor; JSON lines.",
+        )
+        .version(env!("CARGO_PKG_VERSION"))
+        .param(ParamSpec::optional(
+            "output",
+            ParamKind::String,
+            ParamValue::String(String::new()),
+            "JSON-lines file to write (relative to the graph file); empty: none",
+        ))
+        .param(
+            ParamSpec::optional(
+                "every",
+                ParamKind::Int,
+                ParamValue::Int(0),
+                "log a line every N frames (0: only the total)",
+            )
+            .with_range(0.0, 1e12),
+        )
+        .input(PortSpec::new("tensor", PortSchema::any(), "any message"))
+    }
+
+    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let path = params.str("output")?;
+        let out = if path.is_empty() {
+            None
+        } else {
+            let p = ctx.resolve_path(path);
+            if let Some(dir) = p.parent() {
+                std::fs::create_dir_all(dir).map_err(|e| {
+                    PluginError::new(format!("cannot create {}: {e}", dir.display()))
+                })?;
+            }
+            let f = File::create(&p)
+                .map_err(|e| PluginError::new(format!("cannot write {}: {e}", p.display())))?;
+            Some((p.display().to_string(), BufWriter::new(f)))
+        };
+        Ok(StatsSink {
+            id: ctx.node_id.clone(),
+            out,
+            every: params.usize("every")? as u64,
+            frames: 0,
+            last_seq: None,
+            gaps: 0,
+        })
+    }
+
+    fn process(&mut self, inputs: &Inputs, _outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        let msg = inputs.require("tensor")?;
+        let h = msg.header();
+        if let Some(last) = self.last_seq {
+            self.gaps += h.sequence.saturating_sub(last + 1);
+        }
+        self.last_seq = Some(h.sequence);
+        self.frames += 1;
+        let mut line = format!(
+            "{{\"sequence\":{},\"stamp_ns\":{},\"frame_id\":{:?},\"tensors\":{{",
+            h.sequence,
+            h.stamp_ns,
+            h.frame_id.as_str()
+        );
+        for (i, t) in msg.layout().tensors().iter().enumerate() {
+            let s = tensor_stats(msg, &t.name)?;
+            if i > 0 {
+                line.push(',');
+            }
+            line.push_str(&format!(
+                "{:?}:{{\"dtype\":\"{}\",\"shape\":{:?},\"count\":{},\"sum\":{},\"min\":{},\"max\":{},\"mean\":{}}}",
+                t.name, t.dtype, t.shape, s.count, json_num(s.sum), json_num(s.min), json_num(s.max), json_num(s.mean())
+            ));
+            if self.every > 0 && self.frames.is_multiple_of(self.every) {
+                tracing::info!(node = %self.id, seq = h.sequence, tensor = %t.name, "sum {} min {} max {}", s.sum, s.min, s.max);
+            }
+        }
+        line.push_str("}}\n");
+        if let Some((path, w)) = &mut self.out {
+            w.write_all(line.as_bytes())
+                .map_err(|e| PluginError::new(format!("cannot write {path}: {e}")))?;
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn stop(&mut self) -> Result<(), PluginError> {
+        if let Some((path, w)) = &mut self.out {
+            w.flush()
+                .map_err(|e| PluginError::new(format!("cannot write {path}: {e}")))?;
+        }
+        tracing::info!(node = %self.id, frames = self.frames, gaps = self.gaps, "stats-sink done");
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_of_a_small_tensor() {
+        let s = TensorStats::of(&[1.0f32, -2.0, 4.0], f64::from);
+        assert_eq!((s.count, s.sum, s.min, s.max), (3, 3.0, -2.0, 4.0));
+        assert_eq!(s.mean(), 1.0);
+        let e = TensorStats::of::<u8>(&[], f64::from);
+        assert!(e.min.is_nan() && e.mean().is_nan());
+    }
+}

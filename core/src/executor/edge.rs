@@ -1,0 +1,102 @@
+//! One edge between two nodes in threads mode: a bounded crossbeam channel of
+//! shared messages, with the edge's queue policy applied on the producer side.
+
+use crate::graph::{QueueConfig, QueuePolicy};
+use crate::message::Message;
+use crossbeam_channel::{Receiver, Sender, TrySendError, bounded};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+/// Counters of one edge, shared by its two ends.
+#[derive(Debug, Default)]
+pub struct EdgeStats {
+    /// Messages put on the queue.
+    pub sent: AtomicU64,
+    /// Messages dropped because the queue was full (`drop_oldest`).
+    pub dropped_full: AtomicU64,
+    /// Messages dropped by the consumer's synchronisation (no partner).
+    pub dropped_unmatched: AtomicU64,
+    /// Largest queue length seen.
+    pub max_queued: AtomicU64,
+    /// Time producers spent waiting on a full queue (`block`), nanoseconds.
+    pub blocked_ns: AtomicU64,
+    consumer_alive: AtomicBool,
+}
+
+impl EdgeStats {
+    /// Marks the consumer gone: later sends are skipped instead of queued.
+    pub fn consumer_gone(&self) {
+        self.consumer_alive.store(false, Ordering::Release);
+    }
+}
+
+/// The producer end of an edge.
+pub struct EdgeSender {
+    tx: Sender<Message>,
+    /// Kept only under `drop_oldest`, to pop the oldest message when full.
+    oldest: Option<Receiver<Message>>,
+    stats: Arc<EdgeStats>,
+}
+
+/// Makes an edge: the producer end, the consumer's receiver and the counters.
+pub fn edge(queue: QueueConfig) -> (EdgeSender, Receiver<Message>, Arc<EdgeStats>) {
+    let (tx, rx) = bounded(queue.depth.max(1));
+    let stats = Arc::new(EdgeStats {
+        consumer_alive: AtomicBool::new(true),
+        ..EdgeStats::default()
+    });
+    let oldest = (queue.policy == QueuePolicy::DropOldest).then(|| rx.clone());
+    (
+        EdgeSender {
+            tx,
+            oldest,
+            stats: stats.clone(),
+        },
+        rx,
+        stats,
+    )
+}
+
+impl EdgeSender {
+    /// Queues `msg` under the edge's policy: waits while full under `block`,
+    /// drops (and counts) the oldest queued message under `drop_oldest`.
+    /// A message for a consumer that has ended is discarded.
+    pub fn push(&self, msg: Message) {
+        if !self.stats.consumer_alive.load(Ordering::Acquire) {
+            return;
+        }
+        let mut msg = msg;
+        match &self.oldest {
+            None => match self.tx.try_send(msg) {
+                Ok(()) => {}
+                Err(TrySendError::Full(m)) => {
+                    let t0 = std::time::Instant::now();
+                    let sent = self.tx.send(m).is_ok();
+                    self.stats
+                        .blocked_ns
+                        .fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
+                    if !sent {
+                        return;
+                    }
+                }
+                Err(TrySendError::Disconnected(_)) => return,
+            },
+            Some(oldest) => loop {
+                match self.tx.try_send(msg) {
+                    Ok(()) => break,
+                    Err(TrySendError::Full(m)) => {
+                        if oldest.try_recv().is_ok() {
+                            self.stats.dropped_full.fetch_add(1, Ordering::Relaxed);
+                        }
+                        msg = m;
+                    }
+                    Err(TrySendError::Disconnected(_)) => return,
+                }
+            },
+        }
+        self.stats.sent.fetch_add(1, Ordering::Relaxed);
+        self.stats
+            .max_queued
+            .fetch_max(self.tx.len() as u64, Ordering::Relaxed);
+    }
+}

@@ -1,0 +1,248 @@
+//! What a run measured: per-node latency and throughput, per-edge traffic and
+//! drops. Printed at the end of `radarflow run` and written as JSON with
+//! `--metrics FILE`.
+
+use serde::Serialize;
+use std::fmt;
+use std::time::Duration;
+
+/// Latency percentiles of a node's `process` calls.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct LatencySummary {
+    /// Calls measured.
+    pub count: u64,
+    /// Median, microseconds.
+    pub p50_us: f64,
+    /// 99th percentile, microseconds.
+    pub p99_us: f64,
+    /// Maximum, microseconds.
+    pub max_us: f64,
+    /// Mean, microseconds.
+    pub mean_us: f64,
+}
+
+/// Nearest-rank percentile of sorted samples.
+fn percentile(sorted: &[u64], p: f64) -> u64 {
+    if sorted.is_empty() {
+        return 0;
+    }
+    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+impl LatencySummary {
+    /// Summarises durations in nanoseconds.
+    pub fn from_ns(mut samples: Vec<u64>) -> LatencySummary {
+        if samples.is_empty() {
+            return LatencySummary::default();
+        }
+        samples.sort_unstable();
+        let us = |ns: u64| ns as f64 / 1000.0;
+        LatencySummary {
+            count: samples.len() as u64,
+            p50_us: us(percentile(&samples, 50.0)),
+            p99_us: us(percentile(&samples, 99.0)),
+            max_us: us(*samples.last().unwrap_or(&0)),
+            mean_us: samples.iter().sum::<u64>() as f64 / samples.len() as f64 / 1000.0,
+        }
+    }
+}
+
+/// How a node ended.
+#[derive(Clone, Debug, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeOutcome {
+    /// Ran to end of stream.
+    Finished,
+    /// Stopped on request (Ctrl-C) or because the run was shutting down.
+    Stopped,
+    /// Failed (error or panic), after any restarts.
+    Failed,
+}
+
+/// One node's figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct NodeMetrics {
+    /// Node id.
+    pub id: String,
+    /// Plugin name.
+    pub plugin: String,
+    /// How it ended.
+    pub outcome: NodeOutcome,
+    /// Times `process` ran.
+    pub fired: u64,
+    /// Messages sent, all ports.
+    pub sent: u64,
+    /// `process` latency.
+    pub latency: LatencySummary,
+    /// Firings per second of active time (first to last firing).
+    pub throughput_hz: f64,
+    /// Restarts after failures.
+    pub restarts: u32,
+    /// Errors seen (each failure, restarted or not).
+    pub errors: Vec<String>,
+}
+
+/// One edge's figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct EdgeMetrics {
+    /// `node/port` of the producer.
+    pub from: String,
+    /// `node/port` of the consumer.
+    pub to: String,
+    /// Messages queued.
+    pub sent: u64,
+    /// Dropped because the queue was full (`drop_oldest`).
+    pub dropped_full: u64,
+    /// Dropped by `exact` synchronisation (no partner on another input).
+    pub dropped_unmatched: u64,
+    /// Largest queue length.
+    pub max_queued: u64,
+    /// Producer time spent waiting on a full queue (`block`), milliseconds.
+    pub blocked_ms: f64,
+}
+
+/// A node failure, named.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct NodeFailure {
+    /// Node id.
+    pub node: String,
+    /// Plugin name.
+    pub plugin: String,
+    /// What went wrong (panic message included).
+    pub message: String,
+    /// Whether it was a panic.
+    pub panicked: bool,
+}
+
+impl fmt::Display for NodeFailure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "node `{}` ({}) {}: {}",
+            self.node,
+            self.plugin,
+            if self.panicked { "panicked" } else { "failed" },
+            self.message
+        )
+    }
+}
+
+/// Everything a run measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunReport {
+    /// Graph name.
+    pub graph: String,
+    /// Wall time of the run, seconds.
+    pub wall_s: f64,
+    /// Whether the run was stopped on request before its sources ended.
+    pub interrupted: bool,
+    /// Per node, in file order.
+    pub nodes: Vec<NodeMetrics>,
+    /// Per edge.
+    pub edges: Vec<EdgeMetrics>,
+    /// Failures that ended nodes (restarted failures are in `nodes[].errors`).
+    pub failures: Vec<NodeFailure>,
+}
+
+impl RunReport {
+    /// Whether every node finished or stopped cleanly.
+    pub fn succeeded(&self) -> bool {
+        self.failures.is_empty()
+    }
+
+    /// The metrics of node `id`.
+    pub fn node(&self, id: &str) -> Option<&NodeMetrics> {
+        self.nodes.iter().find(|n| n.id == id)
+    }
+
+    /// Total messages lost to full queues and unmatched synchronisation.
+    pub fn total_dropped(&self) -> u64 {
+        self.edges
+            .iter()
+            .map(|e| e.dropped_full + e.dropped_unmatched)
+            .sum()
+    }
+
+    pub(crate) fn wall(d: Duration) -> f64 {
+        d.as_secs_f64()
+    }
+}
+
+impl fmt::Display for RunReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "graph `{}`: {:.3} s{}",
+            self.graph,
+            self.wall_s,
+            if self.interrupted {
+                " (interrupted)"
+            } else {
+                ""
+            }
+        )?;
+        writeln!(
+            f,
+            "  {:<18} {:<16} {:>8} {:>10} {:>10} {:>10} {:>10}  outcome",
+            "node", "plugin", "fired", "p50 us", "p99 us", "max us", "rate Hz"
+        )?;
+        for n in &self.nodes {
+            writeln!(
+                f,
+                "  {:<18} {:<16} {:>8} {:>10.1} {:>10.1} {:>10.1} {:>10.1}  {:?}{}",
+                n.id,
+                n.plugin,
+                n.fired,
+                n.latency.p50_us,
+                n.latency.p99_us,
+                n.latency.max_us,
+                n.throughput_hz,
+                n.outcome,
+                if n.restarts > 0 {
+                    format!(" ({} restarts)", n.restarts)
+                } else {
+                    String::new()
+                }
+            )?;
+        }
+        writeln!(
+            f,
+            "  {:<28} {:<28} {:>8} {:>8} {:>9} {:>6} {:>10}",
+            "edge from", "to", "sent", "dropped", "unmatched", "maxq", "blocked ms"
+        )?;
+        for e in &self.edges {
+            writeln!(
+                f,
+                "  {:<28} {:<28} {:>8} {:>8} {:>9} {:>6} {:>10.1}",
+                e.from,
+                e.to,
+                e.sent,
+                e.dropped_full,
+                e.dropped_unmatched,
+                e.max_queued,
+                e.blocked_ms
+            )?;
+        }
+        for fail in &self.failures {
+            writeln!(f, "  FAILED: {fail}")?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_use_nearest_rank() {
+        let s = LatencySummary::from_ns((1..=100).map(|i| i * 1000).collect());
+        assert_eq!(s.count, 100);
+        assert_eq!(s.p50_us, 50.0);
+        assert_eq!(s.p99_us, 99.0);
+        assert_eq!(s.max_us, 100.0);
+        assert_eq!(s.mean_us, 50.5);
+        assert_eq!(LatencySummary::from_ns(vec![]), LatencySummary::default());
+    }
+}

@@ -1,0 +1,316 @@
+//! Running a graph in threads mode: one thread per node, a bounded crossbeam
+//! channel per edge, messages shared by reference count (never copied).
+//!
+//! Sources fire at their `rate_hz` (or as fast as downstream accepts); other
+//! nodes fire when their inputs are ready under the node's synchronisation
+//! policy. When a source ends, its outputs close and end of stream flows down
+//! the graph, so a finite pipeline stops by itself. A [`StopSignal`] (Ctrl-C)
+//! stops the sources and lets everything in flight drain. A failed node
+//! (error or panic) is reported by name; unless its restart policy brings it
+//! back, the run stops the same clean way.
+
+mod edge;
+mod input_sync;
+mod metrics;
+mod node_thread;
+mod stop_signal;
+mod thread_outputs;
+
+pub use edge::EdgeStats;
+pub use metrics::{EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport};
+pub use stop_signal::StopSignal;
+
+use crate::graph::{Graph, RuntimeMode};
+use crate::plugin::NodeContext;
+use node_thread::{NodeResult, NodeShared, NodeTask, run_node};
+use std::collections::BTreeMap;
+use std::fmt;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::thread::JoinHandle;
+use std::time::Instant;
+use thread_outputs::{OutputPort, ThreadOutputs};
+
+/// Why a run could not start.
+#[derive(Debug)]
+pub enum RunError {
+    /// The graph asks for a mode this executor does not run.
+    UnsupportedMode(RuntimeMode),
+    /// A node thread could not be spawned.
+    Spawn {
+        /// Node id.
+        node: String,
+        /// OS error.
+        reason: String,
+    },
+}
+
+impl fmt::Display for RunError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RunError::UnsupportedMode(m) => write!(
+                f,
+                "[runtime] mode = {m:?} is not available in this build; use mode = \"threads\""
+            ),
+            RunError::Spawn { node, reason } => {
+                write!(f, "cannot start a thread for node `{node}`: {reason}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+/// Progress of a running graph, for a progress bar.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Progress {
+    /// Frames the slowest sink has processed (or the slowest source produced,
+    /// in a graph without sinks).
+    pub done: u64,
+    /// Frames the finite sources will produce (the smallest), if known.
+    pub total: Option<u64>,
+}
+
+struct EdgeInfo {
+    from: String,
+    to: String,
+    stats: Arc<EdgeStats>,
+}
+
+/// A graph whose nodes are running.
+pub struct RunningGraph {
+    name: String,
+    ids: Vec<String>,
+    plugins: Vec<String>,
+    threads: Vec<JoinHandle<NodeResult>>,
+    shared: Vec<Arc<NodeShared>>,
+    sent: Vec<Vec<Arc<std::sync::atomic::AtomicU64>>>,
+    sources: Vec<usize>,
+    sinks: Vec<usize>,
+    edges: Vec<EdgeInfo>,
+    stop: StopSignal,
+    started: Instant,
+}
+
+/// Starts every node of `graph` on its own thread.
+pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> {
+    if graph.runtime.mode != RuntimeMode::Threads {
+        return Err(RunError::UnsupportedMode(graph.runtime.mode));
+    }
+    let n = graph.nodes.len();
+    // Producer ends per (node, output port), consumer ends per node.
+    let mut senders: Vec<BTreeMap<String, Vec<edge::EdgeSender>>> =
+        (0..n).map(|_| BTreeMap::new()).collect();
+    let mut receivers: Vec<Vec<_>> = (0..n).map(|_| Vec::new()).collect();
+    let mut in_stats: Vec<Vec<Arc<EdgeStats>>> = vec![Vec::new(); n];
+    let mut edges = Vec::new();
+    let mut pool_keep: Vec<BTreeMap<String, usize>> = vec![BTreeMap::new(); n];
+    for (j, node) in graph.nodes.iter().enumerate() {
+        for e in &node.inputs {
+            let (tx, rx, stats) = edge::edge(e.queue);
+            senders[e.from_node]
+                .entry(e.from_port.clone())
+                .or_default()
+                .push(tx);
+            *pool_keep[e.from_node]
+                .entry(e.from_port.clone())
+                .or_default() += e.queue.depth + 1;
+            receivers[j].push(rx);
+            in_stats[j].push(stats.clone());
+            edges.push(EdgeInfo {
+                from: format!("{}/{}", graph.nodes[e.from_node].id, e.from_port),
+                to: format!("{}/{}", node.id, e.port),
+                stats,
+            });
+        }
+    }
+    let mut running = RunningGraph {
+        name: graph.name.clone(),
+        ids: graph.nodes.iter().map(|n| n.id.clone()).collect(),
+        plugins: graph
+            .nodes
+            .iter()
+            .map(|n| n.factory.descriptor().name.clone())
+            .collect(),
+        threads: Vec::with_capacity(n),
+        shared: Vec::with_capacity(n),
+        sent: Vec::with_capacity(n),
+        sources: Vec::new(),
+        sinks: Vec::new(),
+        edges,
+        stop: stop.clone(),
+        started: Instant::now(),
+    };
+    let mut receivers = receivers.into_iter();
+    let mut in_stats = in_stats.into_iter();
+    for (i, node) in graph.nodes.iter().enumerate() {
+        let desc = node.factory.descriptor();
+        let ports: Vec<OutputPort> = desc
+            .outputs
+            .iter()
+            .map(|p| {
+                let schema = node
+                    .output_schemas
+                    .get(&p.name)
+                    .cloned()
+                    .unwrap_or_else(|| p.schema.clone());
+                let tx = senders[i].remove(&p.name).unwrap_or_default();
+                let keep = pool_keep[i].get(&p.name).copied().unwrap_or(0) + 2;
+                OutputPort::new(&p.name, schema, tx, keep)
+            })
+            .collect();
+        running
+            .sent
+            .push(ports.iter().map(|p| p.sent.clone()).collect());
+        let shared = Arc::new(NodeShared::default());
+        running.shared.push(shared.clone());
+        if node.inputs.is_empty() {
+            running.sources.push(i);
+        }
+        if desc.outputs.is_empty() {
+            running.sinks.push(i);
+        }
+        let task = NodeTask {
+            node: node.clone(),
+            ctx: NodeContext {
+                node_id: node.id.clone(),
+                graph_dir: graph.dir(),
+                input_schemas: node.input_schemas.clone(),
+                output_schemas: node.output_schemas.clone(),
+            },
+            input_names: node.inputs.iter().map(|e| e.port.clone()).collect(),
+            output_names: desc.outputs.iter().map(|p| p.name.clone()).collect(),
+            receivers: receivers.next().unwrap_or_default(),
+            input_stats: in_stats.next().unwrap_or_default(),
+            outputs: ThreadOutputs { ports },
+            stop: stop.clone(),
+            shared,
+        };
+        let handle = std::thread::Builder::new()
+            .name(format!("rf-{}", node.id))
+            .spawn(move || run_node(task))
+            .map_err(|e| {
+                stop.request();
+                RunError::Spawn {
+                    node: node.id.clone(),
+                    reason: e.to_string(),
+                }
+            });
+        match handle {
+            Ok(h) => running.threads.push(h),
+            Err(e) => {
+                // Let the nodes already started drain and end before reporting.
+                let _ = running.wait();
+                return Err(e);
+            }
+        }
+    }
+    Ok(running)
+}
+
+/// Runs `graph` to its end and reports.
+pub fn run(graph: &Graph, stop: StopSignal) -> Result<RunReport, RunError> {
+    Ok(start(graph, stop)?.wait())
+}
+
+impl RunningGraph {
+    /// The signal that stops this run.
+    pub fn stop_signal(&self) -> &StopSignal {
+        &self.stop
+    }
+
+    /// Whether every node thread has ended.
+    pub fn is_finished(&self) -> bool {
+        self.threads.iter().all(|t| t.is_finished())
+    }
+
+    /// Frames done so far and expected in all.
+    pub fn progress(&self) -> Progress {
+        let fired = |i: &usize| self.shared[*i].fired.load(Ordering::Relaxed);
+        let done = if self.sinks.is_empty() {
+            self.sources.iter().map(fired).min()
+        } else {
+            self.sinks.iter().map(fired).min()
+        }
+        .unwrap_or(0);
+        let total = self
+            .sources
+            .iter()
+            .map(|i| self.shared[*i].expected.load(Ordering::Relaxed))
+            .filter(|&e| e != u64::MAX)
+            .min();
+        Progress { done, total }
+    }
+
+    /// Waits for every node to end and gathers the report.
+    pub fn wait(self) -> RunReport {
+        let mut nodes = Vec::new();
+        let mut failures = Vec::new();
+        for (i, t) in self.threads.into_iter().enumerate() {
+            let id = self.ids[i].clone();
+            let plugin = self.plugins[i].clone();
+            let r = t.join().unwrap_or_else(|payload| NodeResult {
+                outcome: NodeOutcome::Failed,
+                latencies_ns: Vec::new(),
+                first_fire: None,
+                last_fire: None,
+                restarts: 0,
+                errors: vec![crate::node::panic_message(payload.as_ref())],
+                failure: Some(NodeFailure {
+                    node: id.clone(),
+                    plugin: plugin.clone(),
+                    message: crate::node::panic_message(payload.as_ref()),
+                    panicked: true,
+                }),
+            });
+            let fired = self.shared[i].fired.load(Ordering::Relaxed);
+            let active = match (r.first_fire, r.last_fire) {
+                (Some(a), Some(b)) => b.duration_since(a).as_secs_f64(),
+                _ => 0.0,
+            };
+            if let Some(f) = r.failure.clone() {
+                failures.push(f);
+            }
+            nodes.push(NodeMetrics {
+                id,
+                plugin,
+                outcome: r.outcome,
+                fired,
+                sent: self.sent[i].iter().map(|s| s.load(Ordering::Relaxed)).sum(),
+                latency: LatencySummary::from_ns(r.latencies_ns),
+                throughput_hz: if active > 0.0 && fired > 1 {
+                    (fired - 1) as f64 / active
+                } else {
+                    0.0
+                },
+                restarts: r.restarts,
+                errors: r.errors,
+            });
+        }
+        let edges = self
+            .edges
+            .iter()
+            .map(|e| EdgeMetrics {
+                from: e.from.clone(),
+                to: e.to.clone(),
+                sent: e.stats.sent.load(Ordering::Relaxed),
+                dropped_full: e.stats.dropped_full.load(Ordering::Relaxed),
+                dropped_unmatched: e.stats.dropped_unmatched.load(Ordering::Relaxed),
+                max_queued: e.stats.max_queued.load(Ordering::Relaxed),
+                blocked_ms: e.stats.blocked_ns.load(Ordering::Relaxed) as f64 / 1e6,
+            })
+            .collect();
+        let interrupted = self.stop.is_requested() && failures.is_empty();
+        RunReport {
+            graph: self.name,
+            wall_s: RunReport::wall(self.started.elapsed()),
+            interrupted,
+            nodes,
+            edges,
+            failures,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

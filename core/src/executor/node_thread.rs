@@ -1,0 +1,410 @@
+//! The life of one node on its own thread: create, start, fire on inputs (or
+//! ticks, for sources), restart on failure if allowed, stop, and close its
+//! outputs so end of stream flows downstream.
+
+use crate::executor::StopSignal;
+use crate::executor::edge::EdgeStats;
+use crate::executor::input_sync::InputSync;
+use crate::executor::metrics::{NodeFailure, NodeOutcome};
+use crate::executor::thread_outputs::ThreadOutputs;
+use crate::graph::{GraphNode, RestartPolicy, SourceRate};
+use crate::message::{FrameId, Message, MessageHeader};
+use crate::node::{Node, PluginFactory};
+use crate::plugin::{Flow, Inputs, NodeContext, Outputs, PluginError};
+use crossbeam_channel::{Receiver, Select};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// Most latency samples kept per node; beyond, reservoir sampling keeps an
+/// unbiased subset so long runs still report fair percentiles.
+const MAX_SAMPLES: usize = 1 << 20;
+
+/// Live counters of a node, read by the progress display while it runs.
+#[derive(Debug)]
+pub struct NodeShared {
+    /// Times `process` ran.
+    pub fired: AtomicU64,
+    /// Frames a finite source will produce, or `u64::MAX` when unknown.
+    pub expected: AtomicU64,
+}
+
+impl Default for NodeShared {
+    fn default() -> Self {
+        NodeShared {
+            fired: AtomicU64::new(0),
+            expected: AtomicU64::new(u64::MAX),
+        }
+    }
+}
+
+/// What a node thread reports when it ends.
+pub struct NodeResult {
+    pub outcome: NodeOutcome,
+    pub latencies_ns: Vec<u64>,
+    pub first_fire: Option<Instant>,
+    pub last_fire: Option<Instant>,
+    pub restarts: u32,
+    pub errors: Vec<String>,
+    pub failure: Option<NodeFailure>,
+}
+
+/// Everything a node thread needs.
+pub struct NodeTask {
+    pub node: GraphNode,
+    pub ctx: NodeContext,
+    pub input_names: Vec<String>,
+    pub output_names: Vec<String>,
+    pub receivers: Vec<Receiver<Message>>,
+    pub input_stats: Vec<Arc<EdgeStats>>,
+    pub outputs: ThreadOutputs,
+    pub stop: StopSignal,
+    pub shared: Arc<NodeShared>,
+}
+
+struct Recorder {
+    samples: Vec<u64>,
+    seen: u64,
+    rng: u64,
+    first: Option<Instant>,
+    last: Option<Instant>,
+}
+
+impl Recorder {
+    fn record(&mut self, start: Instant, ns: u64) {
+        self.first.get_or_insert(start);
+        self.last = Some(Instant::now());
+        self.seen += 1;
+        if self.samples.len() < MAX_SAMPLES {
+            self.samples.push(ns);
+        } else {
+            // xorshift64: cheap, deterministic reservoir replacement.
+            self.rng ^= self.rng << 13;
+            self.rng ^= self.rng >> 7;
+            self.rng ^= self.rng << 17;
+            let j = self.rng % self.seen;
+            if (j as usize) < MAX_SAMPLES {
+                self.samples[j as usize] = ns;
+            }
+        }
+    }
+}
+
+fn unix_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+struct Runner {
+    task_id: String,
+    plugin: String,
+    factory: Arc<dyn PluginFactory>,
+    params: crate::params::Params,
+    ctx: NodeContext,
+    restart: RestartPolicy,
+    restarts: u32,
+    errors: Vec<String>,
+    failure: Option<NodeFailure>,
+    stop: StopSignal,
+    shared: Arc<NodeShared>,
+}
+
+impl Runner {
+    fn create(&mut self) -> Result<Box<dyn Node>, PluginError> {
+        let mut node = self.factory.create(&self.params, &self.ctx)?;
+        node.start()?;
+        if let Some(n) = node.expected_frames() {
+            self.shared.expected.store(n, Ordering::Relaxed);
+        }
+        Ok(node)
+    }
+
+    /// Handles a failure: restarts if the policy allows (returning the new
+    /// node), otherwise records the failure and raises the stop signal so the
+    /// rest of the graph shuts down cleanly.
+    fn fail(&mut self, err: PluginError) -> Option<Box<dyn Node>> {
+        tracing::error!(node = %self.task_id, plugin = %self.plugin, "{err}");
+        self.errors.push(err.to_string());
+        let mut err = err;
+        loop {
+            if let RestartPolicy::OnFailure {
+                max_restarts,
+                backoff_ms,
+            } = self.restart
+                && self.restarts < max_restarts
+            {
+                let wait = backoff_ms.saturating_mul(1 << self.restarts.min(16));
+                self.restarts += 1;
+                tracing::warn!(node = %self.task_id, restart = self.restarts, "restarting in {wait} ms");
+                if self.stop.wait_timeout(Duration::from_millis(wait))
+                    && self.ctx.input_schemas.is_empty()
+                {
+                    // A source asked to stop need not come back.
+                    return None;
+                }
+                match self.create() {
+                    Ok(node) => return Some(node),
+                    Err(e) => {
+                        tracing::error!(node = %self.task_id, "restart failed: {e}");
+                        self.errors.push(e.to_string());
+                        err = e;
+                        continue;
+                    }
+                }
+            }
+            self.failure = Some(NodeFailure {
+                node: self.task_id.clone(),
+                plugin: self.plugin.clone(),
+                message: err.message().to_string(),
+                panicked: err.is_panic(),
+            });
+            self.stop.request();
+            return None;
+        }
+    }
+}
+
+fn fire(
+    node: &mut dyn Node,
+    inputs: &Inputs,
+    names: &[String],
+    outputs: &mut ThreadOutputs,
+    header: MessageHeader,
+    rec: &mut Recorder,
+    shared: &NodeShared,
+) -> Result<Flow, PluginError> {
+    let mut outs = Outputs::new(names, outputs, header);
+    let t0 = Instant::now();
+    let r = node.process(inputs, &mut outs);
+    rec.record(t0, t0.elapsed().as_nanos() as u64);
+    shared.fired.fetch_add(1, Ordering::Relaxed);
+    r
+}
+
+/// Runs a node to its end. Called on the node's own thread.
+pub fn run_node(task: NodeTask) -> NodeResult {
+    let NodeTask {
+        node: gnode,
+        ctx,
+        input_names,
+        output_names,
+        receivers,
+        input_stats,
+        mut outputs,
+        stop,
+        shared,
+    } = task;
+    let mut runner = Runner {
+        task_id: gnode.id.clone(),
+        plugin: gnode.factory.descriptor().name.clone(),
+        factory: gnode.factory.clone(),
+        params: gnode.params.clone(),
+        ctx,
+        restart: gnode.restart,
+        restarts: 0,
+        errors: Vec::new(),
+        failure: None,
+        stop: stop.clone(),
+        shared: shared.clone(),
+    };
+    let mut rec = Recorder {
+        samples: Vec::new(),
+        seen: 0,
+        rng: 0x9E37_79B9_7F4A_7C15,
+        first: None,
+        last: None,
+    };
+    let mut node = match runner.create() {
+        Ok(n) => Some(n),
+        Err(e) => runner.fail(e),
+    };
+    let mut outcome = NodeOutcome::Failed;
+    if node.is_some() {
+        outcome = if receivers.is_empty() {
+            run_source(
+                &gnode,
+                &mut node,
+                &mut runner,
+                &output_names,
+                &mut outputs,
+                &mut rec,
+            )
+        } else {
+            run_consumer(
+                &gnode,
+                &mut node,
+                &mut runner,
+                &input_names,
+                &output_names,
+                &receivers,
+                &input_stats,
+                &mut outputs,
+                &mut rec,
+            )
+        };
+    }
+    if let Some(mut n) = node.take()
+        && let Err(e) = n.stop()
+    {
+        runner.errors.push(format!("stop: {e}"));
+        if runner.failure.is_none() {
+            runner.failure = Some(NodeFailure {
+                node: runner.task_id.clone(),
+                plugin: runner.plugin.clone(),
+                message: format!("stop: {}", e.message()),
+                panicked: e.is_panic(),
+            });
+            outcome = NodeOutcome::Failed;
+        }
+    }
+    // Tell producers we are gone before dropping receivers, then close our
+    // outputs (dropping `outputs`) so consumers see end of stream.
+    for s in &input_stats {
+        s.consumer_gone();
+    }
+    drop(receivers);
+    drop(outputs);
+    if runner.failure.is_some() {
+        outcome = NodeOutcome::Failed;
+    }
+    NodeResult {
+        outcome,
+        latencies_ns: rec.samples,
+        first_fire: rec.first,
+        last_fire: rec.last,
+        restarts: runner.restarts,
+        errors: runner.errors,
+        failure: runner.failure,
+    }
+}
+
+fn run_source(
+    gnode: &GraphNode,
+    node: &mut Option<Box<dyn Node>>,
+    runner: &mut Runner,
+    output_names: &[String],
+    outputs: &mut ThreadOutputs,
+    rec: &mut Recorder,
+) -> NodeOutcome {
+    let period = match gnode.rate {
+        SourceRate::Hz(hz) if hz > 0.0 => Some(Duration::from_secs_f64(1.0 / hz)),
+        _ => None,
+    };
+    let frame_id = FrameId::new(&gnode.id).unwrap_or_default();
+    let mut next = Instant::now();
+    let mut tick = 0u64;
+    loop {
+        if runner.stop.is_requested() {
+            return NodeOutcome::Stopped;
+        }
+        if let Some(p) = period {
+            let now = Instant::now();
+            if next > now && runner.stop.wait_timeout(next - now) {
+                return NodeOutcome::Stopped;
+            }
+            next += p;
+        }
+        let header = MessageHeader {
+            sequence: tick,
+            stamp_ns: unix_ns(),
+            frame_id,
+        };
+        let Some(n) = node.as_mut() else {
+            return NodeOutcome::Failed;
+        };
+        let r = fire(
+            n.as_mut(),
+            &Inputs::empty(),
+            output_names,
+            outputs,
+            header,
+            rec,
+            &runner.shared,
+        );
+        tick += 1;
+        match r {
+            Ok(Flow::Continue) => {}
+            Ok(Flow::EndOfStream) => return NodeOutcome::Finished,
+            Err(e) => {
+                *node = runner.fail(e);
+                if node.is_none() {
+                    return NodeOutcome::Failed;
+                }
+            }
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_consumer(
+    gnode: &GraphNode,
+    node: &mut Option<Box<dyn Node>>,
+    runner: &mut Runner,
+    input_names: &[String],
+    output_names: &[String],
+    receivers: &[Receiver<Message>],
+    input_stats: &[Arc<EdgeStats>],
+    outputs: &mut ThreadOutputs,
+    rec: &mut Recorder,
+) -> NodeOutcome {
+    let depths = gnode.inputs.iter().map(|e| e.queue.depth).collect();
+    let policy = gnode.sync;
+    let mut sync = InputSync::new(policy, depths, input_stats.to_vec());
+    let mut select = Select::new();
+    for rx in receivers {
+        select.recv(rx);
+    }
+    let single = receivers.len() == 1;
+    loop {
+        let (i, got) = if single {
+            (0, receivers[0].recv())
+        } else {
+            let op = select.select();
+            let i = op.index();
+            (i, op.recv(&receivers[i]))
+        };
+        let ready = match got {
+            Ok(msg) => sync.push(i, msg),
+            Err(_) => {
+                if single || sync.close(i) {
+                    return NodeOutcome::Finished;
+                }
+                select.remove(i);
+                continue;
+            }
+        };
+        for set in ready {
+            let header = set
+                .iter()
+                .flatten()
+                .next()
+                .map(|m| *m.header())
+                .unwrap_or_default();
+            let Some(n) = node.as_mut() else {
+                return NodeOutcome::Failed;
+            };
+            let inputs = Inputs::new(input_names, &set);
+            let r = fire(
+                n.as_mut(),
+                &inputs,
+                output_names,
+                outputs,
+                header,
+                rec,
+                &runner.shared,
+            );
+            match r {
+                Ok(Flow::Continue) => {}
+                Ok(Flow::EndOfStream) => return NodeOutcome::Finished,
+                Err(e) => {
+                    *node = runner.fail(e);
+                    if node.is_none() {
+                        return NodeOutcome::Failed;
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,543 @@
+//! Executor behaviour on small graphs built in code.
+
+use super::*;
+use crate::graph::{
+    Edge, GraphNode, QueueConfig, QueuePolicy, RestartPolicy, RuntimeConfig, SourceLocation,
+    SourceRate, SyncKey, SyncPolicy,
+};
+use crate::message::{DType, Message, PortSchema, Shape, TensorSchema};
+use crate::node::{PluginFactory, StaticFactory};
+use crate::params::{ParamKind, ParamSpec, ParamValue, Params};
+use crate::plugin::{
+    Flow, Inputs, Outputs, Plugin, PluginDescriptor, PluginError, PortSchemas, PortSpec,
+};
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
+use std::time::Duration;
+
+fn vector() -> PortSchema {
+    PortSchema::tensors(vec![TensorSchema::new("v", DType::F32, Shape::fixed(&[3]))])
+}
+
+/// Emits `frames` messages; element k of frame n = n * 10 + k.
+struct Counter {
+    frames: u64,
+    n: u64,
+}
+
+impl Plugin for Counter {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new("counter", "test source")
+            .param(ParamSpec::optional(
+                "frames",
+                ParamKind::Int,
+                ParamValue::Int(5),
+                "",
+            ))
+            .output(PortSpec::new("out", vector(), ""))
+    }
+    fn new(p: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+        Ok(Counter {
+            frames: p.usize("frames")? as u64,
+            n: 0,
+        })
+    }
+    fn process(&mut self, _: &Inputs, o: &mut Outputs) -> Result<Flow, PluginError> {
+        if self.frames > 0 && self.n == self.frames {
+            return Ok(Flow::EndOfStream);
+        }
+        let mut m = o.lend("out")?;
+        for (k, x) in m.tensor_mut::<f32>("v")?.data_mut().iter_mut().enumerate() {
+            *x = (self.n * 10 + k as u64) as f32;
+        }
+        o.send("out", m)?;
+        self.n += 1;
+        Ok(Flow::Continue)
+    }
+    fn expected_frames(&self) -> Option<u64> {
+        Some(self.frames)
+    }
+}
+
+/// Doubles `v`; fails (or panics) on sequence `fail_at` in its first life.
+struct Doubler {
+    fail_at: i64,
+    panic: bool,
+}
+
+static LIVES: OnceLock<Mutex<HashMap<String, u32>>> = OnceLock::new();
+
+impl Plugin for Doubler {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new("doubler", "test stage")
+            .param(ParamSpec::optional(
+                "fail_at",
+                ParamKind::Int,
+                ParamValue::Int(-1),
+                "",
+            ))
+            .param(ParamSpec::optional(
+                "panic",
+                ParamKind::Bool,
+                ParamValue::Bool(false),
+                "",
+            ))
+            .input(PortSpec::new("in", vector(), ""))
+            .output(PortSpec::new("out", vector(), ""))
+    }
+    fn new(p: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let mut lives = LIVES.get_or_init(Default::default).lock().unwrap();
+        let life = lives.entry(ctx.node_id.clone()).or_insert(0);
+        *life += 1;
+        let fail_at = if *life == 1 { p.int("fail_at")? } else { -1 };
+        Ok(Doubler {
+            fail_at,
+            panic: p.bool("panic")?,
+        })
+    }
+    fn process(&mut self, i: &Inputs, o: &mut Outputs) -> Result<Flow, PluginError> {
+        let x = i.require("in")?;
+        if x.header().sequence as i64 == self.fail_at {
+            if self.panic {
+                panic!("doubler exploded at {}", self.fail_at);
+            }
+            return Err(PluginError::new("doubler refused"));
+        }
+        let x = x.tensor::<f32>("v")?;
+        let mut m = o.lend("out")?;
+        for (y, &v) in m
+            .tensor_mut::<f32>("v")?
+            .data_mut()
+            .iter_mut()
+            .zip(x.data())
+        {
+            *y = 2.0 * v;
+        }
+        o.send("out", m)?;
+        Ok(Flow::Continue)
+    }
+}
+
+/// Relays its input unchanged (zero copy).
+struct Relay;
+
+impl Plugin for Relay {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new("relay", "")
+            .input(PortSpec::new("in", PortSchema::any(), ""))
+            .output(PortSpec::new("out", PortSchema::any(), ""))
+    }
+    fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+        Ok(Relay)
+    }
+    fn process(&mut self, i: &Inputs, o: &mut Outputs) -> Result<Flow, PluginError> {
+        o.forward("out", i.require("in")?)?;
+        Ok(Flow::Continue)
+    }
+}
+
+static COLLECTED: OnceLock<Mutex<HashMap<String, Vec<Vec<Message>>>>> = OnceLock::new();
+
+fn collected(key: &str) -> Vec<Vec<Message>> {
+    COLLECTED
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap()
+        .get(key)
+        .cloned()
+        .unwrap_or_default()
+}
+
+/// Keeps every input set it fires on, under `key`; sleeps `sleep_ms` per call.
+struct Collect {
+    key: String,
+    sleep: Duration,
+}
+
+impl Plugin for Collect {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new("collect", "")
+            .param(ParamSpec::required("key", ParamKind::String, ""))
+            .param(ParamSpec::optional(
+                "sleep_ms",
+                ParamKind::Int,
+                ParamValue::Int(0),
+                "",
+            ))
+            .input(PortSpec::new("a", PortSchema::any(), ""))
+            .input(PortSpec::new("b", PortSchema::any(), ""))
+    }
+    fn new(p: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+        Ok(Collect {
+            key: p.str("key")?.to_string(),
+            sleep: Duration::from_millis(p.usize("sleep_ms")? as u64),
+        })
+    }
+    fn process(&mut self, i: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
+        std::thread::sleep(self.sleep);
+        let set = i.iter().filter_map(|(_, m)| m.cloned()).collect();
+        COLLECTED
+            .get_or_init(Default::default)
+            .lock()
+            .unwrap()
+            .entry(self.key.clone())
+            .or_default()
+            .push(set);
+        Ok(Flow::Continue)
+    }
+}
+
+struct Builder {
+    nodes: Vec<GraphNode>,
+}
+
+impl Builder {
+    fn new() -> Builder {
+        Builder { nodes: Vec::new() }
+    }
+
+    fn add<P: Plugin>(
+        &mut self,
+        id: &str,
+        params: &[(&str, ParamValue)],
+        inputs: &[(&str, &str, &str, QueueConfig)],
+    ) -> &mut GraphNode {
+        let factory: Arc<dyn PluginFactory> = Arc::new(StaticFactory::<P>::new());
+        let mut p = Params::new();
+        for spec in &factory.descriptor().params {
+            if let Some(d) = &spec.default {
+                p.insert(&spec.name, d.clone());
+            }
+        }
+        for (k, v) in params {
+            p.insert(k, v.clone());
+        }
+        let mut edges = Vec::new();
+        let mut input_schemas = PortSchemas::new();
+        for (port, from, from_port, queue) in inputs {
+            let from_node = self.nodes.iter().position(|n| n.id == *from).unwrap();
+            input_schemas.insert(
+                port.to_string(),
+                self.nodes[from_node].output_schemas[*from_port].clone(),
+            );
+            edges.push(Edge {
+                port: port.to_string(),
+                from_node,
+                from_port: from_port.to_string(),
+                queue: *queue,
+            });
+        }
+        let output_schemas = factory.output_schemas(&p, &input_schemas).unwrap();
+        self.nodes.push(GraphNode {
+            id: id.to_string(),
+            plugin_ref: factory.descriptor().name.clone(),
+            factory,
+            params: p,
+            inputs: edges,
+            input_schemas,
+            output_schemas,
+            rate: SourceRate::Unlimited,
+            sync: SyncPolicy::Exact(SyncKey::Sequence),
+            restart: RestartPolicy::Never,
+            isolate: false,
+            location: SourceLocation::default(),
+        });
+        self.nodes.last_mut().unwrap()
+    }
+
+    fn graph(&self) -> Graph {
+        Graph {
+            name: "test".into(),
+            description: String::new(),
+            file: Default::default(),
+            runtime: RuntimeConfig::default(),
+            nodes: self.nodes.clone(),
+            topo_order: (0..self.nodes.len()).collect(),
+        }
+    }
+}
+
+const Q: QueueConfig = QueueConfig {
+    depth: 4,
+    policy: QueuePolicy::Block,
+};
+
+fn run_with_timeout(g: &Graph) -> RunReport {
+    let running = start(g, StopSignal::new()).unwrap();
+    let t0 = std::time::Instant::now();
+    while !running.is_finished() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "graph did not end by itself"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    running.wait()
+}
+
+fn values(sets: &[Vec<Message>], input: usize) -> Vec<Vec<f32>> {
+    sets.iter()
+        .map(|s| s[input].tensor::<f32>("v").unwrap().data().to_vec())
+        .collect()
+}
+
+#[test]
+fn a_three_node_chain_gives_exact_outputs_and_ends_by_itself() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(4))], &[]);
+    b.add::<Doubler>("dbl", &[], &[("in", "src", "out", Q)]);
+    b.add::<Collect>(
+        "sink",
+        &[("key", ParamValue::String("chain".into()))],
+        &[("a", "dbl", "out", Q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let got = values(&collected("chain"), 0);
+    assert_eq!(
+        got,
+        vec![
+            vec![0., 2., 4.],
+            vec![20., 22., 24.],
+            vec![40., 42., 44.],
+            vec![60., 62., 64.]
+        ]
+    );
+    let seqs: Vec<u64> = collected("chain")
+        .iter()
+        .map(|s| s[0].header().sequence)
+        .collect();
+    assert_eq!(
+        seqs,
+        vec![0, 1, 2, 3],
+        "sequence numbers flow through unchanged"
+    );
+    assert_eq!(report.node("src").unwrap().outcome, NodeOutcome::Finished);
+    assert_eq!(report.node("dbl").unwrap().fired, 4);
+    assert_eq!(report.total_dropped(), 0);
+}
+
+#[test]
+fn fan_out_and_relays_share_one_buffer() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(3))], &[]);
+    b.add::<Relay>("r1", &[], &[("in", "src", "out", Q)]);
+    b.add::<Relay>("r2", &[], &[("in", "r1", "out", Q)]);
+    b.add::<Collect>(
+        "sink",
+        &[("key", ParamValue::String("fan".into()))],
+        &[("a", "src", "out", Q), ("b", "r2", "out", Q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let sets = collected("fan");
+    assert_eq!(sets.len(), 3);
+    for s in &sets {
+        assert!(
+            s[0].same_buffer(&s[1]),
+            "a relayed message is the producer's buffer, not a copy"
+        );
+    }
+}
+
+#[test]
+fn drop_oldest_counts_every_drop() {
+    let mut b = Builder::new();
+    let q = QueueConfig {
+        depth: 2,
+        policy: QueuePolicy::DropOldest,
+    };
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(200))], &[]);
+    b.add::<Collect>(
+        "sink",
+        &[
+            ("key", ParamValue::String("drops".into())),
+            ("sleep_ms", ParamValue::Int(1)),
+        ],
+        &[("a", "src", "out", q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let received = collected("drops").len() as u64;
+    let e = &report.edges[0];
+    assert!(
+        e.dropped_full > 0,
+        "a fast source into a slow sink must drop: {report}"
+    );
+    assert_eq!(
+        received + e.dropped_full,
+        200,
+        "every message is either received or counted as dropped"
+    );
+    assert!(e.max_queued <= 2);
+}
+
+#[test]
+fn block_loses_nothing() {
+    let mut b = Builder::new();
+    let q = QueueConfig {
+        depth: 2,
+        policy: QueuePolicy::Block,
+    };
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(100))], &[]);
+    b.add::<Collect>(
+        "sink",
+        &[
+            ("key", ParamValue::String("block".into())),
+            ("sleep_ms", ParamValue::Int(1)),
+        ],
+        &[("a", "src", "out", q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let seqs: Vec<u64> = collected("block")
+        .iter()
+        .map(|s| s[0].header().sequence)
+        .collect();
+    assert_eq!(seqs, (0..100).collect::<Vec<_>>());
+    assert_eq!(report.total_dropped(), 0);
+    assert!(
+        report.edges[0].blocked_ms > 0.0,
+        "the source waited on the full queue"
+    );
+}
+
+#[test]
+fn exact_sync_joins_two_branches_by_sequence() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(6))], &[]);
+    b.add::<Doubler>("left", &[], &[("in", "src", "out", Q)]);
+    b.add::<Relay>("right", &[], &[("in", "src", "out", Q)]);
+    b.add::<Collect>(
+        "join",
+        &[("key", ParamValue::String("join".into()))],
+        &[("a", "left", "out", Q), ("b", "right", "out", Q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let sets = collected("join");
+    assert_eq!(sets.len(), 6);
+    for s in &sets {
+        assert_eq!(s[0].header().sequence, s[1].header().sequence);
+        let (l, r) = (
+            s[0].tensor::<f32>("v").unwrap(),
+            s[1].tensor::<f32>("v").unwrap(),
+        );
+        assert_eq!(l.data()[1], 2.0 * r.data()[1]);
+    }
+}
+
+#[test]
+fn a_panicking_node_fails_by_name_and_the_rest_shuts_down() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(0))], &[]);
+    b.add::<Doubler>(
+        "boom",
+        &[
+            ("fail_at", ParamValue::Int(3)),
+            ("panic", ParamValue::Bool(true)),
+        ],
+        &[("in", "src", "out", Q)],
+    );
+    b.add::<Collect>(
+        "sink",
+        &[("key", ParamValue::String("panic".into()))],
+        &[("a", "boom", "out", Q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(!report.succeeded());
+    assert_eq!(report.failures.len(), 1, "{report}");
+    let f = &report.failures[0];
+    assert_eq!(
+        (f.node.as_str(), f.plugin.as_str(), f.panicked),
+        ("boom", "doubler", true)
+    );
+    assert!(f.message.contains("doubler exploded at 3"), "{}", f.message);
+    assert_eq!(
+        collected("panic").len(),
+        3,
+        "what was sent before the panic arrives"
+    );
+    assert_eq!(
+        report.node("src").unwrap().outcome,
+        NodeOutcome::Stopped,
+        "the endless source was stopped"
+    );
+    assert_eq!(report.node("sink").unwrap().outcome, NodeOutcome::Finished);
+}
+
+#[test]
+fn on_failure_restarts_and_the_run_completes() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(8))], &[]);
+    b.add::<Doubler>(
+        "flaky",
+        &[("fail_at", ParamValue::Int(2))],
+        &[("in", "src", "out", Q)],
+    )
+    .restart = RestartPolicy::OnFailure {
+        max_restarts: 2,
+        backoff_ms: 1,
+    };
+    b.add::<Collect>(
+        "sink",
+        &[("key", ParamValue::String("restart".into()))],
+        &[("a", "flaky", "out", Q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let n = report.node("flaky").unwrap();
+    assert_eq!(n.restarts, 1);
+    assert_eq!(n.errors, vec!["doubler refused".to_string()]);
+    let seqs: Vec<u64> = collected("restart")
+        .iter()
+        .map(|s| s[0].header().sequence)
+        .collect();
+    assert_eq!(
+        seqs,
+        vec![0, 1, 3, 4, 5, 6, 7],
+        "the failed message is lost, the gap is visible"
+    );
+}
+
+#[test]
+fn a_stop_request_ends_an_endless_source_cleanly() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(0))], &[])
+        .rate = SourceRate::Hz(1000.0);
+    b.add::<Collect>(
+        "sink",
+        &[("key", ParamValue::String("stop".into()))],
+        &[("a", "src", "out", Q)],
+    );
+    let stop = StopSignal::new();
+    let running = start(&b.graph(), stop.clone()).unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    stop.request();
+    let report = running.wait();
+    assert!(report.succeeded() && report.interrupted, "{report}");
+    let src = report.node("src").unwrap();
+    assert_eq!(src.outcome, NodeOutcome::Stopped);
+    assert_eq!(
+        collected("stop").len() as u64,
+        src.fired,
+        "everything produced was delivered"
+    );
+    assert!(
+        src.fired > 5 && src.fired < 500,
+        "rate_hz paces the source: {}",
+        src.fired
+    );
+}
+
+#[test]
+fn processes_mode_is_refused_here() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[], &[]);
+    let mut g = b.graph();
+    g.runtime.mode = crate::graph::RuntimeMode::Processes;
+    assert!(matches!(
+        start(&g, StopSignal::new()),
+        Err(RunError::UnsupportedMode(_))
+    ));
+}

@@ -1,0 +1,127 @@
+//! The output side of a node in threads mode: lends pooled buffers and fans
+//! sent messages out to every consumer without copying.
+
+use crate::executor::edge::EdgeSender;
+use crate::message::{
+    BufferPool, Message, MessageHeader, MessageLayout, OutputMessage, PortSchema, Storage,
+};
+use crate::plugin::{OutputBackend, PluginError};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// One output port of a node.
+pub struct OutputPort {
+    /// Port name.
+    pub name: String,
+    schema: PortSchema,
+    /// Layout of the fixed schema, if every axis is fixed.
+    fixed: Option<Arc<MessageLayout>>,
+    /// The last explicitly shaped layout, reused while shapes repeat.
+    shaped: Option<(Vec<Vec<usize>>, Arc<MessageLayout>)>,
+    pool: BufferPool,
+    senders: Vec<EdgeSender>,
+    /// Messages sent on this port.
+    pub sent: Arc<AtomicU64>,
+}
+
+impl OutputPort {
+    /// A port with its resolved schema and the edges it feeds.
+    pub fn new(name: &str, schema: PortSchema, senders: Vec<EdgeSender>, pool_keep: usize) -> Self {
+        let fixed = MessageLayout::for_schema(&schema).ok().map(Arc::new);
+        OutputPort {
+            name: name.to_string(),
+            schema,
+            fixed,
+            shaped: None,
+            pool: BufferPool::new(pool_keep),
+            senders,
+            sent: Arc::new(AtomicU64::new(0)),
+        }
+    }
+
+    fn layout(&mut self, shapes: Option<&[&[usize]]>) -> Result<Arc<MessageLayout>, PluginError> {
+        match shapes {
+            None => self.fixed.clone().ok_or_else(|| {
+                PluginError::new(format!(
+                    "output `{}` has open axes ({}): lend it with lend_shaped",
+                    self.name, self.schema
+                ))
+            }),
+            Some(shapes) => {
+                if let Some((s, l)) = &self.shaped
+                    && s.len() == shapes.len()
+                    && s.iter().zip(shapes).all(|(a, b)| a == b)
+                {
+                    return Ok(l.clone());
+                }
+                let l = Arc::new(
+                    MessageLayout::for_schema_with_shapes(&self.schema, shapes)
+                        .map_err(|e| PluginError::new(format!("output `{}`: {e}", self.name)))?,
+                );
+                self.shaped = Some((shapes.iter().map(|s| s.to_vec()).collect(), l.clone()));
+                Ok(l)
+            }
+        }
+    }
+
+    fn publish(&self, msg: Message) {
+        for s in &self.senders {
+            s.push(msg.clone());
+        }
+        self.sent.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// All output ports of a node; the [`OutputBackend`] of threads mode.
+pub struct ThreadOutputs {
+    /// Ports in the plugin's declared order.
+    pub ports: Vec<OutputPort>,
+}
+
+impl ThreadOutputs {
+    fn port(&mut self, port: usize) -> Result<&mut OutputPort, PluginError> {
+        self.ports
+            .get_mut(port)
+            .ok_or_else(|| PluginError::new(format!("no output port #{port}")))
+    }
+}
+
+impl OutputBackend for ThreadOutputs {
+    fn lend(
+        &mut self,
+        port: usize,
+        shapes: Option<&[&[usize]]>,
+        header: MessageHeader,
+    ) -> Result<OutputMessage, PluginError> {
+        let p = self.port(port)?;
+        let layout = p.layout(shapes)?;
+        let buffer = p.pool.take(layout.total_bytes());
+        Ok(OutputMessage::new(header, layout, Storage::Pooled(buffer)))
+    }
+
+    fn send(&mut self, port: usize, message: OutputMessage) -> Result<(), PluginError> {
+        let p = self.port(port)?;
+        p.publish(message.freeze());
+        Ok(())
+    }
+
+    fn forward(&mut self, port: usize, message: &Message) -> Result<(), PluginError> {
+        let p = self.port(port)?;
+        if let Some(want) = &p.schema.tensors {
+            let layout = message.layout();
+            let fits = want.iter().all(|t| {
+                layout
+                    .tensor(&t.name)
+                    .is_some_and(|l| l.dtype == t.dtype && t.shape.admits(&l.shape))
+            });
+            if !fits {
+                return Err(PluginError::new(format!(
+                    "forward on `{}`: the message does not match the port schema {}",
+                    p.name, p.schema
+                )));
+            }
+        }
+        p.publish(message.clone());
+        Ok(())
+    }
+}
