@@ -14,6 +14,7 @@
 pub mod abi;
 pub mod executor;
 pub mod graph;
+pub mod kinds;
 pub mod message;
 pub mod node;
 pub mod params;

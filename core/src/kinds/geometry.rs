@@ -1,0 +1,252 @@
+//! Small geometric kinds: `pose`, `velocity`, `plane-set`.
+
+use super::inconsistent;
+use crate::message::{DType, Dim, Message, MessageError, PortSchema, Shape, TensorSchema};
+
+/// Kind name of poses.
+pub const POSE: &str = "pose";
+/// Kind name of velocities.
+pub const VELOCITY: &str = "velocity";
+/// Kind name of plane sets.
+pub const PLANE_SET: &str = "plane-set";
+
+/// A rigid transform: the child frame (`frame_id`) in its parent, as
+/// translation and unit quaternion (ColoRadar's "x y z qx qy qz qw" order).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    /// Translation, metres.
+    pub translation: [f64; 3],
+    /// Rotation quaternion (x, y, z, w).
+    pub rotation: [f64; 4],
+}
+
+impl Pose {
+    /// The schema of a pose.
+    pub fn schema() -> PortSchema {
+        PortSchema::of_kind(
+            POSE,
+            vec![TensorSchema::new("pose", DType::F64, Shape::fixed(&[7]))],
+        )
+    }
+
+    /// Reads a pose message.
+    pub fn read(msg: &Message) -> Result<Pose, MessageError> {
+        let p = msg.tensor::<f64>("pose")?.data();
+        if p.len() != 7 {
+            return Err(inconsistent(
+                POSE,
+                format!("pose has {} values, not 7", p.len()),
+            ));
+        }
+        Ok(Pose {
+            translation: [p[0], p[1], p[2]],
+            rotation: [p[3], p[4], p[5], p[6]],
+        })
+    }
+
+    /// The 7 values in message order.
+    pub fn to_array(&self) -> [f64; 7] {
+        let (t, q) = (self.translation, self.rotation);
+        [t[0], t[1], t[2], q[0], q[1], q[2], q[3]]
+    }
+}
+
+/// How far a velocity estimate can be trusted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum VelocityQuality {
+    /// A regular estimate.
+    Good = 0,
+    /// Too few valid measurements.
+    TooFewPoints = 1,
+    /// The geometry does not constrain all axes (ill-conditioned).
+    Degenerate = 2,
+    /// The sensor was detected as standing still.
+    ZeroVelocity = 3,
+}
+
+impl VelocityQuality {
+    /// From the message's flag value.
+    pub fn from_code(code: u32) -> Option<VelocityQuality> {
+        [
+            Self::Good,
+            Self::TooFewPoints,
+            Self::Degenerate,
+            Self::ZeroVelocity,
+        ]
+        .into_iter()
+        .find(|q| *q as u32 == code)
+    }
+}
+
+/// A velocity estimate with covariance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Velocity {
+    /// Velocity, m/s, in the message's frame.
+    pub velocity: [f64; 3],
+    /// 3x3 covariance, row-major, (m/s)^2.
+    pub covariance: [[f64; 3]; 3],
+    /// Measurements that agreed with the estimate.
+    pub inliers: u32,
+    /// Quality flag.
+    pub quality: VelocityQuality,
+}
+
+impl Velocity {
+    /// The schema of a velocity.
+    pub fn schema() -> PortSchema {
+        PortSchema::of_kind(
+            VELOCITY,
+            vec![
+                TensorSchema::new("velocity", DType::F64, Shape::fixed(&[3])),
+                TensorSchema::new("covariance", DType::F64, Shape::fixed(&[3, 3])),
+                TensorSchema::new("quality", DType::U32, Shape::fixed(&[2])),
+            ],
+        )
+    }
+
+    /// Reads a velocity message.
+    pub fn read(msg: &Message) -> Result<Velocity, MessageError> {
+        let v = msg.tensor::<f64>("velocity")?.data();
+        let c = msg.tensor::<f64>("covariance")?.data();
+        let q = msg.tensor::<u32>("quality")?.data();
+        if v.len() != 3 || c.len() != 9 || q.len() != 2 {
+            return Err(inconsistent(
+                VELOCITY,
+                "tensor sizes are not 3, 3x3, 2".into(),
+            ));
+        }
+        let quality = VelocityQuality::from_code(q[1])
+            .ok_or_else(|| inconsistent(VELOCITY, format!("unknown quality flag {}", q[1])))?;
+        Ok(Velocity {
+            velocity: [v[0], v[1], v[2]],
+            covariance: [[c[0], c[1], c[2]], [c[3], c[4], c[5]], [c[6], c[7], c[8]]],
+            inliers: q[0],
+            quality,
+        })
+    }
+}
+
+/// A set of infinite planes n.x + d = 0 with stable ids.
+#[derive(Clone, Copy, Debug)]
+pub struct PlaneSet<'a> {
+    planes: &'a [f64],
+    ids: &'a [u32],
+}
+
+impl<'a> PlaneSet<'a> {
+    /// The schema of a set of at most `max` planes (`None`: any, for inputs).
+    pub fn schema(max: Option<usize>) -> PortSchema {
+        let n = max.map_or(Dim::Any, Dim::UpTo);
+        PortSchema::of_kind(
+            PLANE_SET,
+            vec![
+                TensorSchema::new("planes", DType::F64, Shape(vec![n, Dim::Fixed(4)])),
+                TensorSchema::new("ids", DType::U32, Shape(vec![n])),
+            ],
+        )
+    }
+
+    /// Views a plane-set message.
+    pub fn view(msg: &'a Message) -> Result<PlaneSet<'a>, MessageError> {
+        let planes = msg.tensor::<f64>("planes")?.data();
+        let ids = msg.tensor::<u32>("ids")?.data();
+        if planes.len() != ids.len() * 4 {
+            return Err(inconsistent(
+                PLANE_SET,
+                format!("{} planes but {} ids", planes.len() / 4, ids.len()),
+            ));
+        }
+        Ok(PlaneSet { planes, ids })
+    }
+
+    /// Number of planes.
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
+
+    /// Plane `i`: its id and (nx, ny, nz, d).
+    pub fn plane(&self, i: usize) -> (u32, [f64; 4]) {
+        let p = &self.planes[i * 4..i * 4 + 4];
+        (self.ids[i], [p[0], p[1], p[2], p[3]])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::message::{MessageHeader, MessageLayout, OutputMessage, PooledBuffer, Storage};
+    use std::sync::Arc;
+
+    fn message(
+        schema: &PortSchema,
+        shapes: Option<&[&[usize]]>,
+        fill: impl FnOnce(&mut OutputMessage),
+    ) -> Message {
+        let layout = Arc::new(match shapes {
+            Some(s) => MessageLayout::for_schema_with_shapes(schema, s).unwrap(),
+            None => MessageLayout::for_schema(schema).unwrap(),
+        });
+        let mut out = OutputMessage::new(
+            MessageHeader::default(),
+            layout.clone(),
+            Storage::Pooled(PooledBuffer::unpooled(layout.total_bytes())),
+        );
+        fill(&mut out);
+        out.freeze()
+    }
+
+    #[test]
+    fn pose_and_velocity_read_back() {
+        let pose = Pose {
+            translation: [1.0, 2.0, 3.0],
+            rotation: [0.0, 0.0, 0.0, 1.0],
+        };
+        let m = message(&Pose::schema(), None, |o| {
+            o.tensor_mut::<f64>("pose")
+                .unwrap()
+                .data_mut()
+                .copy_from_slice(&pose.to_array())
+        });
+        assert_eq!(Pose::read(&m).unwrap(), pose);
+        let m = message(&Velocity::schema(), None, |o| {
+            o.tensor_mut::<f64>("velocity")
+                .unwrap()
+                .data_mut()
+                .copy_from_slice(&[0.1, 1.2, 0.0]);
+            o.tensor_mut::<f64>("covariance").unwrap().data_mut()[4] = 0.01;
+            o.tensor_mut::<u32>("quality")
+                .unwrap()
+                .data_mut()
+                .copy_from_slice(&[40, 2]);
+        });
+        let v = Velocity::read(&m).unwrap();
+        assert_eq!(v.velocity, [0.1, 1.2, 0.0]);
+        assert_eq!(v.covariance[1][1], 0.01);
+        assert_eq!((v.inliers, v.quality), (40, VelocityQuality::Degenerate));
+    }
+
+    #[test]
+    fn plane_sets_have_dynamic_length() {
+        let schema = PlaneSet::schema(Some(16));
+        let m = message(&schema, Some(&[&[2, 4], &[2]]), |o| {
+            o.tensor_mut::<f64>("planes")
+                .unwrap()
+                .data_mut()
+                .copy_from_slice(&[0., 0., 1., -2., 1., 0., 0., 3.]);
+            o.tensor_mut::<u32>("ids")
+                .unwrap()
+                .data_mut()
+                .copy_from_slice(&[7, 9]);
+        });
+        let p = PlaneSet::view(&m).unwrap();
+        assert_eq!(p.len(), 2);
+        assert_eq!(p.plane(1), (9, [1., 0., 0., 3.]));
+        assert!(PlaneSet::schema(None).check_accepts(&schema).is_ok());
+    }
+}

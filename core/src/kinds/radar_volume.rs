@@ -1,0 +1,152 @@
+//! `radar-volume`: one frame of the cascade radar's heat volume.
+
+use super::{dims, inconsistent};
+use crate::message::{DType, Message, MessageError, PortSchema, TensorSchema, TensorView};
+
+/// Kind name of radar volumes.
+pub const RADAR_VOLUME: &str = "radar-volume";
+
+/// A typed view of a `radar-volume` message.
+///
+/// The heat tensor keeps ColoRadar's on-disk order, `[elev][azim][range][2]`
+/// with channel 0 the intensity and channel 1 the Doppler velocity, so a
+/// reader can fill the lent buffer with one file read. Bin centres travel in
+/// the message (`azimuth`, `elevation` in radians, `range` in metres): they
+/// come from the sensor's calibration and are never recomputed downstream.
+#[derive(Clone, Copy, Debug)]
+pub struct RadarVolume<'a> {
+    heat: TensorView<'a, f32>,
+    azimuth: &'a [f32],
+    elevation: &'a [f32],
+    range: &'a [f32],
+}
+
+impl<'a> RadarVolume<'a> {
+    /// The schema of a volume; `None` axes are wildcards (for inputs).
+    pub fn schema(elev: Option<usize>, azim: Option<usize>, range: Option<usize>) -> PortSchema {
+        PortSchema::of_kind(
+            RADAR_VOLUME,
+            vec![
+                TensorSchema::new("heat", DType::F32, dims(&[elev, azim, range, Some(2)])),
+                TensorSchema::new("azimuth", DType::F32, dims(&[azim])),
+                TensorSchema::new("elevation", DType::F32, dims(&[elev])),
+                TensorSchema::new("range", DType::F32, dims(&[range])),
+            ],
+        )
+    }
+
+    /// Views `msg` as a radar volume, checking that its tensors agree.
+    pub fn view(msg: &'a Message) -> Result<RadarVolume<'a>, MessageError> {
+        let heat = msg.tensor::<f32>("heat")?;
+        let azimuth = msg.tensor::<f32>("azimuth")?.data();
+        let elevation = msg.tensor::<f32>("elevation")?.data();
+        let range = msg.tensor::<f32>("range")?.data();
+        let s = heat.shape();
+        if s.len() != 4
+            || s[3] != 2
+            || s[0] != elevation.len()
+            || s[1] != azimuth.len()
+            || s[2] != range.len()
+        {
+            return Err(inconsistent(
+                RADAR_VOLUME,
+                format!(
+                    "heat {s:?} does not match {} elevation, {} azimuth, {} range bins",
+                    elevation.len(),
+                    azimuth.len(),
+                    range.len()
+                ),
+            ));
+        }
+        Ok(RadarVolume {
+            heat,
+            azimuth,
+            elevation,
+            range,
+        })
+    }
+
+    /// (elevation, azimuth, range) bin counts.
+    pub fn dims(&self) -> (usize, usize, usize) {
+        (self.elevation.len(), self.azimuth.len(), self.range.len())
+    }
+
+    fn index(&self, e: usize, a: usize, r: usize) -> usize {
+        let (ne, na, nr) = self.dims();
+        assert!(
+            e < ne && a < na && r < nr,
+            "bin ({e}, {a}, {r}) outside {:?}",
+            self.dims()
+        );
+        ((e * na + a) * nr + r) * 2
+    }
+
+    /// Intensity at a bin.
+    pub fn intensity(&self, e: usize, a: usize, r: usize) -> f32 {
+        self.heat.data()[self.index(e, a, r)]
+    }
+
+    /// Doppler velocity at a bin, m/s.
+    pub fn doppler(&self, e: usize, a: usize, r: usize) -> f32 {
+        self.heat.data()[self.index(e, a, r) + 1]
+    }
+
+    /// The interleaved heat data, `[elev][azim][range][2]`.
+    pub fn heat(&self) -> &'a [f32] {
+        self.heat.data()
+    }
+
+    /// Azimuth bin centres, radians.
+    pub fn azimuth(&self) -> &'a [f32] {
+        self.azimuth
+    }
+
+    /// Elevation bin centres, radians.
+    pub fn elevation(&self) -> &'a [f32] {
+        self.elevation
+    }
+
+    /// Range bin centres, metres.
+    pub fn range(&self) -> &'a [f32] {
+        self.range
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::message::{MessageHeader, MessageLayout, OutputMessage, PooledBuffer, Storage};
+    use std::sync::Arc;
+
+    #[test]
+    fn a_volume_reads_back_by_bin() {
+        let schema = RadarVolume::schema(Some(2), Some(3), Some(4));
+        let layout = Arc::new(MessageLayout::for_schema(&schema).unwrap());
+        let mut out = OutputMessage::new(
+            MessageHeader::default(),
+            layout.clone(),
+            Storage::Pooled(PooledBuffer::unpooled(layout.total_bytes())),
+        );
+        let (e, a, r) = (1, 2, 3);
+        let idx = ((e * 3 + a) * 4 + r) * 2;
+        out.tensor_mut::<f32>("heat").unwrap().data_mut()[idx] = 5.0;
+        out.tensor_mut::<f32>("heat").unwrap().data_mut()[idx + 1] = -0.5;
+        out.tensor_mut::<f32>("range")
+            .unwrap()
+            .data_mut()
+            .copy_from_slice(&[0.06, 0.12, 0.18, 0.24]);
+        let msg = out.freeze();
+        let v = RadarVolume::view(&msg).unwrap();
+        assert_eq!(v.dims(), (2, 3, 4));
+        assert_eq!(v.intensity(1, 2, 3), 5.0);
+        assert_eq!(v.doppler(1, 2, 3), -0.5);
+        assert_eq!(v.range()[3], 0.24);
+        let input = RadarVolume::schema(None, Some(3), None);
+        assert!(input.check_accepts(&schema).is_ok());
+        assert!(
+            RadarVolume::schema(None, Some(128), None)
+                .check_accepts(&schema)
+                .is_err()
+        );
+    }
+}
