@@ -1,0 +1,264 @@
+//! The `radarflow` command line.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use radarflow_core::PluginRegistry;
+use radarflow_core::executor::{self, StopSignal};
+use radarflow_core::graph::{self, Graph, ParamOverride};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::Duration;
+
+/// Run, check, draw and document radarflow dataflow graphs.
+#[derive(Parser, Debug)]
+#[command(name = "radarflow", version, about)]
+pub struct Cli {
+    /// Extra folder to search for shared-library plugins (repeatable; before
+    /// `[runtime] plugin_path` and RADARFLOW_PLUGIN_PATH).
+    #[arg(long = "plugin-path", global = true, value_name = "DIR")]
+    pub plugin_path: Vec<PathBuf>,
+    /// Log filter (overrides the graph's `[runtime] log_level`; RUST_LOG
+    /// overrides both). Examples: `warn`, `debug`, `radarflow_core=trace`.
+    #[arg(long, global = true, value_name = "FILTER")]
+    pub log: Option<String>,
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Graph drawing formats.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum GraphFormat {
+    /// Graphviz DOT.
+    Dot,
+    /// Mermaid flowchart (renders on GitHub).
+    Mermaid,
+}
+
+/// Subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Run a graph until its sources end (or Ctrl-C).
+    Run {
+        /// The graph file.
+        graph: PathBuf,
+        /// Override a node parameter: `node.param=value` (value in TOML syntax).
+        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+        set: Vec<String>,
+        /// Write the run's metrics (latency, throughput, drops) as JSON.
+        #[arg(long, value_name = "FILE")]
+        metrics: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        no_progress: bool,
+    },
+    /// Validate a graph: print every problem, or the resolved graph and the
+    /// memory each edge needs.
+    Check {
+        /// The graph file.
+        graph: PathBuf,
+        /// Override a node parameter, as for `run`.
+        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+        set: Vec<String>,
+    },
+    /// Print a graph as DOT or Mermaid.
+    Graph {
+        /// The graph file.
+        graph: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "dot")]
+        format: GraphFormat,
+    },
+    /// List the plugins, or document one.
+    Plugins {
+        /// A plugin name, or a path to a plugin library.
+        name: Option<String>,
+    },
+}
+
+/// The progress bar, when one is shown, so log lines can be printed above it.
+static PROGRESS: OnceLock<ProgressBar> = OnceLock::new();
+
+/// Log output that suspends the progress bar while a line is written.
+struct LogWriter;
+
+impl Write for LogWriter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match PROGRESS.get() {
+            Some(pb) => pb.suspend(|| std::io::stderr().write_all(buf))?,
+            None => std::io::stderr().write_all(buf)?,
+        }
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        std::io::stderr().flush()
+    }
+}
+
+fn init_logging(cli_filter: Option<&str>, graph_level: &str) {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env()
+        .or_else(|_| EnvFilter::try_new(cli_filter.unwrap_or(graph_level)))
+        .unwrap_or_else(|_| EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(|| LogWriter)
+        .with_target(false)
+        .try_init();
+}
+
+fn registry(cli: &Cli) -> PluginRegistry {
+    let mut r = crate::builtin_registry();
+    r.prepend_search_path(cli.plugin_path.iter().cloned());
+    r
+}
+
+fn overrides(set: &[String]) -> Result<Vec<ParamOverride>, String> {
+    set.iter().map(|s| ParamOverride::parse(s).map_err(|e| format!("--set {s}: {e}"))).collect()
+}
+
+fn load(cli: &Cli, path: &Path, set: &[String]) -> Result<Graph, ExitCode> {
+    let overrides = overrides(set).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    })?;
+    let mut reg = registry(cli);
+    graph::load_graph(path, &mut reg, &overrides).map_err(|errors| {
+        eprintln!("{errors}");
+        ExitCode::from(2)
+    })
+}
+
+/// Runs the CLI with these arguments; returns the process exit code
+/// (0 ok, 1 a node failed, 2 bad graph or usage).
+pub fn main_with(cli: Cli) -> ExitCode {
+    match &cli.command {
+        Command::Run {
+            graph,
+            set,
+            metrics,
+            no_progress,
+        } => run(&cli, graph, set, metrics.as_deref(), *no_progress),
+        Command::Check { graph, set } => match load(&cli, graph, set) {
+            Ok(g) => {
+                print!("{}", graph::check_report(&g));
+                ExitCode::SUCCESS
+            }
+            Err(code) => code,
+        },
+        Command::Graph { graph, format } => match load(&cli, graph, &[]) {
+            Ok(g) => {
+                match format {
+                    GraphFormat::Dot => print!("{}", graph::to_dot(&g)),
+                    GraphFormat::Mermaid => print!("{}", graph::to_mermaid(&g)),
+                }
+                ExitCode::SUCCESS
+            }
+            Err(code) => code,
+        },
+        Command::Plugins { name } => plugins(&cli, name.as_deref()),
+    }
+}
+
+fn plugins(cli: &Cli, name: Option<&str>) -> ExitCode {
+    let reg = registry(cli);
+    match name {
+        None => {
+            for f in reg.all() {
+                println!("{}", crate::describe::plugin_line(f.as_ref()));
+            }
+            for (path, r) in reg.scan() {
+                if let Err(e) = r {
+                    eprintln!("warning: skipped {}: {e}", path.display());
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Some(name) => {
+            let cwd = std::env::current_dir().unwrap_or_default();
+            match reg.resolve(name, &cwd) {
+                Ok(f) => {
+                    print!("{}", crate::describe::plugin_page(f.as_ref()));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+    }
+}
+
+fn run(cli: &Cli, path: &Path, set: &[String], metrics: Option<&Path>, no_progress: bool) -> ExitCode {
+    let g = match load(cli, path, set) {
+        Ok(g) => g,
+        Err(code) => return code,
+    };
+    init_logging(cli.log.as_deref(), &g.runtime.log_level);
+    let stop = StopSignal::new();
+    let presses = AtomicU32::new(0);
+    let on_signal = stop.clone();
+    let handler = ctrlc::set_handler(move || {
+        if presses.fetch_add(1, Ordering::SeqCst) == 0 {
+            eprintln!("\nstopping: sources stop, in-flight messages drain (press Ctrl-C again to abort)");
+            on_signal.request();
+        } else {
+            eprintln!("aborted");
+            std::process::exit(130);
+        }
+    });
+    if let Err(e) = handler {
+        tracing::warn!("Ctrl-C handling unavailable: {e}");
+    }
+    tracing::info!(graph = %g.name, nodes = g.nodes.len(), "starting");
+    let running = match executor::start(&g, stop) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if !no_progress {
+        while !running.is_finished() {
+            let p = running.progress();
+            if let Some(total) = p.total {
+                let pb = PROGRESS.get_or_init(|| {
+                    let pb = ProgressBar::new(total);
+                    pb.set_style(
+                        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} frames {per_sec} eta {eta}")
+                            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                    );
+                    pb
+                });
+                pb.set_position(p.done.min(total));
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+    let report = running.wait();
+    if let Some(pb) = PROGRESS.get() {
+        pb.finish_and_clear();
+    }
+    eprint!("{report}");
+    if let Some(m) = metrics {
+        let written = std::fs::File::create(m)
+            .map_err(|e| e.to_string())
+            .and_then(|f| serde_json::to_writer_pretty(f, &report).map_err(|e| e.to_string()));
+        if let Err(e) = written {
+            eprintln!("error: cannot write metrics to {}: {e}", m.display());
+            return ExitCode::from(1);
+        }
+    }
+    if report.succeeded() {
+        ExitCode::SUCCESS
+    } else {
+        for f in &report.failures {
+            eprintln!("error: {f}");
+        }
+        ExitCode::from(1)
+    }
+}

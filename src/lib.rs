@@ -1,0 +1,23 @@
+//! radarflow: the command-line runner and the plugins it links in.
+//!
+//! The binary `radarflow` runs, checks, draws and documents TOML graphs. This
+//! library part exposes [`builtin_registry`], the registry of every plugin
+//! built in this workspace, so tests, benchmarks and embedding programs see
+//! the same plugins as the CLI.
+
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod describe;
+
+use radarflow_core::PluginRegistry;
+
+/// A registry with every plugin of this workspace linked in, and the search
+/// path from `RADARFLOW_PLUGIN_PATH` for shared-library plugins.
+pub fn builtin_registry() -> PluginRegistry {
+    let mut r = PluginRegistry::new();
+    r.register::<radarflow_plugin_tensor_source::TensorSource>()
+        .register::<radarflow_plugin_affine::Affine>()
+        .register::<radarflow_plugin_stats_sink::StatsSink>();
+    r
+}
