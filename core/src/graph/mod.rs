@@ -1,5 +1,57 @@
 //! The graph file: parsing, validation, diagnostics and the resolved model.
+//!
+//! A graph is a TOML file:
+//!
+//! ```toml
+//! [graph]
+//! name = "radar-depth"          # required
+//! description = "..."           # optional
+//!
+//! [runtime]                     # optional
+//! mode = "threads"              # "threads" | "processes"
+//! plugin_path = ["plugins/lib"] # relative to the graph file's folder
+//! log_level = "info"
+//!
+//! [[node]]
+//! id = "radar"                  # required, unique, [A-Za-z0-9_-]+
+//! plugin = "tensor-source"      # a registered name or a shared-library path
+//! params = { shape = [128, 16, 128], frames = 100 }
+//! rate_hz = 10.0                # sources only; absent: as fast as possible
+//! sync = "exact"                # "exact" | "latest" (multi-input firing)
+//! sync_key = "sequence"         # "sequence" | "timestamp" (exact only)
+//! queue = { depth = 4, policy = "block" }  # default of all inputs; "block" | "drop_oldest"
+//! restart = "never"             # "never" | "on-failure"
+//! max_restarts = 3              # with on-failure
+//! restart_backoff_ms = 100      # with on-failure
+//! isolate = false               # own process
+//!
+//! [[node]]
+//! id = "stats"
+//! plugin = "stats-sink"
+//! inputs = { tensor = "radar/tensor" }      # port = "node/port"
+//! # or, with this input's own queue:
+//! # inputs = { tensor = { from = "radar/tensor", depth = 8, policy = "drop_oldest" } }
+//! ```
+//!
+//! [`load_graph`] checks everything at once (syntax, keys, types, ids,
+//! plugins, params, connections, cycles, schemas) and returns either a
+//! [`Graph`] or [`GraphErrors`] with every problem, rendered like rustc's.
 
+mod diagnostic;
+mod export;
+mod load;
 mod model;
+mod overrides;
+mod parse;
+mod report;
+mod resolve;
 
+#[cfg(test)]
+mod tests;
+
+pub use diagnostic::{Diagnostic, GraphErrors};
+pub use export::{to_dot, to_mermaid};
+pub use load::{load_graph, load_graph_str};
 pub use model::*;
+pub use overrides::ParamOverride;
+pub use report::{EdgeMemory, check_report, edge_memory};

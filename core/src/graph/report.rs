@@ -1,0 +1,293 @@
+//! `radarflow check`: the resolved graph in words, with the memory each edge's
+//! queue needs.
+
+use super::export::queue_label;
+use super::model::{Graph, QueueConfig, RuntimeMode, SourceRate, SyncKey, SyncPolicy};
+use crate::message::{MessageLayout, PortSchema};
+use std::fmt::Write;
+
+/// Size of one message on an edge.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MessageSize {
+    /// Every axis is fixed: the exact buffer size, alignment padding included.
+    Fixed(usize),
+    /// Some axes are bounded (`<=N`): the largest payload, before padding.
+    Max(usize),
+    /// Some axis is unbounded (or the schema lists no tensors).
+    Dynamic,
+}
+
+impl MessageSize {
+    /// The size for `schema`.
+    pub fn of(schema: &PortSchema) -> MessageSize {
+        if let Ok(layout) = MessageLayout::for_schema(schema) {
+            MessageSize::Fixed(layout.total_bytes())
+        } else if let Some(max) = schema.max_payload_bytes() {
+            MessageSize::Max(max)
+        } else {
+            MessageSize::Dynamic
+        }
+    }
+
+    /// Bytes per message, when known (exactly or as a bound).
+    pub fn bytes(self) -> Option<usize> {
+        match self {
+            MessageSize::Fixed(b) | MessageSize::Max(b) => Some(b),
+            MessageSize::Dynamic => None,
+        }
+    }
+}
+
+/// Memory of one edge's queue.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EdgeMemory {
+    /// Producer node index in [`Graph::nodes`].
+    pub from_node: usize,
+    /// Producer port.
+    pub from_port: String,
+    /// Consumer node index.
+    pub to_node: usize,
+    /// Consumer port.
+    pub port: String,
+    /// The edge's queue.
+    pub queue: QueueConfig,
+    /// One message.
+    pub message: MessageSize,
+    /// `message x (depth + 1)`: the queued messages plus the one being
+    /// processed; `None` when the message size is dynamic.
+    pub queue_bytes: Option<usize>,
+}
+
+/// The memory of every edge, consumers in file order, inputs in declared
+/// order.
+pub fn edge_memory(graph: &Graph) -> Vec<EdgeMemory> {
+    let mut out = Vec::new();
+    for (to, node) in graph.nodes.iter().enumerate() {
+        for e in &node.inputs {
+            let message = graph.nodes[e.from_node]
+                .output_schemas
+                .get(&e.from_port)
+                .or_else(|| node.input_schemas.get(&e.port))
+                .map_or(MessageSize::Dynamic, MessageSize::of);
+            out.push(EdgeMemory {
+                from_node: e.from_node,
+                from_port: e.from_port.clone(),
+                to_node: to,
+                port: e.port.clone(),
+                queue: e.queue,
+                message,
+                queue_bytes: message.bytes().map(|b| b * (e.queue.depth + 1)),
+            });
+        }
+    }
+    out
+}
+
+/// `1 MiB`, `1.5 KiB`, `12 B`.
+pub(crate) fn human_bytes(bytes: usize) -> String {
+    const UNITS: [&str; 4] = ["KiB", "MiB", "GiB", "TiB"];
+    if bytes < 1024 {
+        return format!("{bytes} B");
+    }
+    let mut x = bytes as f64;
+    let mut unit = "B";
+    for u in UNITS {
+        if x < 1024.0 {
+            break;
+        }
+        x /= 1024.0;
+        unit = u;
+    }
+    let text = format!("{x:.1}");
+    let text = text.strip_suffix(".0").unwrap_or(&text);
+    format!("{text} {unit}")
+}
+
+fn message_text(m: MessageSize) -> String {
+    match m {
+        MessageSize::Fixed(b) => human_bytes(b),
+        MessageSize::Max(b) => format!("max {}", human_bytes(b)),
+        MessageSize::Dynamic => "dynamic".into(),
+    }
+}
+
+fn sync_text(s: SyncPolicy) -> &'static str {
+    match s {
+        SyncPolicy::Exact(SyncKey::Sequence) => "exact (sequence)",
+        SyncPolicy::Exact(SyncKey::Timestamp) => "exact (timestamp)",
+        SyncPolicy::Latest => "latest",
+    }
+}
+
+/// The resolved graph for `radarflow check`: nodes with plugin, origin,
+/// params (defaults included), inputs with their queues and output schemas;
+/// then the edges with the memory their queues need, and the total.
+pub fn check_report(graph: &Graph) -> String {
+    let mut s = String::new();
+    let edges = edge_memory(graph);
+    let _ = writeln!(
+        s,
+        "graph `{}` ({}): {} node{}, {} edge{}",
+        graph.name,
+        graph.file.display(),
+        graph.nodes.len(),
+        if graph.nodes.len() == 1 { "" } else { "s" },
+        edges.len(),
+        if edges.len() == 1 { "" } else { "s" },
+    );
+    if !graph.description.is_empty() {
+        let _ = writeln!(s, "  {}", graph.description);
+    }
+    let mode = match graph.runtime.mode {
+        RuntimeMode::Threads => "threads",
+        RuntimeMode::Processes => "processes",
+    };
+    let _ = writeln!(
+        s,
+        "runtime: {mode}, log level `{}`",
+        graph.runtime.log_level
+    );
+    for p in &graph.runtime.plugin_path {
+        let _ = writeln!(s, "  plugin path: {}", p.display());
+    }
+    let order: Vec<&str> = graph
+        .topo_order
+        .iter()
+        .map(|&i| graph.nodes[i].id.as_str())
+        .collect();
+    let _ = writeln!(s, "order: {}", order.join(", "));
+
+    for node in &graph.nodes {
+        let d = node.factory.descriptor();
+        let _ = writeln!(
+            s,
+            "\nnode `{}` ({}:{}): plugin `{}` {} ({})",
+            node.id,
+            node.location.line,
+            node.location.column,
+            node.plugin_ref,
+            d.version,
+            node.factory.origin()
+        );
+        if d.is_source() {
+            let rate = match node.rate {
+                SourceRate::Unlimited => "as fast as downstream accepts".to_string(),
+                SourceRate::Hz(hz) => format!("{hz} Hz"),
+            };
+            let _ = writeln!(s, "  rate: {rate}");
+        }
+        if node.inputs.len() > 1 {
+            let _ = writeln!(s, "  sync: {}", sync_text(node.sync));
+        }
+        if let super::model::RestartPolicy::OnFailure {
+            max_restarts,
+            backoff_ms,
+        } = node.restart
+        {
+            let _ = writeln!(
+                s,
+                "  restart: on failure, up to {max_restarts} times, backoff {backoff_ms} ms"
+            );
+        }
+        if node.isolate {
+            let _ = writeln!(s, "  isolated: own process");
+        }
+        if node.params.iter().next().is_some() {
+            let _ = writeln!(s, "  params:");
+            for (k, v) in node.params.iter() {
+                let default = d
+                    .params
+                    .iter()
+                    .find(|p| p.name == k)
+                    .and_then(|p| p.default.as_ref())
+                    .is_some_and(|dv| dv == v);
+                let _ = writeln!(
+                    s,
+                    "    {k} = {v}{}",
+                    if default { "  (default)" } else { "" }
+                );
+            }
+        }
+        if !node.inputs.is_empty() {
+            let _ = writeln!(s, "  inputs:");
+            for e in &node.inputs {
+                let schema = node
+                    .input_schemas
+                    .get(&e.port)
+                    .map(|p| p.to_string())
+                    .unwrap_or_default();
+                let _ = writeln!(
+                    s,
+                    "    {} <- {}/{}  queue {}  {schema}",
+                    e.port,
+                    graph.nodes[e.from_node].id,
+                    e.from_port,
+                    queue_label(e)
+                );
+            }
+        }
+        if !node.output_schemas.is_empty() {
+            let _ = writeln!(s, "  outputs:");
+            for (port, schema) in &node.output_schemas {
+                let _ = writeln!(s, "    {port}: {schema}");
+            }
+        }
+    }
+
+    let _ = writeln!(s, "\nedges:");
+    let rows: Vec<[String; 5]> = edges
+        .iter()
+        .map(|e| {
+            [
+                format!("{}/{}", graph.nodes[e.from_node].id, e.from_port),
+                format!("{}/{}", graph.nodes[e.to_node].id, e.port),
+                format!(
+                    "{}/{}",
+                    match e.queue.policy {
+                        super::model::QueuePolicy::Block => "block",
+                        super::model::QueuePolicy::DropOldest => "drop_oldest",
+                    },
+                    e.queue.depth
+                ),
+                message_text(e.message),
+                match e.queue_bytes {
+                    Some(b) => format!("{} ({b} B)", human_bytes(b)),
+                    None => "dynamic".into(),
+                },
+            ]
+        })
+        .collect();
+    let header = ["from", "to", "queue", "message", "queue memory"].map(String::from);
+    let mut widths = [0usize; 5];
+    for row in std::iter::once(&header).chain(&rows) {
+        for (w, c) in widths.iter_mut().zip(row) {
+            *w = (*w).max(c.chars().count());
+        }
+    }
+    for row in std::iter::once(&header).chain(&rows) {
+        let line: Vec<String> = row
+            .iter()
+            .zip(widths)
+            .map(|(c, w)| format!("{c:<w$}"))
+            .collect();
+        let _ = writeln!(s, "  {}", line.join("  ").trim_end());
+    }
+    let total: usize = edges.iter().filter_map(|e| e.queue_bytes).sum();
+    let dynamic = edges.iter().filter(|e| e.queue_bytes.is_none()).count();
+    let bounded = edges
+        .iter()
+        .any(|e| matches!(e.message, MessageSize::Max(_)));
+    let _ = write!(s, "total queue memory: {} ({total} B)", human_bytes(total));
+    if bounded {
+        s.push_str(", at most");
+    }
+    if dynamic > 0 {
+        let _ = write!(
+            s,
+            ", plus {dynamic} edge{} of dynamic size",
+            if dynamic == 1 { "" } else { "s" }
+        );
+    }
+    s.push('\n');
+    s
+}

@@ -1,0 +1,1 @@
+//! Graph loading tests: every class of diagnostic, and valid graphs.
