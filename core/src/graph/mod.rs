@@ -54,4 +54,4 @@ pub use export::{to_dot, to_mermaid};
 pub use load::{load_graph, load_graph_str};
 pub use model::*;
 pub use overrides::ParamOverride;
-pub use report::{EdgeMemory, check_report, edge_memory};
+pub use report::{EdgeMemory, MessageSize, check_report, edge_memory};

@@ -264,7 +264,7 @@ impl<'m, 'f> Reader<'m, 'f> {
                 span: v.span(),
             }),
             _ => {
-                let bound = if max == i64::MAX {
+                let bound = if max >= i64::from(u32::MAX) {
                     format!(">= {min}")
                 } else {
                     format!("in {min}..={max}")
@@ -747,8 +747,16 @@ pub(crate) fn parse(map: &SourceMap<'_>, text: &str) -> (RawGraph, Vec<Diagnosti
         map,
         diags: Vec::new(),
     };
+    // Recovery after one mistake often trips over the rest of its line:
+    // keep the first syntax error of each line.
+    let mut lines_seen = Vec::new();
     for e in &errors {
         let span = e.span().unwrap_or(0..0);
+        let line = map.line_col(span.start).0;
+        if lines_seen.contains(&line) {
+            continue;
+        }
+        lines_seen.push(line);
         let message = e.message().trim_end().to_string();
         r.push(span, String::new(), format!("TOML syntax: {message}"), None);
     }

@@ -225,32 +225,32 @@ pub(crate) fn resolve(
                 input.port,
                 from.value
             );
-            if let Some(d) = desc {
-                if !d.inputs.iter().any(|p| p.name == input.port) {
-                    let declared: Vec<String> = d.inputs.iter().map(|p| p.name.clone()).collect();
-                    let help = if declared.is_empty() {
-                        Some(format!(
-                            "plugin `{}` is a source: it takes no inputs",
-                            d.name
-                        ))
-                    } else {
-                        did_you_mean(&input.port, declared.iter().map(String::as_str))
-                            .or_else(|| Some(format!("its inputs are: {}", list(&declared))))
-                    };
-                    r.push(
-                        input.port_span.clone(),
-                        key,
-                        format!(
-                            "{}: plugin `{}` has no input `{}`",
-                            node.label(),
-                            d.name,
-                            input.port
-                        ),
-                        help,
-                    );
-                    inputs_ok[i] = false;
-                    continue;
-                }
+            if let Some(d) = desc
+                && !d.inputs.iter().any(|p| p.name == input.port)
+            {
+                let declared: Vec<String> = d.inputs.iter().map(|p| p.name.clone()).collect();
+                let help = if declared.is_empty() {
+                    Some(format!(
+                        "plugin `{}` is a source: it takes no inputs",
+                        d.name
+                    ))
+                } else {
+                    did_you_mean(&input.port, declared.iter().map(String::as_str))
+                        .or_else(|| Some(format!("its inputs are: {}", list(&declared))))
+                };
+                r.push(
+                    input.port_span.clone(),
+                    key,
+                    format!(
+                        "{}: plugin `{}` has no input `{}`",
+                        node.label(),
+                        d.name,
+                        input.port
+                    ),
+                    help,
+                );
+                inputs_ok[i] = false;
+                continue;
             }
             let parts = from
                 .value

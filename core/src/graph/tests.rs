@@ -1,1 +1,1031 @@
 //! Graph loading tests: every class of diagnostic, and valid graphs.
+
+use super::*;
+use crate::message::{DType, PortSchema, Shape, TensorSchema};
+use crate::params::{ParamKind, ParamSpec, ParamValue, Params};
+use crate::plugin::{
+    Flow, Inputs, NodeContext, Outputs, Plugin, PluginDescriptor, PluginError, PortSchemas,
+    PortSpec,
+};
+use crate::registry::PluginRegistry;
+use std::path::Path;
+
+fn f32_tensor(shape: &str) -> PortSchema {
+    PortSchema::tensors(vec![TensorSchema::new(
+        "data",
+        DType::F32,
+        Shape::parse(shape).unwrap(),
+    )])
+}
+
+/// A source of `f32` tensors shaped by its `shape` param.
+struct Src;
+
+impl Plugin for Src {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new("src", "f32 tensors")
+            .param(ParamSpec::optional(
+                "shape",
+                ParamKind::IntList,
+                ParamValue::List(vec![ParamValue::Int(4), ParamValue::Int(4)]),
+                "tensor shape",
+            ))
+            .param(ParamSpec::optional(
+                "frames",
+                ParamKind::Int,
+                ParamValue::Int(10),
+                "frames to make",
+            ))
+            .output(PortSpec::new("tensor", f32_tensor("[*, *]"), "the tensor"))
+    }
+    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        let shape = params.usize_list("shape").map_err(|e| e.0)?;
+        if shape.contains(&0) {
+            return Err(format!("shape {shape:?} has an empty axis"));
+        }
+        let schema = PortSchema::tensors(vec![TensorSchema::new(
+            "data",
+            DType::F32,
+            Shape::fixed(&shape),
+        )]);
+        Ok(PortSchemas::from([("tensor".to_string(), schema)]))
+    }
+    fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+        Ok(Src)
+    }
+    fn process(&mut self, _: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
+        Ok(Flow::EndOfStream)
+    }
+}
+
+/// Passes 3-d `f32` tensors on; needs a `gain` in 0..=10.
+struct Relay;
+
+impl Plugin for Relay {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new("relay", "passes tensors on")
+            .param(ParamSpec::required("gain", ParamKind::Float, "factor").with_range(0.0, 10.0))
+            .param(
+                ParamSpec::optional(
+                    "mode",
+                    ParamKind::String,
+                    ParamValue::String("lsq".into()),
+                    "fit",
+                )
+                .with_choices(&["lsq", "robust"]),
+            )
+            .input(PortSpec::new("in", f32_tensor("[*, *, *]"), "values"))
+            .output(PortSpec::new("out", f32_tensor("[*, *, *]"), "same values"))
+    }
+    fn output_schemas(_params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        Ok(PortSchemas::from([(
+            "out".to_string(),
+            inputs["in"].clone(),
+        )]))
+    }
+    fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+        Ok(Relay)
+    }
+    fn process(&mut self, _: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
+        Ok(Flow::Continue)
+    }
+}
+
+/// Takes anything.
+struct AnySink;
+
+impl Plugin for AnySink {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new("any-sink", "takes anything")
+            .param(ParamSpec::optional(
+                "every",
+                ParamKind::Int,
+                ParamValue::Int(1),
+                "keep one in N",
+            ))
+            .input(PortSpec::new("tensor", PortSchema::any(), "anything"))
+    }
+    fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+        Ok(AnySink)
+    }
+    fn process(&mut self, _: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
+        Ok(Flow::Continue)
+    }
+}
+
+/// Wants `u8 [4, 4]`.
+struct U8Sink;
+
+impl Plugin for U8Sink {
+    fn descriptor() -> PluginDescriptor {
+        let image = PortSchema::tensors(vec![TensorSchema::new(
+            "data",
+            DType::U8,
+            Shape::fixed(&[4, 4]),
+        )]);
+        PluginDescriptor::new("u8-sink", "takes u8 images")
+            .input(PortSpec::new("image", image, "an image"))
+    }
+    fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+        Ok(U8Sink)
+    }
+    fn process(&mut self, _: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
+        Ok(Flow::Continue)
+    }
+}
+
+fn registry() -> PluginRegistry {
+    // Not `new()`: the environment's plugin path must not leak into tests.
+    let mut r = PluginRegistry::default();
+    r.register::<Src>()
+        .register::<Relay>()
+        .register::<AnySink>()
+        .register::<U8Sink>();
+    r
+}
+
+const FILE: &str = "graphs/demo.toml";
+
+fn load_with(text: &str, overrides: &[ParamOverride]) -> Result<Graph, GraphErrors> {
+    load_graph_str(text, Path::new(FILE), &mut registry(), overrides)
+}
+
+fn load(text: &str) -> Result<Graph, GraphErrors> {
+    load_with(text, &[])
+}
+
+fn errors(text: &str) -> GraphErrors {
+    match load(text) {
+        Ok(g) => panic!("expected errors, got {g:?}"),
+        Err(e) => e,
+    }
+}
+
+/// The one diagnostic whose message contains `needle`.
+fn find<'e>(errors: &'e GraphErrors, needle: &str) -> &'e Diagnostic {
+    let found: Vec<&Diagnostic> = errors
+        .iter()
+        .filter(|d| d.message.contains(needle))
+        .collect();
+    assert_eq!(
+        found.len(),
+        1,
+        "want one error with {needle:?} in:\n{errors}"
+    );
+    found[0]
+}
+
+#[track_caller]
+fn assert_at(d: &Diagnostic, line: usize, column: usize, key: &str) {
+    assert_eq!(d.file, Path::new(FILE), "{d}");
+    assert_eq!((d.line, d.column), (line, column), "{d}");
+    assert_eq!(d.key, key, "{d}");
+}
+
+const HEAD: &str = "[graph]\nname = \"demo\"\n";
+
+#[test]
+fn syntax_errors_point_at_the_bad_token() {
+    let text =
+        "[graph]\nname = \"demo\"\n\n[[node]]\nid = \"radar\"\nplugin = \"src\"\nrate_hz = = 3\n";
+    let e = errors(text);
+    let d = find(&e, "TOML syntax");
+    assert_at(d, 7, 11, "");
+    assert!(e.to_string().contains("demo.toml:7:11"), "{e}");
+}
+
+#[test]
+fn unknown_keys_are_reported_with_a_suggestion() {
+    let text = "colour = 1\n[graph]\nname = \"demo\"\ndescripton = \"x\"\n\n[[node]]\nid = \"radar\"\nplugin = \"src\"\nrate_hzz = 10.0\nqueue = { depht = 2 }\n";
+    let e = errors(text);
+    let d = find(&e, "unknown key `rate_hzz`");
+    assert_at(d, 9, 1, "node \"radar\" rate_hzz");
+    assert_eq!(d.help.as_deref(), Some("did you mean `rate_hz`?"));
+    let d = find(&e, "unknown key `depht`");
+    assert_at(d, 10, 11, "node \"radar\" queue.depht");
+    assert_eq!(d.help.as_deref(), Some("did you mean `depth`?"));
+    let d = find(&e, "[graph]: unknown key `descripton`");
+    assert_at(d, 4, 1, "graph.descripton");
+    assert_eq!(d.help.as_deref(), Some("did you mean `description`?"));
+    let d = find(&e, "unknown key `colour`");
+    assert_at(d, 1, 1, "colour");
+    assert_eq!(
+        d.help.as_deref(),
+        Some("allowed keys: graph, runtime, node")
+    );
+    assert_eq!(e.len(), 4, "{e}");
+}
+
+#[test]
+fn wrong_types_bad_enums_and_missing_keys_are_reported() {
+    let text = "[graph]\ndescription = 3\n\n[runtime]\nmode = \"thread\"\n\n[[node]]\nplugin = \"src\"\nrate_hz = \"fast\"\n\n[[node]]\nid = \"s\"\nsync = \"latest\"\nsync_key = \"timestamp\"\ninputs = { tensor = \"radar/tensor\" }\nplugin = \"any-sink\"\n";
+    let e = errors(text);
+    assert_at(find(&e, "missing required key `name`"), 1, 1, "graph.name");
+    assert_at(
+        find(&e, "`description` must be a string"),
+        2,
+        15,
+        "graph.description",
+    );
+    let d = find(
+        &e,
+        "`mode` = \"thread\" is not one of: \"threads\", \"processes\"",
+    );
+    assert_at(d, 5, 8, "runtime.mode");
+    assert_eq!(d.help.as_deref(), Some("did you mean `threads`?"));
+    assert_at(find(&e, "missing required key `id`"), 7, 1, "node[0].id");
+    assert_at(
+        find(&e, "`rate_hz` must be a number, found string \"fast\""),
+        9,
+        11,
+        "node[0].rate_hz",
+    );
+    assert_at(
+        find(&e, "`sync_key` only applies"),
+        14,
+        12,
+        "node \"s\" sync_key",
+    );
+    assert_at(
+        find(&e, "no node `radar`"),
+        15,
+        21,
+        "node \"s\" inputs.tensor",
+    );
+    assert_eq!(e.len(), 7, "{e}");
+}
+
+#[test]
+fn duplicate_ids_point_at_the_second_and_name_the_first() {
+    let text = format!(
+        "{HEAD}\n[[node]]\nid = \"radar\"\nplugin = \"src\"\n\n[[node]]\nid = \"radar\"\nplugin = \"src\"\n"
+    );
+    let e = errors(&text);
+    let d = find(&e, "duplicate node id `radar`");
+    assert_at(d, 9, 6, "node \"radar\" id");
+    assert!(d.message.contains("first defined at line 5"), "{d}");
+    assert_eq!(e.len(), 1, "{e}");
+}
+
+const DANGLING: &str = "[graph]
+name = \"demo\"
+
+[[node]]
+id = \"radar\"
+plugin = \"src\"
+
+[[node]]
+id = \"stats\"
+plugin = \"any-sink\"
+# a typo in the producer's id:
+inputs = { tensor = \"radr/tensor\" }
+";
+
+#[test]
+fn dangling_inputs_suggest_the_nearest_output() {
+    let e = errors(DANGLING);
+    assert_eq!(e.len(), 1, "{e}");
+    let d = &e.diagnostics[0];
+    assert_at(d, 12, 21, "node \"stats\" inputs.tensor");
+    let want = "error: node `stats`: input `tensor` = \"radr/tensor\": no node `radr`
+  --> graphs/demo.toml:12:21
+   |
+12 | inputs = { tensor = \"radr/tensor\" }
+   |                     ^^^^^^^^^^^^^
+   = help: did you mean `radar/tensor`?
+
+1 error in graphs/demo.toml";
+    assert_eq!(e.to_string(), want);
+
+    let e = errors(&DANGLING.replace("radr/tensor", "radar/tensr"));
+    let d = find(&e, "node `radar` has no output `tensr`");
+    assert_eq!(d.help.as_deref(), Some("did you mean `radar/tensor`?"));
+    let e = errors(&DANGLING.replace("radr/tensor", "radar"));
+    let d = find(&e, "expected \"node/port\"");
+    assert_eq!(d.help.as_deref(), Some("did you mean `radar/tensor`?"));
+}
+
+#[test]
+fn unknown_plugins_list_the_known_ones() {
+    let text = format!("{HEAD}\n[[node]]\nid = \"radar\"\nplugin = \"scr\"\n");
+    let e = errors(&text);
+    let d = find(&e, "unknown plugin `scr`");
+    assert_at(d, 6, 10, "node \"radar\" plugin");
+    assert!(
+        d.message
+            .contains("known plugins: any-sink, relay, src, u8-sink"),
+        "{d}"
+    );
+    assert_eq!(d.help.as_deref(), Some("did you mean `src`?"));
+    assert_eq!(e.len(), 1, "{e}");
+}
+
+#[test]
+fn ports_self_feeds_and_unconnected_inputs_are_checked() {
+    let text = format!(
+        "{HEAD}
+[[node]]
+id = \"radar\"
+plugin = \"src\"
+rate_hz = 5
+inputs = {{ x = \"radar/tensor\" }}
+
+[[node]]
+id = \"r\"
+plugin = \"relay\"
+params = {{ gain = 1.0 }}
+rate_hz = 5
+inputs = {{ in = \"r/out\" }}
+
+[[node]]
+id = \"stats\"
+plugin = \"any-sink\"
+inputs = {{ tensr = \"radar/tensor\" }}
+
+[[node]]
+id = \"lonely\"
+plugin = \"any-sink\"
+"
+    );
+    let e = errors(&text);
+    let d = find(&e, "plugin `src` has no input `x`");
+    assert_at(d, 8, 12, "node \"radar\" inputs.x");
+    assert!(d.help.as_deref().unwrap().contains("source"), "{d}");
+    assert_at(
+        find(&e, "a node cannot feed itself"),
+        15,
+        17,
+        "node \"r\" inputs.in",
+    );
+    assert_at(
+        find(&e, "`rate_hz` only applies to sources"),
+        14,
+        11,
+        "node \"r\" rate_hz",
+    );
+    let d = find(&e, "plugin `any-sink` has no input `tensr`");
+    assert_eq!(d.help.as_deref(), Some("did you mean `tensor`?"));
+    assert_at(
+        find(&e, "node `stats`: input `tensor` is not connected"),
+        20,
+        10,
+        "node \"stats\" inputs.tensor",
+    );
+    let d = find(&e, "node `lonely`: input `tensor` is not connected");
+    assert_at(d, 22, 1, "node \"lonely\" inputs.tensor");
+    assert!(d.help.as_deref().unwrap().contains("radar/tensor"), "{d}");
+    assert_eq!(e.len(), 6, "{e}");
+}
+
+#[test]
+fn cycles_are_reported_once_with_their_nodes_in_order() {
+    let text = format!(
+        "{HEAD}
+[[node]]
+id = \"a\"
+plugin = \"relay\"
+params = {{ gain = 1 }}
+inputs = {{ in = \"c/out\" }}
+
+[[node]]
+id = \"b\"
+plugin = \"relay\"
+params = {{ gain = 1 }}
+inputs = {{ in = \"a/out\" }}
+
+[[node]]
+id = \"c\"
+plugin = \"relay\"
+params = {{ gain = 1 }}
+inputs = {{ in = \"b/out\" }}
+"
+    );
+    let e = errors(&text);
+    assert_eq!(e.len(), 1, "{e}");
+    let d = find(&e, "a -> b -> c -> a");
+    assert_at(d, 8, 17, "node \"a\" inputs.in");
+    assert!(d.message.contains("closes a cycle"), "{d}");
+}
+
+#[test]
+fn schema_mismatches_name_both_sides() {
+    let text = format!(
+        "{HEAD}
+[[node]]
+id = \"radar\"
+plugin = \"src\"
+
+[[node]]
+id = \"img\"
+plugin = \"u8-sink\"
+inputs = {{ image = \"radar/tensor\" }}
+
+[[node]]
+id = \"r\"
+plugin = \"relay\"
+params = {{ gain = 2.0 }}
+inputs = {{ in = \"radar/tensor\" }}
+
+[[node]]
+id = \"after\"
+plugin = \"any-sink\"
+inputs = {{ tensor = \"r/out\" }}
+"
+    );
+    let e = errors(&text);
+    let d = find(&e, "node `img`: input `image`");
+    assert_at(d, 11, 20, "node \"img\" inputs.image");
+    assert!(d.message.contains("data: u8 [4, 4]"), "{d}");
+    assert!(d.message.contains("data: f32 [4, 4]"), "{d}");
+    assert!(d.message.contains("(from \"radar/tensor\")"), "{d}");
+    // [4, 4] is 2-d, the relay wants 3-d; the sink after it is not blamed.
+    let d = find(&e, "node `r`: input `in`");
+    assert!(d.message.contains("f32 [*, *, *]"), "{d}");
+    assert_eq!(e.len(), 2, "{e}");
+
+    // The same graph is fine with a 3-d shape into the relay.
+    let ok = text
+        .replace(
+            "plugin = \"src\"\n",
+            "plugin = \"src\"\nparams = { shape = [2, 3, 4] }\n",
+        )
+        .replace(
+            "[[node]]\nid = \"img\"\nplugin = \"u8-sink\"\ninputs = { image = \"radar/tensor\" }\n",
+            "",
+        );
+    load(&ok).unwrap();
+}
+
+#[test]
+fn plugin_errors_from_output_schemas_point_at_the_node() {
+    let text = format!(
+        "{HEAD}\n[[node]]\nid = \"radar\"\nplugin = \"src\"\nparams = {{ shape = [0, 4] }}\n"
+    );
+    let e = errors(&text);
+    let d = find(&e, "has an empty axis");
+    assert_at(d, 4, 1, "node \"radar\"");
+}
+
+#[test]
+fn missing_params_point_at_the_params_table_or_node() {
+    let text = format!(
+        "{HEAD}
+[[node]]
+id = \"radar\"
+plugin = \"src\"
+params = {{ shape = [1, 2, 3] }}
+
+[[node]]
+id = \"r\"
+plugin = \"relay\"
+params = {{ mode = \"robust\" }}
+inputs = {{ in = \"radar/tensor\" }}
+
+[[node]]
+id = \"r2\"
+plugin = \"relay\"
+inputs = {{ in = \"radar/tensor\" }}
+"
+    );
+    let e = errors(&text);
+    let found: Vec<&Diagnostic> = e
+        .iter()
+        .filter(|d| d.message.contains("missing required param `gain`"))
+        .collect();
+    assert_eq!(found.len(), 2, "{e}");
+    assert_at(found[0], 12, 10, "node \"r\" params.gain");
+    assert_at(found[1], 15, 1, "node \"r2\" params.gain");
+    assert_eq!(e.len(), 2, "{e}");
+}
+
+#[test]
+fn mistyped_params_point_at_their_value() {
+    let text = format!(
+        "{HEAD}
+[[node]]
+id = \"radar\"
+plugin = \"src\"
+params = {{ frames = \"ten\", shape = [2, 3, 4], framez = 1 }}
+
+[[node]]
+id = \"r\"
+plugin = \"relay\"
+params = {{ gain = 11, mode = \"ransac\" }}
+inputs = {{ in = \"radar/tensor\" }}
+"
+    );
+    let e = errors(&text);
+    let d = find(&e, "param `frames` must be an integer, found string");
+    assert_at(d, 7, 21, "node \"radar\" params.frames");
+    let d = find(&e, "has no param `framez`");
+    assert_at(d, 7, 47, "node \"radar\" params.framez");
+    assert_eq!(d.help.as_deref(), Some("did you mean `frames`?"));
+    assert_at(find(&e, "outside 0..=10"), 12, 19, "node \"r\" params.gain");
+    assert_at(
+        find(&e, "is not one of: lsq, robust"),
+        12,
+        30,
+        "node \"r\" params.mode",
+    );
+    assert_eq!(e.len(), 4, "{e}");
+}
+
+const VALID: &str = "[graph]
+name = \"radar-depth\"
+description = \"test graph\"
+
+[[node]]
+id = \"stats\"
+plugin = \"any-sink\"
+inputs = { tensor = { from = \"relay-1/out\", depth = 8, policy = \"drop_oldest\" } }
+
+[[node]]
+id = \"relay-1\"
+plugin = \"relay\"
+params = { gain = 2 }
+queue = { depth = 2 }
+inputs = { in = \"radar/tensor\" }
+restart = \"on-failure\"
+max_restarts = 5
+
+[[node]]
+id = \"radar\"
+plugin = \"src\"
+params = { shape = [128, 16, 128] }
+rate_hz = 10
+";
+
+#[test]
+fn valid_graphs_resolve_with_defaults_and_topo_order() {
+    let g = load(VALID).unwrap();
+    assert_eq!(g.name, "radar-depth");
+    assert_eq!(g.description, "test graph");
+    assert_eq!(g.file, Path::new(FILE));
+    assert_eq!(g.runtime.mode, RuntimeMode::Threads);
+    assert_eq!(g.runtime.log_level, "info");
+    let ids: Vec<&str> = g.nodes.iter().map(|n| n.id.as_str()).collect();
+    assert_eq!(ids, ["stats", "relay-1", "radar"]);
+    assert_eq!(g.topo_order, vec![2, 1, 0]);
+
+    let radar = g.node("radar").unwrap();
+    assert_eq!(radar.rate, SourceRate::Hz(10.0));
+    assert_eq!(radar.params.get("frames"), Some(&ParamValue::Int(10)));
+    assert_eq!((radar.location.line, radar.location.column), (19, 1));
+    assert_eq!(
+        radar.output_schemas["tensor"].to_string(),
+        "{data: f32 [128, 16, 128]}"
+    );
+
+    let relay = g.node("relay-1").unwrap();
+    assert_eq!(relay.params.get("gain"), Some(&ParamValue::Float(2.0)));
+    assert_eq!(
+        relay.params.get("mode"),
+        Some(&ParamValue::String("lsq".into()))
+    );
+    assert_eq!(relay.inputs.len(), 1);
+    assert_eq!(relay.inputs[0].from_node, 2);
+    assert_eq!(relay.inputs[0].from_port, "tensor");
+    assert_eq!(
+        relay.inputs[0].queue,
+        QueueConfig {
+            depth: 2,
+            policy: QueuePolicy::Block
+        }
+    );
+    assert_eq!(
+        relay.restart,
+        RestartPolicy::OnFailure {
+            max_restarts: 5,
+            backoff_ms: 100
+        }
+    );
+    assert_eq!(relay.sync, SyncPolicy::Exact(SyncKey::Sequence));
+    assert_eq!(relay.output_schemas["out"], radar.output_schemas["tensor"]);
+
+    let stats = g.node("stats").unwrap();
+    assert_eq!(stats.rate, SourceRate::Unlimited);
+    assert_eq!(stats.restart, RestartPolicy::Never);
+    assert!(!stats.isolate);
+    assert_eq!(
+        stats.inputs[0].queue,
+        QueueConfig {
+            depth: 8,
+            policy: QueuePolicy::DropOldest
+        }
+    );
+    assert_eq!(
+        stats.input_schemas["tensor"],
+        radar.output_schemas["tensor"]
+    );
+    assert!(stats.output_schemas.is_empty());
+}
+
+#[test]
+fn runtime_table_and_plugin_path_are_read() {
+    let text = format!(
+        "{HEAD}[runtime]\nmode = \"processes\"\nplugin_path = [\"plugins/lib\"]\nlog_level = \"debug\"\n\n[[node]]\nid = \"radar\"\nplugin = \"src\"\nisolate = true\nsync = \"latest\"\n"
+    );
+    let mut reg = registry();
+    let g = load_graph_str(&text, Path::new(FILE), &mut reg, &[]).unwrap();
+    assert_eq!(g.runtime.mode, RuntimeMode::Processes);
+    assert_eq!(g.runtime.log_level, "debug");
+    assert_eq!(
+        g.runtime.plugin_path,
+        vec![Path::new("graphs/plugins/lib").to_path_buf()]
+    );
+    assert_eq!(reg.search_path()[0], Path::new("graphs/plugins/lib"));
+    assert!(g.nodes[0].isolate);
+    assert_eq!(g.nodes[0].sync, SyncPolicy::Latest);
+}
+
+#[test]
+fn overrides_replace_file_values_and_are_checked() {
+    let set = |s: &str| ParamOverride::parse(s).unwrap();
+    let g = load_with(VALID, &[set("radar.frames=3"), set("relay-1.gain=4.5")]).unwrap();
+    assert_eq!(
+        g.node("radar").unwrap().params.get("frames"),
+        Some(&ParamValue::Int(3))
+    );
+    assert_eq!(
+        g.node("relay-1").unwrap().params.get("gain"),
+        Some(&ParamValue::Float(4.5))
+    );
+
+    let e = load_with(
+        VALID,
+        &[
+            set("radr.frames=3"),
+            set("radar.framez=3"),
+            set("radar.frames=ten"),
+            set("relay-1.gain=20"),
+        ],
+    )
+    .unwrap_err();
+    assert_eq!(e.len(), 4, "{e}");
+    let d = find(&e, "`--set radr.frames`: no node `radr`");
+    assert_eq!(
+        (d.line, d.column, d.key.as_str()),
+        (0, 0, "--set radr.frames")
+    );
+    assert_eq!(d.help.as_deref(), Some("did you mean `radar`?"));
+    let d = find(
+        &e,
+        "`--set radar.framez`: plugin `src` has no param `framez`",
+    );
+    assert_eq!(d.help.as_deref(), Some("did you mean `frames`?"));
+    let d = find(
+        &e,
+        "`--set radar.frames`: param `frames` must be an integer, found string `\"ten\"`",
+    );
+    assert_eq!(d.key, "--set radar.frames");
+    find(
+        &e,
+        "`--set relay-1.gain`: param `gain` = 20 is outside 0..=10",
+    );
+    assert!(
+        e.to_string()
+            .contains("--> command line: --set radr.frames"),
+        "{e}"
+    );
+}
+
+#[test]
+fn many_mistakes_are_reported_in_one_go() {
+    let text = "[graph]
+name = \"demo\"
+
+[[node]]
+id = \"radar\"
+plugin = \"src\"
+params = { frames = \"ten\" }
+rate_hzz = 10
+
+[[node]]
+id = \"radar\"
+plugin = \"src\"
+
+[[node]]
+id = \"stats\"
+plugin = \"any-snk\"
+inputs = { tensor = \"radar/tensor\" }
+
+[[node]]
+id = \"r\"
+plugin = \"relay\"
+params = { gain = 1 }
+inputs = { in = \"radr/tensor\" }
+queue = { depth = 0 }
+";
+    let e = errors(text);
+    assert_at(
+        find(&e, "param `frames` must be an integer"),
+        7,
+        21,
+        "node \"radar\" params.frames",
+    );
+    assert_at(
+        find(&e, "unknown key `rate_hzz`"),
+        8,
+        1,
+        "node \"radar\" rate_hzz",
+    );
+    assert_at(
+        find(&e, "duplicate node id `radar`"),
+        11,
+        6,
+        "node \"radar\" id",
+    );
+    assert_at(
+        find(&e, "unknown plugin `any-snk`"),
+        16,
+        10,
+        "node \"stats\" plugin",
+    );
+    assert_at(find(&e, "no node `radr`"), 23, 17, "node \"r\" inputs.in");
+    assert_at(
+        find(&e, "`depth` must be >= 1"),
+        24,
+        19,
+        "node \"r\" queue.depth",
+    );
+    assert_eq!(e.len(), 6, "{e}");
+    // In file order, all rendered, with the count at the end.
+    let lines: Vec<usize> = e.iter().map(|d| d.line).collect();
+    assert_eq!(lines, [7, 8, 11, 16, 23, 24]);
+    assert!(
+        e.to_string().ends_with("6 errors in graphs/demo.toml"),
+        "{e}"
+    );
+}
+
+#[test]
+fn unreadable_files_are_one_error_naming_the_path() {
+    let path = Path::new("/nonexistent/radarflow/graph.toml");
+    let e = load_graph(path, &mut registry(), &[]).unwrap_err();
+    assert_eq!(e.len(), 1);
+    assert!(
+        e.to_string()
+            .contains("cannot read graph file /nonexistent/radarflow/graph.toml"),
+        "{e}"
+    );
+}
+
+#[test]
+fn load_graph_reads_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("g.toml");
+    std::fs::write(&path, VALID).unwrap();
+    let g = load_graph(&path, &mut registry(), &[]).unwrap();
+    assert_eq!(g.file, path);
+    assert_eq!(g.dir(), dir.path());
+}
+
+#[test]
+fn dot_and_mermaid_show_nodes_and_edges() {
+    let g = load(VALID).unwrap();
+    let dot = to_dot(&g);
+    assert!(dot.starts_with("digraph \"radar-depth\" {"), "{dot}");
+    assert!(
+        dot.contains("\"relay-1\" [label=\"relay-1\\n(relay)\"];"),
+        "{dot}"
+    );
+    assert!(
+        dot.contains("\"radar\" [label=\"radar\\n(src)\", shape=invhouse"),
+        "{dot}"
+    );
+    assert!(
+        dot.contains("\"stats\" [label=\"stats\\n(any-sink)\", shape=house"),
+        "{dot}"
+    );
+    assert!(
+        dot.contains("\"radar\" -> \"relay-1\" [label=\"tensor -> in\\nblock/2\"];"),
+        "{dot}"
+    );
+    assert!(
+        dot.contains("\"relay-1\" -> \"stats\" [label=\"out -> tensor\\ndrop_oldest/8\"];"),
+        "{dot}"
+    );
+    assert!(dot.trim_end().ends_with('}'));
+
+    let mm = to_mermaid(&g);
+    assert!(mm.starts_with("flowchart LR\n"), "{mm}");
+    assert!(mm.contains("n2([\"radar<br/>(src)\"])"), "{mm}");
+    assert!(mm.contains("n1[\"relay-1<br/>(relay)\"]"), "{mm}");
+    assert!(mm.contains("n0[[\"stats<br/>(any-sink)\"]]"), "{mm}");
+    assert!(
+        mm.contains("n2 -->|\"tensor -> in<br/>block/2\"| n1"),
+        "{mm}"
+    );
+    assert!(
+        mm.contains("n1 -->|\"out -> tensor<br/>drop_oldest/8\"| n0"),
+        "{mm}"
+    );
+    assert!(
+        mm.contains("class n2 source;") && mm.contains("class n0 sink;"),
+        "{mm}"
+    );
+}
+
+#[test]
+fn check_report_sizes_every_queue() {
+    let text = VALID.replace("queue = { depth = 2 }", "queue = { depth = 4 }");
+    let g = load(&text).unwrap();
+    let mem = edge_memory(&g);
+    assert_eq!(mem.len(), 2);
+    // stats <- relay-1: f32 [128, 16, 128] = 1 MiB, depth 8 -> 9 MiB.
+    assert_eq!(mem[0].message, report::MessageSize::Fixed(1_048_576));
+    assert_eq!(mem[0].queue_bytes, Some(9 * 1_048_576));
+    // relay-1 <- radar: depth 4 -> 5 MiB.
+    assert_eq!((mem[1].from_node, mem[1].to_node), (2, 1));
+    assert_eq!(mem[1].queue_bytes, Some(5 * 1_048_576));
+
+    let report = check_report(&g);
+    let row = report
+        .lines()
+        .find(|l| l.contains("radar/tensor  relay-1/in"))
+        .unwrap();
+    let cells: Vec<&str> = row
+        .split("  ")
+        .map(str::trim)
+        .filter(|c| !c.is_empty())
+        .collect();
+    assert_eq!(
+        cells,
+        [
+            "radar/tensor",
+            "relay-1/in",
+            "block/4",
+            "1 MiB",
+            "5 MiB (5242880 B)"
+        ]
+    );
+    assert!(report.contains("9 MiB (9437184 B)"), "{report}");
+    assert!(
+        report.contains("total queue memory: 14 MiB (14680064 B)"),
+        "{report}"
+    );
+    assert!(report.contains("frames = 10  (default)"), "{report}");
+    assert!(report.contains("shape = [128, 16, 128]\n"), "{report}");
+    assert!(
+        report.contains("tensor: {data: f32 [128, 16, 128]}"),
+        "{report}"
+    );
+    assert!(report.contains("(built in)"), "{report}");
+    assert!(
+        report.contains("in <- radar/tensor  queue block/4"),
+        "{report}"
+    );
+}
+
+#[test]
+fn bounded_and_open_shapes_are_sized_as_max_or_dynamic() {
+    use report::MessageSize;
+    let bounded = PortSchema::tensors(vec![TensorSchema::new(
+        "d",
+        DType::F32,
+        Shape::parse("[<=10]").unwrap(),
+    )]);
+    assert_eq!(MessageSize::of(&bounded), MessageSize::Max(40));
+    assert_eq!(MessageSize::of(&f32_tensor("[*]")), MessageSize::Dynamic);
+    assert_eq!(MessageSize::of(&PortSchema::any()), MessageSize::Dynamic);
+    assert_eq!(report::human_bytes(1536), "1.5 KiB");
+    assert_eq!(report::human_bytes(12), "12 B");
+}
+
+/// Stand-ins for the built-in plugins, with their descriptors, to check the
+/// `tests/graphs/broken.toml` fixture of the CLI tests.
+mod builtins {
+    use super::*;
+
+    pub struct TensorSource;
+    impl Plugin for TensorSource {
+        fn descriptor() -> PluginDescriptor {
+            PluginDescriptor::new("tensor-source", "")
+                .param(ParamSpec::optional(
+                    "shape",
+                    ParamKind::IntList,
+                    ParamValue::List(vec![ParamValue::Int(4), ParamValue::Int(4)]),
+                    "",
+                ))
+                .param(ParamSpec::optional(
+                    "frames",
+                    ParamKind::Int,
+                    ParamValue::Int(10),
+                    "",
+                ))
+                .param(
+                    ParamSpec::optional(
+                        "dtype",
+                        ParamKind::String,
+                        ParamValue::String("f32".into()),
+                        "",
+                    )
+                    .with_choices(&["f32", "u8"]),
+                )
+                .param(ParamSpec::optional(
+                    "value",
+                    ParamKind::Float,
+                    ParamValue::Float(0.0),
+                    "",
+                ))
+                .param(ParamSpec::optional(
+                    "step",
+                    ParamKind::Float,
+                    ParamValue::Float(1.0),
+                    "",
+                ))
+                .output(PortSpec::new("tensor", f32_tensor("[*, *]"), ""))
+        }
+        fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+            Ok(TensorSource)
+        }
+        fn process(&mut self, _: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
+            Ok(Flow::EndOfStream)
+        }
+    }
+
+    pub struct Affine;
+    impl Plugin for Affine {
+        fn descriptor() -> PluginDescriptor {
+            PluginDescriptor::new("affine", "")
+                .param(ParamSpec::optional(
+                    "scale",
+                    ParamKind::Float,
+                    ParamValue::Float(1.0),
+                    "",
+                ))
+                .param(ParamSpec::optional(
+                    "offset",
+                    ParamKind::Float,
+                    ParamValue::Float(0.0),
+                    "",
+                ))
+                .input(PortSpec::new("in", f32_tensor("[*, *]"), ""))
+                .output(PortSpec::new("out", f32_tensor("[*, *]"), ""))
+        }
+        fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+            Ok(Affine)
+        }
+        fn process(&mut self, _: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
+            Ok(Flow::Continue)
+        }
+    }
+
+    pub struct StatsSink;
+    impl Plugin for StatsSink {
+        fn descriptor() -> PluginDescriptor {
+            PluginDescriptor::new("stats-sink", "")
+                .param(ParamSpec::optional(
+                    "output",
+                    ParamKind::String,
+                    ParamValue::String(String::new()),
+                    "",
+                ))
+                .param(ParamSpec::optional(
+                    "every",
+                    ParamKind::Int,
+                    ParamValue::Int(1),
+                    "",
+                ))
+                .input(PortSpec::new("tensor", PortSchema::any(), ""))
+        }
+        fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+            Ok(StatsSink)
+        }
+        fn process(&mut self, _: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
+            Ok(Flow::Continue)
+        }
+    }
+}
+
+#[test]
+fn the_broken_fixture_reports_every_listed_mistake() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/graphs/broken.toml");
+    let mut reg = PluginRegistry::default();
+    reg.register::<builtins::TensorSource>()
+        .register::<builtins::Affine>()
+        .register::<builtins::StatsSink>();
+    let e = load_graph(&path, &mut reg, &[]).unwrap_err();
+    let text = std::fs::read_to_string(&path).unwrap();
+    // The header comment lists `line N: needle` for each mistake.
+    let listed: Vec<(usize, &str)> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("#   line "))
+        .map(|l| {
+            let (n, rest) = l.split_once(": ").unwrap();
+            (
+                n.parse().unwrap(),
+                rest.split(" -- ").nth(1).unwrap().trim(),
+            )
+        })
+        .collect();
+    assert!(listed.len() >= 6, "{listed:?}");
+    for (line, needle) in &listed {
+        let d = e
+            .iter()
+            .find(|d| d.message.contains(needle))
+            .unwrap_or_else(|| panic!("no error with {needle:?} in:\n{e}"));
+        assert_eq!(d.line, *line, "{d}");
+    }
+    assert_eq!(e.len(), listed.len(), "{e}");
+}
