@@ -550,7 +550,7 @@ fn check_params(
                     p.value_span.clone(),
                     node.key(&format!("params.{}", p.name)),
                     format!("{}: {msg}", node.label()),
-                    spec_help(spec),
+                    value_help(spec, value),
                 );
                 ok = false;
             }
@@ -577,7 +577,11 @@ fn check_params(
                 values.insert(&spec.name, v);
             }
             Err(msg) => {
-                r.push_cli(o.key(), format!("`{}`: {msg}", o.key()), spec_help(spec));
+                r.push_cli(
+                    o.key(),
+                    format!("`{}`: {msg}", o.key()),
+                    value_help(spec, &o.value),
+                );
                 ok = false;
             }
         }
@@ -616,7 +620,13 @@ fn check_params(
     })
 }
 
-fn spec_help(spec: &crate::params::ParamSpec) -> Option<String> {
+/// Help for a rejected value: the nearest allowed choice, else the doc.
+fn value_help(spec: &crate::params::ParamSpec, value: &ParamValue) -> Option<String> {
+    if let ParamValue::String(s) = value
+        && let Some(h) = did_you_mean(s, spec.choices.iter().map(String::as_str))
+    {
+        return Some(h);
+    }
     (!spec.doc.is_empty()).then(|| format!("`{}`: {}", spec.name, spec.doc))
 }
 

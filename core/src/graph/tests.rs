@@ -517,6 +517,10 @@ inputs = {{ in = \"radar/tensor\" }}
     let e = errors(&text);
     let d = find(&e, "param `frames` must be an integer, found string");
     assert_at(d, 7, 21, "node \"radar\" params.frames");
+    assert_eq!(
+        find(&e, "= \"ransac\" is not one of").help.as_deref(),
+        Some("`mode`: fit")
+    );
     let d = find(&e, "has no param `framez`");
     assert_at(d, 7, 47, "node \"radar\" params.framez");
     assert_eq!(d.help.as_deref(), Some("did you mean `frames`?"));
