@@ -1,36 +1,23 @@
-//! The C ABI between the runtime and plugins in shared libraries.
-//! (Being written: see `loader.rs` and `export.rs`.)
+//! The versioned C ABI between the runtime and plugins in shared libraries.
+//!
+//! A plugin author implements the safe [`crate::Plugin`] trait in a `cdylib`
+//! crate and exports it with [`crate::export_plugin!`]; the runtime loads it
+//! with [`load_library`]. Underneath:
+//!
+//! - [`types`]: the `#[repr(C)]` structs and function tables that cross the
+//!   boundary, the [`ABI_VERSION`] and the [`LAYOUT_FINGERPRINT`].
+//! - `marshal`: conversions between Rust values and those structs.
+//! - [`export`]: the plugin side (the macro's generic shims).
+//! - `loader`: the host side ([`LibraryFactory`] and its nodes).
+//!
+//! Messages cross without copying: the plugin reads host buffers in place
+//! and writes its outputs straight into buffers the host lent it.
 
-use crate::node::PluginFactory;
-use std::path::Path;
-use std::sync::Arc;
+#[doc(hidden)]
+pub mod export;
+mod loader;
+mod marshal;
+pub mod types;
 
-/// Why a shared-library plugin could not be loaded.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum LoadError {
-    /// The library could not be opened.
-    Open {
-        /// Library path.
-        path: String,
-        /// The loader's reason.
-        reason: String,
-    },
-}
-
-impl std::fmt::Display for LoadError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            LoadError::Open { path, reason } => write!(f, "cannot load plugin library {path}: {reason}"),
-        }
-    }
-}
-
-impl std::error::Error for LoadError {}
-
-/// Loads the plugin in the shared library at `path`.
-pub fn load_library(path: &Path) -> Result<Arc<dyn PluginFactory>, LoadError> {
-    Err(LoadError::Open {
-        path: path.display().to_string(),
-        reason: "shared-library plugins are not wired yet".into(),
-    })
-}
+pub use loader::{LibraryFactory, LoadError, load_library};
+pub use types::*;
