@@ -21,3 +21,6 @@ pub mod types;
 
 pub use loader::{LibraryFactory, LoadError, load_library};
 pub use types::*;
+
+#[cfg(test)]
+mod tests;
