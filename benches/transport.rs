@@ -48,12 +48,18 @@ impl Plugin for PingSource {
     }
     fn output_schemas(p: &Params, _: &PortSchemas) -> Result<PortSchemas, String> {
         let n = p.usize("bytes").map_err(|e| e.0)?;
-        let s = PortSchema::tensors(vec![TensorSchema::new("payload", DType::U8, Shape::fixed(&[n]))]);
+        let s = PortSchema::tensors(vec![TensorSchema::new(
+            "payload",
+            DType::U8,
+            Shape::fixed(&[n]),
+        )]);
         Ok(PortSchemas::from([("out".to_string(), s)]))
     }
     fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
         let wires = WIRES.lock().unwrap().as_ref().map(|(t, _)| t.clone());
-        Ok(PingSource { tokens: wires.ok_or("no bench wires")? })
+        Ok(PingSource {
+            tokens: wires.ok_or("no bench wires")?,
+        })
     }
     fn process(&mut self, _: &Inputs, o: &mut Outputs) -> Result<Flow, PluginError> {
         if self.tokens.recv().is_err() {
@@ -76,7 +82,10 @@ impl Plugin for Relay {
             .output(PortSpec::new("out", PortSchema::any(), ""))
     }
     fn output_schemas(_: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        Ok(PortSchemas::from([("out".to_string(), inputs["in"].clone())]))
+        Ok(PortSchemas::from([(
+            "out".to_string(),
+            inputs["in"].clone(),
+        )]))
     }
     fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
         Ok(Relay)
@@ -94,11 +103,17 @@ struct PongSink {
 
 impl Plugin for PongSink {
     fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new("pong-sink", "bench sink").input(PortSpec::new("in", PortSchema::any(), ""))
+        PluginDescriptor::new("pong-sink", "bench sink").input(PortSpec::new(
+            "in",
+            PortSchema::any(),
+            "",
+        ))
     }
     fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
         let wires = WIRES.lock().unwrap().as_ref().map(|(_, r)| r.clone());
-        Ok(PongSink { results: wires.ok_or("no bench wires")? })
+        Ok(PongSink {
+            results: wires.ok_or("no bench wires")?,
+        })
     }
     fn process(&mut self, i: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
         let age = now_ns().saturating_sub(i.require("in")?.header().stamp_ns);
@@ -112,9 +127,16 @@ fn chain_toml(nodes: usize, bytes: usize) -> String {
         "[graph]\nname = \"chain-{nodes}\"\n\n[[node]]\nid = \"n0\"\nplugin = \"ping-source\"\nparams = {{ bytes = {bytes} }}\n"
     );
     for i in 1..nodes - 1 {
-        s += &format!("\n[[node]]\nid = \"n{i}\"\nplugin = \"relay\"\ninputs = {{ in = \"n{}/out\" }}\n", i - 1);
+        s += &format!(
+            "\n[[node]]\nid = \"n{i}\"\nplugin = \"relay\"\ninputs = {{ in = \"n{}/out\" }}\n",
+            i - 1
+        );
     }
-    s += &format!("\n[[node]]\nid = \"n{}\"\nplugin = \"pong-sink\"\ninputs = {{ in = \"n{}/out\" }}\n", nodes - 1, nodes - 2);
+    s += &format!(
+        "\n[[node]]\nid = \"n{}\"\nplugin = \"pong-sink\"\ninputs = {{ in = \"n{}/out\" }}\n",
+        nodes - 1,
+        nodes - 2
+    );
     s
 }
 
@@ -122,21 +144,37 @@ fn chain_toml(nodes: usize, bytes: usize) -> String {
 static SAMPLES: Mutex<BTreeMap<(String, usize), Vec<f64>>> = Mutex::new(BTreeMap::new());
 
 fn record(name: &str, bytes: usize, ns: f64) {
-    SAMPLES.lock().unwrap().entry((name.to_string(), bytes)).or_default().push(ns);
+    SAMPLES
+        .lock()
+        .unwrap()
+        .entry((name.to_string(), bytes))
+        .or_default()
+        .push(ns);
 }
 
 fn bench_chains(c: &mut Criterion) {
     let mut group = c.benchmark_group("hop");
-    group.sample_size(30).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    group
+        .sample_size(30)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
     for nodes in CHAINS {
         for bytes in PAYLOADS {
             let (token_tx, token_rx) = bounded::<()>(1);
             let (result_tx, result_rx) = bounded::<u64>(1);
             *WIRES.lock().unwrap() = Some((token_rx, result_tx));
             let mut registry = radarflow::builtin_registry();
-            registry.register::<PingSource>().register::<Relay>().register::<PongSink>();
-            let graph = load_graph_str(&chain_toml(nodes, bytes), Path::new("bench.toml"), &mut registry, &[])
-                .unwrap_or_else(|e| panic!("{e}"));
+            registry
+                .register::<PingSource>()
+                .register::<Relay>()
+                .register::<PongSink>();
+            let graph = load_graph_str(
+                &chain_toml(nodes, bytes),
+                Path::new("bench.toml"),
+                &mut registry,
+                &[],
+            )
+            .unwrap_or_else(|e| panic!("{e}"));
             let running = executor::start(&graph, StopSignal::new()).expect("start");
             *WIRES.lock().unwrap() = None;
             let hops = (nodes - 1) as f64;
@@ -164,7 +202,10 @@ fn bench_chains(c: &mut Criterion) {
 
 fn bench_memcpy(c: &mut Criterion) {
     let mut group = c.benchmark_group("hop");
-    group.sample_size(30).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    group
+        .sample_size(30)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
     for bytes in PAYLOADS {
         let src = vec![1u8; bytes];
         let mut dst = vec![0u8; bytes];
@@ -203,15 +244,28 @@ fn summary() {
             (*b, percentile(&v, 50.0))
         })
         .collect();
-    println!("\n| transport | payload | p50 per hop (us) | p99 per hop (us) | memcpy p50 / p50 | samples |");
+    println!(
+        "\n| transport | payload | p50 per hop (us) | p99 per hop (us) | memcpy p50 / p50 | samples |"
+    );
     println!("|---|---|---|---|---|---|");
     for ((name, bytes), v) in samples.iter() {
         let mut v = v.clone();
         v.sort_by(f64::total_cmp);
         let (p50, p99) = (percentile(&v, 50.0), percentile(&v, 99.0));
-        let ratio = memcpy_p50.get(bytes).map_or(String::from("-"), |m| format!("{:.1}x", m / p50));
-        let size = if *bytes >= 1 << 20 { format!("{} MiB", bytes >> 20) } else { format!("{} KiB", bytes >> 10) };
-        println!("| {name} | {size} | {:.2} | {:.2} | {ratio} | {} |", p50 / 1e3, p99 / 1e3, v.len());
+        let ratio = memcpy_p50
+            .get(bytes)
+            .map_or(String::from("-"), |m| format!("{:.1}x", m / p50));
+        let size = if *bytes >= 1 << 20 {
+            format!("{} MiB", bytes >> 20)
+        } else {
+            format!("{} KiB", bytes >> 10)
+        };
+        println!(
+            "| {name} | {size} | {:.2} | {:.2} | {ratio} | {} |",
+            p50 / 1e3,
+            p99 / 1e3,
+            v.len()
+        );
     }
 }
 

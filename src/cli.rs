@@ -117,7 +117,9 @@ fn registry(cli: &Cli) -> PluginRegistry {
 }
 
 fn overrides(set: &[String]) -> Result<Vec<ParamOverride>, String> {
-    set.iter().map(|s| ParamOverride::parse(s).map_err(|e| format!("--set {s}: {e}"))).collect()
+    set.iter()
+        .map(|s| ParamOverride::parse(s).map_err(|e| format!("--set {s}: {e}")))
+        .collect()
 }
 
 fn load(cli: &Cli, path: &Path, set: &[String]) -> Result<Graph, ExitCode> {
@@ -193,7 +195,13 @@ fn plugins(cli: &Cli, name: Option<&str>) -> ExitCode {
     }
 }
 
-fn run(cli: &Cli, path: &Path, set: &[String], metrics: Option<&Path>, no_progress: bool) -> ExitCode {
+fn run(
+    cli: &Cli,
+    path: &Path,
+    set: &[String],
+    metrics: Option<&Path>,
+    no_progress: bool,
+) -> ExitCode {
     let g = match load(cli, path, set) {
         Ok(g) => g,
         Err(code) => return code,
@@ -204,7 +212,9 @@ fn run(cli: &Cli, path: &Path, set: &[String], metrics: Option<&Path>, no_progre
     let on_signal = stop.clone();
     let handler = ctrlc::set_handler(move || {
         if presses.fetch_add(1, Ordering::SeqCst) == 0 {
-            eprintln!("\nstopping: sources stop, in-flight messages drain (press Ctrl-C again to abort)");
+            eprintln!(
+                "\nstopping: sources stop, in-flight messages drain (press Ctrl-C again to abort)"
+            );
             on_signal.request();
         } else {
             eprintln!("aborted");

@@ -6,7 +6,13 @@ use std::fmt::Write;
 /// One line per plugin: name, version, origin and summary.
 pub fn plugin_line(f: &dyn PluginFactory) -> String {
     let d = f.descriptor();
-    format!("{:<20} {:<8} {:<40} {}", d.name, d.version, f.origin().to_string(), d.summary)
+    format!(
+        "{:<20} {:<8} {:<40} {}",
+        d.name,
+        d.version,
+        f.origin().to_string(),
+        d.summary
+    )
 }
 
 /// The full documentation of one plugin: ports, params, docs.
@@ -51,7 +57,14 @@ pub fn plugin_page(f: &dyn PluginFactory) -> String {
         if let Some((lo, hi)) = p.range {
             extra.push_str(&format!(" in {lo}..={hi}"));
         }
-        let _ = writeln!(s, "  {:<12} {} ({default}){extra}\n  {:<12} {}", p.name, p.kind.name(), "", p.doc);
+        let _ = writeln!(
+            s,
+            "  {:<12} {} ({default}){extra}\n  {:<12} {}",
+            p.name,
+            p.kind.name(),
+            "",
+            p.doc
+        );
     }
     s
 }
