@@ -1,0 +1,267 @@
+//! The `radarflow` binary, as a user runs it.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn radarflow() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_radarflow"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env_remove("RUST_LOG")
+        .env_remove("RADARFLOW_PLUGIN_PATH");
+    c
+}
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn write_graph(dir: &Path, body: &str) -> PathBuf {
+    let p = dir.join("graph.toml");
+    std::fs::write(&p, body).unwrap();
+    p
+}
+
+#[test]
+fn check_lists_every_mistake_of_a_broken_graph_with_file_line_and_key() {
+    let o = radarflow()
+        .args(["check", "tests/graphs/broken.toml"])
+        .output()
+        .unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for (line, needle) in [
+        (19, "param `frames` must be an integer"),
+        (20, "unknown key `rate_hzz`"),
+        (23, "duplicate node id `radar`"),
+        (25, "`dtype` = \"f16\" is not one of"),
+        (31, "no node `radr`"),
+        (35, "unknown plugin `stats-snk`"),
+    ] {
+        let at = format!("tests/graphs/broken.toml:{line}:");
+        let block = err
+            .split("\n\n")
+            .find(|b| b.contains(needle))
+            .unwrap_or_else(|| panic!("no error `{needle}` in:\n{err}"));
+        assert!(
+            block.contains(&at),
+            "`{needle}` should point at {at}:\n{block}"
+        );
+    }
+    assert!(err.contains("did you mean `rate_hz`?"), "{err}");
+    assert!(err.contains("did you mean `radar/tensor`?"), "{err}");
+    assert!(
+        err.contains("known plugins: affine, stats-sink, tensor-source"),
+        "{err}"
+    );
+    assert!(
+        err.contains("6 errors in tests/graphs/broken.toml"),
+        "{err}"
+    );
+}
+
+#[test]
+fn check_prints_the_resolved_graph_and_the_memory_of_each_edge() {
+    let o = radarflow()
+        .args(["check", "graphs/demo.toml"])
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        out.contains("radar/tensor  gain/in       block/4        4 MiB    20 MiB"),
+        "{out}"
+    );
+    assert!(out.contains("total queue memory: 32 MiB"), "{out}");
+    assert!(
+        out.contains("dtype = \"f32\"  (default)"),
+        "defaults are shown: {out}"
+    );
+}
+
+#[test]
+fn run_applies_overrides_and_writes_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = write_graph(
+        dir.path(),
+        r#"
+[graph]
+name = "small"
+[[node]]
+id = "src"
+plugin = "tensor-source"
+params = { shape = [8], frames = 3 }
+[[node]]
+id = "stats"
+plugin = "stats-sink"
+inputs = { tensor = "src/tensor" }
+params = { output = "stats.jsonl" }
+"#,
+    );
+    let metrics = dir.path().join("metrics.json");
+    let o = radarflow()
+        .arg("run")
+        .arg(&g)
+        .args([
+            "--set",
+            "src.frames=7",
+            "--set",
+            "src.value=2.5",
+            "--no-progress",
+            "--metrics",
+        ])
+        .arg(&metrics)
+        .output()
+        .unwrap();
+    let (_, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+    assert_eq!(m["nodes"][0]["id"], "src");
+    assert_eq!(m["nodes"][0]["fired"], 7, "--set src.frames=7 took effect");
+    assert_eq!(m["nodes"][1]["fired"], 7);
+    assert!(
+        m["nodes"][1]["latency"]["p99_us"].as_f64().unwrap()
+            >= m["nodes"][1]["latency"]["p50_us"].as_f64().unwrap()
+    );
+    assert_eq!(m["edges"][0]["dropped_full"], 0);
+    let first = std::fs::read_to_string(dir.path().join("stats.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(first.lines().next().unwrap()).unwrap();
+    assert_eq!(
+        first["tensors"]["data"]["min"], 2.5,
+        "--set src.value=2.5 took effect"
+    );
+
+    let bad = radarflow()
+        .arg("run")
+        .arg(&g)
+        .args(["--set", "src.frames=many"])
+        .output()
+        .unwrap();
+    let (_, err) = text(&bad);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(
+        err.contains("--set src.frames") && err.contains("must be an integer"),
+        "{err}"
+    );
+}
+
+#[test]
+fn graph_prints_dot_and_mermaid() {
+    let o = radarflow()
+        .args(["graph", "graphs/demo.toml", "--format", "dot"])
+        .output()
+        .unwrap();
+    let (out, _) = text(&o);
+    assert!(o.status.success());
+    assert!(out.starts_with("digraph"), "{out}");
+    assert!(out.contains("\"radar\" -> \"gain\""), "{out}");
+    let o = radarflow()
+        .args(["graph", "graphs/demo.toml", "--format", "mermaid"])
+        .output()
+        .unwrap();
+    let (out, _) = text(&o);
+    assert!(out.starts_with("flowchart LR"), "{out}");
+    assert!(
+        out.contains("n1 -->|\"out -> tensor<br/>drop_oldest/2\"| n2"),
+        "{out}"
+    );
+}
+
+#[test]
+fn plugins_lists_and_documents() {
+    let o = radarflow().arg("plugins").output().unwrap();
+    let (out, _) = text(&o);
+    assert!(o.status.success());
+    for name in ["tensor-source", "affine", "stats-sink"] {
+        assert!(
+            out.lines().any(|l| l.starts_with(name)),
+            "{name} missing:\n{out}"
+        );
+    }
+    let o = radarflow()
+        .args(["plugins", "tensor-source"])
+        .output()
+        .unwrap();
+    let (out, _) = text(&o);
+    assert!(
+        out.contains("frames") && out.contains("default 10"),
+        "{out}"
+    );
+    assert!(out.contains("(none: this is a source)"), "{out}");
+    let o = radarflow()
+        .args(["plugins", "tensor-sauce"])
+        .output()
+        .unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(err.contains("unknown plugin `tensor-sauce`"), "{err}");
+}
+
+#[test]
+fn ctrl_c_stops_the_sources_and_drains_without_loss() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = write_graph(
+        dir.path(),
+        r#"
+[graph]
+name = "endless"
+[[node]]
+id = "src"
+plugin = "tensor-source"
+rate_hz = 200.0
+params = { shape = [1024], frames = 0 }
+[[node]]
+id = "stats"
+plugin = "stats-sink"
+inputs = { tensor = "src/tensor" }
+params = { output = "stats.jsonl" }
+"#,
+    );
+    let metrics = dir.path().join("metrics.json");
+    let mut child = radarflow()
+        .arg("run")
+        .arg(&g)
+        .arg("--metrics")
+        .arg(&metrics)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "Ctrl-C did not stop the run"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(status.success(), "a requested stop is a clean exit: {err}");
+    assert!(err.contains("(interrupted)"), "{err}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+    let produced = m["nodes"][0]["fired"].as_u64().unwrap();
+    assert_eq!(m["nodes"][0]["outcome"], "stopped");
+    assert!(produced > 10, "{m}");
+    let lines = std::fs::read_to_string(dir.path().join("stats.jsonl")).unwrap();
+    assert_eq!(
+        lines.lines().count() as u64,
+        produced,
+        "every produced frame reached the sink and the file"
+    );
+}
