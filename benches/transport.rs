@@ -176,6 +176,11 @@ fn bench_chains(c: &mut Criterion) {
             )
             .unwrap_or_else(|e| panic!("{e}"));
             let running = executor::start(&graph, StopSignal::new()).expect("start");
+            // One ping proves both ends have taken their wires (nodes are
+            // created on their own threads); then drop ours, so that closing
+            // the token channel ends the source.
+            token_tx.send(()).expect("graph alive");
+            result_rx.recv().expect("graph alive");
             *WIRES.lock().unwrap() = None;
             let hops = (nodes - 1) as f64;
             let name = format!("threads/{nodes}-nodes");
@@ -254,7 +259,7 @@ fn summary() {
         let (p50, p99) = (percentile(&v, 50.0), percentile(&v, 99.0));
         let ratio = memcpy_p50
             .get(bytes)
-            .map_or(String::from("-"), |m| format!("{:.1}x", m / p50));
+            .map_or(String::from("-"), |m| format!("{:.2}x", m / p50));
         let size = if *bytes >= 1 << 20 {
             format!("{} MiB", bytes >> 20)
         } else {
