@@ -265,3 +265,30 @@ params = { output = "stats.jsonl" }
         "every produced frame reached the sink and the file"
     );
 }
+
+#[test]
+fn an_absurd_shape_is_a_graph_error_not_a_crash() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = write_graph(
+        dir.path(),
+        r#"
+[graph]
+name = "huge"
+[[node]]
+id = "src"
+plugin = "tensor-source"
+params = { shape = [1000000, 1000000, 1000000] }
+[[node]]
+id = "stats"
+plugin = "stats-sink"
+inputs = { tensor = "src/tensor" }
+"#,
+    );
+    let o = radarflow().arg("check").arg(&g).output().unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("node `src`: output `tensor`") && err.contains("more than the 64 GiB"),
+        "{err}"
+    );
+}

@@ -77,3 +77,20 @@ fn the_demo_graph_loads_with_the_built_in_plugins() {
         "the demo volume is the size of one MMWCAS frame"
     );
 }
+
+#[test]
+fn the_readme_graph_example_is_valid() {
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let start = readme
+        .find("```toml\n")
+        .expect("a toml example in the README")
+        + 8;
+    let len = readme[start..].find("```").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("readme.toml");
+    std::fs::write(&path, &readme[start..start + len]).unwrap();
+    let mut registry = radarflow::builtin_registry();
+    let g = load_graph(&path, &mut registry, &[]).unwrap_or_else(|e| panic!("README example: {e}"));
+    assert_eq!(g.nodes.len(), 3);
+}

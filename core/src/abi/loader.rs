@@ -297,7 +297,7 @@ impl PluginFactory for LibraryFactory {
         Ok(Box::new(LibraryNode {
             vtable: self.vtable,
             instance,
-            host: Box::new(HostCtx {
+            host: std::mem::ManuallyDrop::new(Box::new(HostCtx {
                 output_names: self
                     .descriptor
                     .outputs
@@ -310,7 +310,7 @@ impl PluginFactory for LibraryFactory {
                     error: String::new(),
                 }),
                 lent: Mutex::new(Lent::default()),
-            }),
+            })),
             tensors: Vec::new(),
             messages: Vec::new(),
             inputs: Vec::new(),
@@ -322,7 +322,9 @@ impl PluginFactory for LibraryFactory {
 struct LibraryNode {
     vtable: &'static RfPluginVTable,
     instance: *mut c_void,
-    host: Box<HostCtx>,
+    /// Leaked instead of dropped if the plugin still holds lent buffers when
+    /// the node goes (they call back into it when dropped).
+    host: std::mem::ManuallyDrop<Box<HostCtx>>,
     // Scratch arrays for `process`, reused from call to call; their
     // pointers are only meaningful during a call.
     tensors: Vec<RfTensor>,
@@ -406,7 +408,7 @@ impl Node for LibraryNode {
         self.marshal(inputs)?;
         let header = outputs.default_header();
         let table = RfHostOutputs {
-            ctx: (&*self.host as *const HostCtx).cast_mut().cast::<c_void>(),
+            ctx: (&**self.host as *const HostCtx).cast_mut().cast::<c_void>(),
             lend: host_lend,
             send: host_send,
             discard: host_discard,
@@ -453,9 +455,21 @@ impl Node for LibraryNode {
 
 impl Drop for LibraryNode {
     fn drop(&mut self) {
-        // SAFETY: a live instance, destroyed once; the host context (dropped
-        // after this) outlives every buffer the plugin could still discard.
+        // SAFETY: a live instance, destroyed once.
         unsafe { (self.vtable.destroy)(self.instance) };
+        let outstanding = lock(&self.host.lent).buffers.len();
+        if outstanding == 0 {
+            // SAFETY: dropped once, here; nothing of the plugin refers to it
+            // any more (destroyed, no lent buffer left to discard).
+            unsafe { std::mem::ManuallyDrop::drop(&mut self.host) };
+        } else {
+            // A plugin thread may still drop a lent buffer and call
+            // `discard` on this context: keep it alive (a small leak).
+            tracing::warn!(
+                "a library plugin outlived its node holding {outstanding} lent buffers; \
+                 keeping its host context alive"
+            );
+        }
     }
 }
 
@@ -632,9 +646,16 @@ unsafe extern "C" fn host_send(
     header: *const MessageHeader,
     error: *mut RfStr,
 ) -> RfStatus {
-    let f = |host: &HostCtx, call: &mut CallState| {
-        let message = lock(&host.lent).buffers.remove(&handle);
-        let mut message = message
+    // SAFETY: the plugin passes this node's ctx (ABI).
+    let host = unsafe { &*ctx.cast_const().cast::<HostCtx>() };
+    // The buffer is consumed whatever the outcome, even outside `process`.
+    let taken = catch_unwind(AssertUnwindSafe(|| {
+        lock(&host.lent).buffers.remove(&handle)
+    }))
+    .ok()
+    .flatten();
+    let f = move |host: &HostCtx, call: &mut CallState| {
+        let mut message = taken
             .ok_or_else(|| PluginError::new(format!("no lent buffer #{handle} on this node")))?;
         let name = host.port(port)?;
         // SAFETY: valid for the call (ABI).

@@ -164,7 +164,7 @@ pub(crate) unsafe fn layout_from(tensors: &[RfTensor]) -> Result<MessageLayout, 
         .iter()
         .map(|(n, d, s)| (*n, *d, s.as_slice()))
         .collect();
-    let layout = MessageLayout::new(&refs);
+    let layout = MessageLayout::try_new(&refs).map_err(|e| e.to_string())?;
     // SAFETY: guaranteed by the caller.
     if !unsafe { layout_matches(&layout, tensors) } {
         return Err(String::from(

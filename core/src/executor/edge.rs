@@ -58,6 +58,11 @@ pub fn edge(queue: QueueConfig) -> (EdgeSender, Receiver<Message>, Arc<EdgeStats
 }
 
 impl EdgeSender {
+    /// Whether the consumer is still running.
+    pub fn alive(&self) -> bool {
+        self.stats.consumer_alive.load(Ordering::Acquire)
+    }
+
     /// Queues `msg` under the edge's policy: waits while full under `block`,
     /// drops (and counts) the oldest queued message under `drop_oldest`.
     /// A message for a consumer that has ended is discarded.

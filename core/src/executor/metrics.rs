@@ -21,28 +21,38 @@ pub struct LatencySummary {
     pub mean_us: f64,
 }
 
-/// Nearest-rank percentile of sorted samples.
-fn percentile(sorted: &[u64], p: f64) -> u64 {
+/// Nearest-rank percentile (`p` in whole percent) of sorted samples.
+fn percentile(sorted: &[u64], p: usize) -> u64 {
     if sorted.is_empty() {
         return 0;
     }
-    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+    let rank = (p * sorted.len()).div_ceil(100);
     sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
 impl LatencySummary {
     /// Summarises durations in nanoseconds.
-    pub fn from_ns(mut samples: Vec<u64>) -> LatencySummary {
+    pub fn from_ns(samples: Vec<u64>) -> LatencySummary {
+        let (n, max) = (
+            samples.len() as u64,
+            samples.iter().copied().max().unwrap_or(0),
+        );
+        LatencySummary::from_samples(samples, n, max)
+    }
+
+    /// Summarises a (possibly sub-sampled) set of durations in nanoseconds,
+    /// with the true call count and maximum seen.
+    pub fn from_samples(mut samples: Vec<u64>, count: u64, max_ns: u64) -> LatencySummary {
         if samples.is_empty() {
             return LatencySummary::default();
         }
         samples.sort_unstable();
         let us = |ns: u64| ns as f64 / 1000.0;
         LatencySummary {
-            count: samples.len() as u64,
-            p50_us: us(percentile(&samples, 50.0)),
-            p99_us: us(percentile(&samples, 99.0)),
-            max_us: us(*samples.last().unwrap_or(&0)),
+            count,
+            p50_us: us(percentile(&samples, 50)),
+            p99_us: us(percentile(&samples, 99)),
+            max_us: us(max_ns.max(*samples.last().unwrap_or(&0))),
             mean_us: samples.iter().sum::<u64>() as f64 / samples.len() as f64 / 1000.0,
         }
     }

@@ -182,13 +182,24 @@ pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> 
             output_names: desc.outputs.iter().map(|p| p.name.clone()).collect(),
             receivers: receivers.next().unwrap_or_default(),
             input_stats: in_stats.next().unwrap_or_default(),
+            sync_windows: node.inputs.iter().map(|e| e.queue.depth).collect(),
             outputs: ThreadOutputs { ports },
             stop: stop.clone(),
             shared,
         };
+        let node_stop = stop.clone();
+        let (id, plugin) = (node.id.clone(), desc.name.clone());
         let handle = std::thread::Builder::new()
             .name(format!("rf-{}", node.id))
-            .spawn(move || run_node(task))
+            .spawn(move || {
+                // Plugin calls are guarded already; this catches a fault of the
+                // runtime itself, so the rest of the graph still shuts down.
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_node(task)))
+                    .unwrap_or_else(|payload| {
+                        node_stop.request();
+                        NodeResult::crashed(&id, &plugin, payload.as_ref())
+                    })
+            })
             .map_err(|e| {
                 stop.request();
                 RunError::Spawn {
@@ -199,7 +210,11 @@ pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> 
         match handle {
             Ok(h) => running.threads.push(h),
             Err(e) => {
-                // Let the nodes already started drain and end before reporting.
+                // Close the edges of the nodes never started, so the ones
+                // already running see end of stream, then let them drain.
+                drop(senders);
+                drop(receivers);
+                drop(in_stats);
                 let _ = running.wait();
                 return Err(e);
             }
@@ -249,20 +264,9 @@ impl RunningGraph {
         for (i, t) in self.threads.into_iter().enumerate() {
             let id = self.ids[i].clone();
             let plugin = self.plugins[i].clone();
-            let r = t.join().unwrap_or_else(|payload| NodeResult {
-                outcome: NodeOutcome::Failed,
-                latencies_ns: Vec::new(),
-                first_fire: None,
-                last_fire: None,
-                restarts: 0,
-                errors: vec![crate::node::panic_message(payload.as_ref())],
-                failure: Some(NodeFailure {
-                    node: id.clone(),
-                    plugin: plugin.clone(),
-                    message: crate::node::panic_message(payload.as_ref()),
-                    panicked: true,
-                }),
-            });
+            let r = t
+                .join()
+                .unwrap_or_else(|payload| NodeResult::crashed(&id, &plugin, payload.as_ref()));
             let fired = self.shared[i].fired.load(Ordering::Relaxed);
             let active = match (r.first_fire, r.last_fire) {
                 (Some(a), Some(b)) => b.duration_since(a).as_secs_f64(),
@@ -277,7 +281,7 @@ impl RunningGraph {
                 outcome: r.outcome,
                 fired,
                 sent: self.sent[i].iter().map(|s| s.load(Ordering::Relaxed)).sum(),
-                latency: LatencySummary::from_ns(r.latencies_ns),
+                latency: LatencySummary::from_samples(r.latencies_ns, r.calls, r.max_ns),
                 throughput_hz: if active > 0.0 && fired > 1 {
                     (fired - 1) as f64 / active
                 } else {

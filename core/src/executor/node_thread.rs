@@ -7,7 +7,7 @@ use crate::executor::edge::EdgeStats;
 use crate::executor::input_sync::InputSync;
 use crate::executor::metrics::{NodeFailure, NodeOutcome};
 use crate::executor::thread_outputs::ThreadOutputs;
-use crate::graph::{GraphNode, RestartPolicy, SourceRate};
+use crate::graph::{GraphNode, QueuePolicy, RestartPolicy, SourceRate};
 use crate::message::{FrameId, Message, MessageHeader};
 use crate::node::{Node, PluginFactory};
 use crate::plugin::{Flow, Inputs, NodeContext, Outputs, PluginError};
@@ -42,11 +42,36 @@ impl Default for NodeShared {
 pub struct NodeResult {
     pub outcome: NodeOutcome,
     pub latencies_ns: Vec<u64>,
+    pub calls: u64,
+    pub max_ns: u64,
     pub first_fire: Option<Instant>,
     pub last_fire: Option<Instant>,
     pub restarts: u32,
     pub errors: Vec<String>,
     pub failure: Option<NodeFailure>,
+}
+
+impl NodeResult {
+    /// The result of a node thread that died of a runtime fault.
+    pub fn crashed(node: &str, plugin: &str, payload: &(dyn std::any::Any + Send)) -> NodeResult {
+        let message = crate::node::panic_message(payload);
+        NodeResult {
+            outcome: NodeOutcome::Failed,
+            latencies_ns: Vec::new(),
+            calls: 0,
+            max_ns: 0,
+            first_fire: None,
+            last_fire: None,
+            restarts: 0,
+            errors: vec![message.clone()],
+            failure: Some(NodeFailure {
+                node: node.to_string(),
+                plugin: plugin.to_string(),
+                message,
+                panicked: true,
+            }),
+        }
+    }
 }
 
 /// Everything a node thread needs.
@@ -57,6 +82,8 @@ pub struct NodeTask {
     pub output_names: Vec<String>,
     pub receivers: Vec<Receiver<Message>>,
     pub input_stats: Vec<Arc<EdgeStats>>,
+    /// Per input: most messages held back by `exact` sync awaiting partners.
+    pub sync_windows: Vec<usize>,
     pub outputs: ThreadOutputs,
     pub stop: StopSignal,
     pub shared: Arc<NodeShared>,
@@ -65,6 +92,7 @@ pub struct NodeTask {
 struct Recorder {
     samples: Vec<u64>,
     seen: u64,
+    max: u64,
     rng: u64,
     first: Option<Instant>,
     last: Option<Instant>,
@@ -75,6 +103,7 @@ impl Recorder {
         self.first.get_or_insert(start);
         self.last = Some(Instant::now());
         self.seen += 1;
+        self.max = self.max.max(ns);
         if self.samples.len() < MAX_SAMPLES {
             self.samples.push(ns);
         } else {
@@ -121,12 +150,39 @@ impl Runner {
         Ok(node)
     }
 
+    /// The outcome of a node left without an instance: failed, unless a stop
+    /// request cut a restart short.
+    fn ended_without_node(&self) -> NodeOutcome {
+        if self.failure.is_some() {
+            NodeOutcome::Failed
+        } else {
+            NodeOutcome::Stopped
+        }
+    }
+
+    /// The outcome of a node whose consumers have all ended: finished (end of
+    /// stream travelled upstream), or stopped if the run is shutting down.
+    fn no_consumers_left(&self) -> NodeOutcome {
+        if self.stop.is_requested() {
+            NodeOutcome::Stopped
+        } else {
+            NodeOutcome::Finished
+        }
+    }
+
     /// Handles a failure: restarts if the policy allows (returning the new
     /// node), otherwise records the failure and raises the stop signal so the
     /// rest of the graph shuts down cleanly.
-    fn fail(&mut self, err: PluginError) -> Option<Box<dyn Node>> {
+    fn fail(&mut self, err: PluginError, old: Option<Box<dyn Node>>) -> Option<Box<dyn Node>> {
         tracing::error!(node = %self.task_id, plugin = %self.plugin, "{err}");
         self.errors.push(err.to_string());
+        // Release what the failed instance holds (files, devices, ports)
+        // before a new one is made.
+        if let Some(mut old) = old
+            && let Err(e) = old.stop()
+        {
+            self.errors.push(format!("stop: {e}"));
+        }
         let mut err = err;
         loop {
             if let RestartPolicy::OnFailure {
@@ -192,6 +248,7 @@ pub fn run_node(task: NodeTask) -> NodeResult {
         output_names,
         receivers,
         input_stats,
+        sync_windows,
         mut outputs,
         stop,
         shared,
@@ -213,12 +270,13 @@ pub fn run_node(task: NodeTask) -> NodeResult {
         samples: Vec::new(),
         seen: 0,
         rng: 0x9E37_79B9_7F4A_7C15,
+        max: 0,
         first: None,
         last: None,
     };
     let mut node = match runner.create() {
         Ok(n) => Some(n),
-        Err(e) => runner.fail(e),
+        Err(e) => runner.fail(e, None),
     };
     let mut outcome = NodeOutcome::Failed;
     if node.is_some() {
@@ -240,6 +298,7 @@ pub fn run_node(task: NodeTask) -> NodeResult {
                 &output_names,
                 &receivers,
                 &input_stats,
+                &sync_windows,
                 &mut outputs,
                 &mut rec,
             )
@@ -272,6 +331,8 @@ pub fn run_node(task: NodeTask) -> NodeResult {
     NodeResult {
         outcome,
         latencies_ns: rec.samples,
+        calls: rec.seen,
+        max_ns: rec.max,
         first_fire: rec.first,
         last_fire: rec.last,
         restarts: runner.restarts,
@@ -289,7 +350,7 @@ fn run_source(
     rec: &mut Recorder,
 ) -> NodeOutcome {
     let period = match gnode.rate {
-        SourceRate::Hz(hz) if hz > 0.0 => Some(Duration::from_secs_f64(1.0 / hz)),
+        SourceRate::Hz(hz) if hz > 0.0 => Duration::try_from_secs_f64(1.0 / hz).ok(),
         _ => None,
     };
     let frame_id = FrameId::new(&gnode.id).unwrap_or_default();
@@ -304,7 +365,8 @@ fn run_source(
             if next > now && runner.stop.wait_timeout(next - now) {
                 return NodeOutcome::Stopped;
             }
-            next += p;
+            // After a stall (backpressure), keep the rate: no burst to catch up.
+            next = (next + p).max(Instant::now());
         }
         let header = MessageHeader {
             sequence: tick,
@@ -312,7 +374,7 @@ fn run_source(
             frame_id,
         };
         let Some(n) = node.as_mut() else {
-            return NodeOutcome::Failed;
+            return runner.ended_without_node();
         };
         let r = fire(
             n.as_mut(),
@@ -325,12 +387,15 @@ fn run_source(
         );
         tick += 1;
         match r {
+            Ok(Flow::Continue) if outputs.all_consumers_gone() => {
+                return runner.no_consumers_left();
+            }
             Ok(Flow::Continue) => {}
             Ok(Flow::EndOfStream) => return NodeOutcome::Finished,
             Err(e) => {
-                *node = runner.fail(e);
+                *node = runner.fail(e, node.take());
                 if node.is_none() {
-                    return NodeOutcome::Failed;
+                    return runner.ended_without_node();
                 }
             }
         }
@@ -346,23 +411,41 @@ fn run_consumer(
     output_names: &[String],
     receivers: &[Receiver<Message>],
     input_stats: &[Arc<EdgeStats>],
+    sync_windows: &[usize],
     outputs: &mut ThreadOutputs,
     rec: &mut Recorder,
 ) -> NodeOutcome {
-    let depths = gnode.inputs.iter().map(|e| e.queue.depth).collect();
-    let policy = gnode.sync;
-    let mut sync = InputSync::new(policy, depths, input_stats.to_vec());
-    let mut select = Select::new();
-    for rx in receivers {
-        select.recv(rx);
-    }
+    let lossless: Vec<bool> = gnode
+        .inputs
+        .iter()
+        .map(|e| e.queue.policy == QueuePolicy::Block)
+        .collect();
+    let mut sync = InputSync::new(
+        gnode.sync,
+        sync_windows.to_vec(),
+        lossless,
+        input_stats.to_vec(),
+    );
     let single = receivers.len() == 1;
+    let mut eligible = Vec::with_capacity(receivers.len());
     loop {
         let (i, got) = if single {
             (0, receivers[0].recv())
         } else {
+            // Wait only on inputs that may take a message now: an input whose
+            // partners lag is left in its channel, so that under `block` its
+            // producer waits instead of anything being dropped.
+            eligible.clear();
+            eligible.extend((0..receivers.len()).filter(|&j| sync.wants(j)));
+            if eligible.is_empty() {
+                return NodeOutcome::Finished;
+            }
+            let mut select = Select::new();
+            for &j in &eligible {
+                select.recv(&receivers[j]);
+            }
             let op = select.select();
-            let i = op.index();
+            let i = eligible[op.index()];
             (i, op.recv(&receivers[i]))
         };
         let ready = match got {
@@ -371,7 +454,6 @@ fn run_consumer(
                 if single || sync.close(i) {
                     return NodeOutcome::Finished;
                 }
-                select.remove(i);
                 continue;
             }
         };
@@ -383,7 +465,7 @@ fn run_consumer(
                 .map(|m| *m.header())
                 .unwrap_or_default();
             let Some(n) = node.as_mut() else {
-                return NodeOutcome::Failed;
+                return runner.ended_without_node();
             };
             let inputs = Inputs::new(input_names, &set);
             let r = fire(
@@ -396,15 +478,21 @@ fn run_consumer(
                 &runner.shared,
             );
             match r {
+                Ok(Flow::Continue) if outputs.all_consumers_gone() => {
+                    return runner.no_consumers_left();
+                }
                 Ok(Flow::Continue) => {}
                 Ok(Flow::EndOfStream) => return NodeOutcome::Finished,
                 Err(e) => {
-                    *node = runner.fail(e);
+                    *node = runner.fail(e, node.take());
                     if node.is_none() {
-                        return NodeOutcome::Failed;
+                        return runner.ended_without_node();
                     }
                 }
             }
+        }
+        if sync.exhausted() {
+            return NodeOutcome::Finished;
         }
     }
 }

@@ -61,11 +61,13 @@ impl Plugin for Counter {
 
 /// Doubles `v`; fails (or panics) on sequence `fail_at` in its first life.
 struct Doubler {
+    id: String,
     fail_at: i64,
     panic: bool,
 }
 
 static LIVES: OnceLock<Mutex<HashMap<String, u32>>> = OnceLock::new();
+static STOPS: OnceLock<Mutex<HashMap<String, u32>>> = OnceLock::new();
 
 impl Plugin for Doubler {
     fn descriptor() -> PluginDescriptor {
@@ -91,9 +93,19 @@ impl Plugin for Doubler {
         *life += 1;
         let fail_at = if *life == 1 { p.int("fail_at")? } else { -1 };
         Ok(Doubler {
+            id: ctx.node_id.clone(),
             fail_at,
             panic: p.bool("panic")?,
         })
+    }
+    fn stop(&mut self) -> Result<(), PluginError> {
+        *STOPS
+            .get_or_init(Default::default)
+            .lock()
+            .unwrap()
+            .entry(self.id.clone())
+            .or_insert(0) += 1;
+        Ok(())
     }
     fn process(&mut self, i: &Inputs, o: &mut Outputs) -> Result<Flow, PluginError> {
         let x = i.require("in")?;
@@ -118,19 +130,30 @@ impl Plugin for Doubler {
     }
 }
 
-/// Relays its input unchanged (zero copy).
-struct Relay;
+/// Relays its input unchanged (zero copy), after `sleep_ms`.
+struct Relay {
+    sleep: Duration,
+}
 
 impl Plugin for Relay {
     fn descriptor() -> PluginDescriptor {
         PluginDescriptor::new("relay", "")
+            .param(ParamSpec::optional(
+                "sleep_ms",
+                ParamKind::Int,
+                ParamValue::Int(0),
+                "",
+            ))
             .input(PortSpec::new("in", PortSchema::any(), ""))
             .output(PortSpec::new("out", PortSchema::any(), ""))
     }
-    fn new(_: &Params, _: &NodeContext) -> Result<Self, PluginError> {
-        Ok(Relay)
+    fn new(p: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+        Ok(Relay {
+            sleep: Duration::from_millis(p.usize("sleep_ms")? as u64),
+        })
     }
     fn process(&mut self, i: &Inputs, o: &mut Outputs) -> Result<Flow, PluginError> {
+        std::thread::sleep(self.sleep);
         o.forward("out", i.require("in")?)?;
         Ok(Flow::Continue)
     }
@@ -152,6 +175,8 @@ fn collected(key: &str) -> Vec<Vec<Message>> {
 struct Collect {
     key: String,
     sleep: Duration,
+    limit: usize,
+    seen: usize,
 }
 
 impl Plugin for Collect {
@@ -164,6 +189,12 @@ impl Plugin for Collect {
                 ParamValue::Int(0),
                 "",
             ))
+            .param(ParamSpec::optional(
+                "limit",
+                ParamKind::Int,
+                ParamValue::Int(0),
+                "end after this many",
+            ))
             .input(PortSpec::new("a", PortSchema::any(), ""))
             .input(PortSpec::new("b", PortSchema::any(), ""))
     }
@@ -171,6 +202,8 @@ impl Plugin for Collect {
         Ok(Collect {
             key: p.str("key")?.to_string(),
             sleep: Duration::from_millis(p.usize("sleep_ms")? as u64),
+            limit: p.usize("limit")?,
+            seen: 0,
         })
     }
     fn process(&mut self, i: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
@@ -183,6 +216,10 @@ impl Plugin for Collect {
             .entry(self.key.clone())
             .or_default()
             .push(set);
+        self.seen += 1;
+        if self.limit > 0 && self.seen == self.limit {
+            return Ok(Flow::EndOfStream);
+        }
         Ok(Flow::Continue)
     }
 }
@@ -498,6 +535,11 @@ fn on_failure_restarts_and_the_run_completes() {
         vec![0, 1, 3, 4, 5, 6, 7],
         "the failed message is lost, the gap is visible"
     );
+    let stops = STOPS.get_or_init(Default::default).lock().unwrap()["flaky"];
+    assert_eq!(
+        stops, 2,
+        "the failed instance was stopped before its replacement, and the replacement at the end"
+    );
 }
 
 #[test]
@@ -540,4 +582,74 @@ fn processes_mode_is_refused_here() {
         start(&g, StopSignal::new()),
         Err(RunError::UnsupportedMode(_))
     ));
+}
+
+#[test]
+fn exact_sync_behind_a_slow_branch_loses_nothing_under_block() {
+    let mut b = Builder::new();
+    let q = QueueConfig {
+        depth: 2,
+        policy: QueuePolicy::Block,
+    };
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(40))], &[]);
+    b.add::<Relay>(
+        "slow",
+        &[("sleep_ms", ParamValue::Int(2))],
+        &[("in", "src", "out", q)],
+    );
+    b.add::<Collect>(
+        "join",
+        &[("key", ParamValue::String("slowjoin".into()))],
+        &[("a", "slow", "out", q), ("b", "src", "out", q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let seqs: Vec<u64> = collected("slowjoin")
+        .iter()
+        .map(|s| s[0].header().sequence)
+        .collect();
+    assert_eq!(seqs, (0..40).collect::<Vec<_>>(), "{report}");
+    assert_eq!(report.total_dropped(), 0, "{report}");
+}
+
+#[test]
+fn a_sink_that_has_seen_enough_ends_an_endless_pipeline() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(0))], &[]);
+    b.add::<Relay>("mid", &[], &[("in", "src", "out", Q)]);
+    b.add::<Collect>(
+        "sink",
+        &[
+            ("key", ParamValue::String("enough".into())),
+            ("limit", ParamValue::Int(5)),
+        ],
+        &[("a", "mid", "out", Q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    assert_eq!(collected("enough").len(), 5);
+    assert_eq!(
+        report.node("src").unwrap().outcome,
+        NodeOutcome::Finished,
+        "end of stream travels upstream too"
+    );
+}
+
+#[test]
+fn an_exact_join_ends_when_one_input_can_never_match_again() {
+    let mut b = Builder::new();
+    b.add::<Counter>("finite", &[("frames", ParamValue::Int(5))], &[]);
+    b.add::<Counter>("endless", &[("frames", ParamValue::Int(0))], &[]);
+    b.add::<Collect>(
+        "join",
+        &[("key", ParamValue::String("finite-join".into()))],
+        &[("a", "finite", "out", Q), ("b", "endless", "out", Q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    assert_eq!(collected("finite-join").len(), 5);
+    assert_eq!(
+        report.node("endless").unwrap().outcome,
+        NodeOutcome::Finished
+    );
 }

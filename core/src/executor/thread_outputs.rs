@@ -64,6 +64,26 @@ impl OutputPort {
         }
     }
 
+    /// Checks that a message not lent by this port matches its schema.
+    fn check_fits(&self, what: &str, layout: &MessageLayout) -> Result<(), PluginError> {
+        let Some(want) = &self.schema.tensors else {
+            return Ok(());
+        };
+        let fits = want.iter().all(|t| {
+            layout
+                .tensor(&t.name)
+                .is_some_and(|l| l.dtype == t.dtype && t.shape.admits(&l.shape))
+        });
+        if fits {
+            Ok(())
+        } else {
+            Err(PluginError::new(format!(
+                "{what} on `{}`: the message does not match the port schema {}",
+                self.name, self.schema
+            )))
+        }
+    }
+
     fn publish(&self, msg: Message) {
         for s in &self.senders {
             s.push(msg.clone());
@@ -79,6 +99,13 @@ pub struct ThreadOutputs {
 }
 
 impl ThreadOutputs {
+    /// Whether this node feeds at least one edge and every consumer has
+    /// ended: then there is no one left to produce for.
+    pub fn all_consumers_gone(&self) -> bool {
+        let mut senders = self.ports.iter().flat_map(|p| p.senders.iter()).peekable();
+        senders.peek().is_some() && senders.all(|s| !s.alive())
+    }
+
     fn port(&mut self, port: usize) -> Result<&mut OutputPort, PluginError> {
         self.ports
             .get_mut(port)
@@ -101,26 +128,23 @@ impl OutputBackend for ThreadOutputs {
 
     fn send(&mut self, port: usize, message: OutputMessage) -> Result<(), PluginError> {
         let p = self.port(port)?;
+        let lent_here = p
+            .fixed
+            .as_ref()
+            .is_some_and(|l| Arc::ptr_eq(l, message.layout()))
+            || p.shaped
+                .as_ref()
+                .is_some_and(|(_, l)| Arc::ptr_eq(l, message.layout()));
+        if !lent_here {
+            p.check_fits("send", message.layout())?;
+        }
         p.publish(message.freeze());
         Ok(())
     }
 
     fn forward(&mut self, port: usize, message: &Message) -> Result<(), PluginError> {
         let p = self.port(port)?;
-        if let Some(want) = &p.schema.tensors {
-            let layout = message.layout();
-            let fits = want.iter().all(|t| {
-                layout
-                    .tensor(&t.name)
-                    .is_some_and(|l| l.dtype == t.dtype && t.shape.admits(&l.shape))
-            });
-            if !fits {
-                return Err(PluginError::new(format!(
-                    "forward on `{}`: the message does not match the port schema {}",
-                    p.name, p.schema
-                )));
-            }
-        }
+        p.check_fits("forward", message.layout())?;
         p.publish(message.clone());
         Ok(())
     }

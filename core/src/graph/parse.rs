@@ -11,6 +11,13 @@ use std::ops::Range;
 use toml::Spanned;
 use toml::de::{DeTable, DeValue};
 
+/// Deepest queue an edge may ask for: queues are allocated up front, and a
+/// deeper one is almost always a typo.
+pub const MAX_QUEUE_DEPTH: usize = 65_536;
+/// Range of positive numbers such as `rate_hz`: one frame a day to a MHz.
+const MIN_POSITIVE: f64 = 1e-5;
+const MAX_POSITIVE: f64 = 1e6;
+
 /// Byte range in the graph file.
 pub(crate) type Span = Range<usize>;
 
@@ -297,7 +304,7 @@ impl<'m, 'f> Reader<'m, 'f> {
                 return Field::Bad;
             }
         };
-        if x.is_finite() && x > 0.0 {
+        if x.is_finite() && (MIN_POSITIVE..=MAX_POSITIVE).contains(&x) {
             Field::Ok(At {
                 value: x,
                 span: v.span(),
@@ -307,7 +314,7 @@ impl<'m, 'f> Reader<'m, 'f> {
                 v.span(),
                 (scope.key)(key),
                 format!(
-                    "{}: `{key}` must be a number greater than 0, found `{x}`",
+                    "{}: `{key}` must be a number in {MIN_POSITIVE}..={MAX_POSITIVE}, found `{x}`",
                     scope.label
                 ),
                 None,
@@ -382,7 +389,7 @@ impl<'m, 'f> Reader<'m, 'f> {
         base: QueueConfig,
     ) -> QueueConfig {
         let mut q = base;
-        if let Field::Ok(d) = self.integer(table, "depth", scope, 1, i64::from(u32::MAX)) {
+        if let Field::Ok(d) = self.integer(table, "depth", scope, 1, MAX_QUEUE_DEPTH as i64) {
             q.depth = d.value as usize;
         }
         if let Field::Ok(p) = self.choice(table, "policy", scope, &["block", "drop_oldest"]) {

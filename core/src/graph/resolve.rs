@@ -421,7 +421,25 @@ pub(crate) fn resolve(
                     s.entry(declared.name.clone())
                         .or_insert_with(|| declared.schema.clone());
                 }
-                outputs[i] = Some(s);
+                let too_large: Vec<String> = s
+                    .iter()
+                    .filter_map(|(port, schema)| {
+                        schema
+                            .check_size()
+                            .err()
+                            .map(|e| format!("output `{port}`: {e}"))
+                    })
+                    .collect();
+                if too_large.is_empty() {
+                    outputs[i] = Some(s);
+                } else {
+                    r.push(
+                        node.header.clone(),
+                        node.key("params"),
+                        format!("{}: {}", node.label(), too_large.join("; ")),
+                        Some("check the shape params of this node".to_string()),
+                    );
+                }
             }
             Err(e) => r.push(
                 node.header.clone(),

@@ -747,7 +747,7 @@ queue = { depth = 0 }
     );
     assert_at(find(&e, "no node `radr`"), 23, 17, "node \"r\" inputs.in");
     assert_at(
-        find(&e, "`depth` must be >= 1"),
+        find(&e, "`depth` must be in 1..=65536"),
         24,
         19,
         "node \"r\" queue.depth",

@@ -1,6 +1,6 @@
 //! Where each tensor of a message sits in its one contiguous buffer.
 
-use super::{DType, PortSchema};
+use super::{DType, MAX_MESSAGE_BYTES, PortSchema};
 use std::fmt;
 
 /// Alignment of every tensor inside a message buffer, in bytes: a cache line,
@@ -53,6 +53,13 @@ pub enum LayoutError {
         /// What was given.
         given: Vec<usize>,
     },
+    /// The message would be larger than [`MAX_MESSAGE_BYTES`].
+    TooLarge {
+        /// The tensor that overflows.
+        tensor: String,
+        /// Its shape.
+        shape: Vec<usize>,
+    },
     /// A wildcard axis was left without a concrete length.
     Unresolved {
         /// The tensor with the open axis.
@@ -77,6 +84,11 @@ impl fmt::Display for LayoutError {
                 f,
                 "tensor `{tensor}`: shape {given:?} does not fit {schema}"
             ),
+            LayoutError::TooLarge { tensor, shape } => write!(
+                f,
+                "tensor `{tensor}` of shape {shape:?} would make a message larger than {} GiB",
+                MAX_MESSAGE_BYTES >> 30
+            ),
             LayoutError::Unresolved { tensor, schema } => write!(
                 f,
                 "tensor `{tensor}` has open axes {schema}: lend it with explicit shapes"
@@ -93,27 +105,45 @@ fn align_up(n: usize) -> usize {
 
 impl MessageLayout {
     /// Lays out tensors of the given dtypes and shapes, in order.
+    ///
+    /// # Panics
+    /// If the message would exceed [`MAX_MESSAGE_BYTES`]; use
+    /// [`MessageLayout::try_new`] for shapes that come from outside the code.
     pub fn new(tensors: &[(&str, DType, &[usize])]) -> MessageLayout {
-        let mut offset = 0;
-        let tensors = tensors
-            .iter()
-            .map(|(name, dtype, shape)| {
-                let len = shape.iter().product::<usize>() * dtype.size();
-                let t = TensorLayout {
-                    name: name.to_string(),
-                    dtype: *dtype,
-                    shape: shape.to_vec(),
-                    offset,
-                    len,
-                };
-                offset = align_up(offset + len);
-                t
-            })
-            .collect();
-        MessageLayout {
-            tensors,
-            total: offset,
+        MessageLayout::try_new(tensors).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// Lays out tensors of the given dtypes and shapes, in order, refusing a
+    /// message larger than [`MAX_MESSAGE_BYTES`].
+    pub fn try_new(tensors: &[(&str, DType, &[usize])]) -> Result<MessageLayout, LayoutError> {
+        let mut offset = 0usize;
+        let mut out = Vec::with_capacity(tensors.len());
+        for (name, dtype, shape) in tensors {
+            let too_large = || LayoutError::TooLarge {
+                tensor: name.to_string(),
+                shape: shape.to_vec(),
+            };
+            let len = shape
+                .iter()
+                .try_fold(dtype.size(), |acc, &n| acc.checked_mul(n))
+                .ok_or_else(too_large)?;
+            let end = offset
+                .checked_add(len)
+                .filter(|&e| e <= MAX_MESSAGE_BYTES)
+                .ok_or_else(too_large)?;
+            out.push(TensorLayout {
+                name: name.to_string(),
+                dtype: *dtype,
+                shape: shape.to_vec(),
+                offset,
+                len,
+            });
+            offset = align_up(end);
         }
+        Ok(MessageLayout {
+            tensors: out,
+            total: offset,
+        })
     }
 
     /// The layout of a schema whose axes are all fixed.
@@ -161,7 +191,7 @@ impl MessageLayout {
             .zip(shapes)
             .map(|(t, s)| (t.name.as_str(), t.dtype, *s))
             .collect();
-        Ok(MessageLayout::new(&refs))
+        MessageLayout::try_new(&refs)
     }
 
     /// Tensors in buffer order.
@@ -207,5 +237,7 @@ mod tests {
         assert_eq!(l.tensor("points").unwrap().len, 7 * 4 * 4);
         let e = MessageLayout::for_schema_with_shapes(&schema, &[&[101, 4]]).unwrap_err();
         assert!(e.to_string().contains("does not fit [<=100, 4]"), "{e}");
+        let huge = MessageLayout::try_new(&[("x", DType::F64, &[usize::MAX / 4, 4])]).unwrap_err();
+        assert!(matches!(huge, LayoutError::TooLarge { .. }), "{huge}");
     }
 }

@@ -19,7 +19,7 @@ pub use buffer_pool::{BufferPool, PooledBuffer};
 pub use dtype::{DType, Element};
 pub use header::{FRAME_ID_CAPACITY, FrameId, MessageHeader};
 pub use layout::{LayoutError, MessageLayout, TENSOR_ALIGN, TensorLayout};
-pub use schema::{Dim, PortSchema, Shape, TensorSchema};
+pub use schema::{Dim, MAX_MESSAGE_BYTES, PortSchema, Shape, TensorSchema};
 pub use tensor_view::{TensorView, TensorViewMut};
 
 use std::any::Any;

@@ -111,11 +111,12 @@ impl Shape {
             .collect()
     }
 
-    /// Largest element count a tensor of this shape may have, if bounded.
+    /// Largest element count a tensor of this shape may have, if bounded
+    /// (and representable).
     pub fn max_elements(&self) -> Option<usize> {
-        self.0
-            .iter()
-            .try_fold(1usize, |acc, d| d.max_len().map(|n| acc * n))
+        self.0.iter().try_fold(1usize, |acc, d| {
+            d.max_len().and_then(|n| acc.checked_mul(n))
+        })
     }
 
     /// Whether a producer's shape `given` fits this consumer's shape.
@@ -256,10 +257,49 @@ impl PortSchema {
     /// if every axis is bounded.
     pub fn max_payload_bytes(&self) -> Option<usize> {
         self.tensors.as_ref()?.iter().try_fold(0usize, |acc, t| {
-            t.shape.max_elements().map(|n| acc + n * t.dtype.size())
+            t.shape
+                .max_elements()
+                .and_then(|n| n.checked_mul(t.dtype.size()))
+                .and_then(|b| acc.checked_add(b))
         })
     }
+
+    /// Checks that the bounded axes of this schema describe a message that
+    /// can exist: each tensor's bytes, and all of them together, stay below
+    /// [`MAX_MESSAGE_BYTES`].
+    pub fn check_size(&self) -> Result<(), String> {
+        let Some(tensors) = &self.tensors else {
+            return Ok(());
+        };
+        let mut total: u128 = 0;
+        for t in tensors {
+            let elems: u128 = t
+                .shape
+                .0
+                .iter()
+                .filter_map(|d| d.max_len())
+                .fold(1u128, |acc, n| acc.saturating_mul(n as u128));
+            let bytes = elems.saturating_mul(t.dtype.size() as u128);
+            total = total.saturating_add(bytes);
+            if bytes > MAX_MESSAGE_BYTES as u128 {
+                return Err(format!(
+                    "tensor {t} would take {bytes} bytes, more than the {} GiB a message may hold",
+                    MAX_MESSAGE_BYTES >> 30
+                ));
+            }
+        }
+        if total > MAX_MESSAGE_BYTES as u128 {
+            return Err(format!(
+                "a message of {self} would take {total} bytes, more than the {} GiB a message may hold",
+                MAX_MESSAGE_BYTES >> 30
+            ));
+        }
+        Ok(())
+    }
 }
+
+/// Largest message the runtime will lay out: 64 GiB (a radar volume is 4 MiB).
+pub const MAX_MESSAGE_BYTES: usize = 64 << 30;
 
 impl fmt::Display for PortSchema {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -331,6 +371,34 @@ mod tests {
             kinded
                 .check_accepts(&PortSchema::of_kind("velocity", vec![]))
                 .is_err()
+        );
+    }
+
+    #[test]
+    fn absurd_shapes_are_refused_not_overflowed() {
+        let s = PortSchema::tensors(vec![TensorSchema::new(
+            "data",
+            DType::F32,
+            Shape::fixed(&[1_000_000, 1_000_000, 1_000_000]),
+        )]);
+        assert_eq!(s.max_payload_bytes(), Some(4_000_000_000_000_000_000));
+        let overflowing = PortSchema::tensors(vec![TensorSchema::new(
+            "data",
+            DType::F64,
+            Shape::fixed(&[10_000_000, 10_000_000, 10_000_000]),
+        )]);
+        assert_eq!(overflowing.max_payload_bytes(), None);
+        assert!(overflowing.check_size().is_err());
+        let e = s.check_size().unwrap_err();
+        assert!(e.contains("more than the 64 GiB"), "{e}");
+        assert!(
+            PortSchema::tensors(vec![TensorSchema::new(
+                "d",
+                DType::F32,
+                Shape::fixed(&[128, 128])
+            )])
+            .check_size()
+            .is_ok()
         );
     }
 
