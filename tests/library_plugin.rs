@@ -176,3 +176,26 @@ fn an_abi_mismatch_in_a_graph_is_an_error_naming_the_library() {
         "the error points at the plugin line: {err}"
     );
 }
+
+#[test]
+fn a_plugin_found_by_name_through_radarflow_plugin_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let plugins = dir.path().join("elsewhere");
+    std::fs::create_dir(&plugins).unwrap();
+    std::fs::copy(gain_lib(), plugins.join("libradarflow_example_gain.so")).unwrap();
+    std::fs::write(dir.path().join("g.toml"), graph("gain", "gain = 2.0", "")).unwrap();
+    let without = radarflow(&["check", "g.toml"], dir.path());
+    assert_eq!(
+        without.status.code(),
+        Some(2),
+        "not found without the search path"
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_radarflow"))
+        .args(["run", "g.toml", "--no-progress"])
+        .current_dir(dir.path())
+        .env("RADARFLOW_PLUGIN_PATH", &plugins)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(sums(dir.path())[0], 42.0);
+}
