@@ -160,6 +160,25 @@ impl Runner {
         }
     }
 
+    /// What a firing's result means for the node: `None` to go on (after a
+    /// restart, if the node failed and may restart), or how it ends.
+    fn after_fire(
+        &mut self,
+        r: Result<Flow, PluginError>,
+        node: &mut Option<Box<dyn Node>>,
+        outputs: &ThreadOutputs,
+    ) -> Option<NodeOutcome> {
+        match r {
+            Ok(Flow::Continue) if outputs.all_consumers_gone() => Some(self.no_consumers_left()),
+            Ok(Flow::Continue) => None,
+            Ok(Flow::EndOfStream) => Some(NodeOutcome::Finished),
+            Err(e) => {
+                *node = self.fail(e, node.take());
+                node.is_none().then(|| self.ended_without_node())
+            }
+        }
+    }
+
     /// The outcome of a node whose consumers have all ended: finished (end of
     /// stream travelled upstream), or stopped if the run is shutting down.
     fn no_consumers_left(&self) -> NodeOutcome {
@@ -386,18 +405,8 @@ fn run_source(
             &runner.shared,
         );
         tick += 1;
-        match r {
-            Ok(Flow::Continue) if outputs.all_consumers_gone() => {
-                return runner.no_consumers_left();
-            }
-            Ok(Flow::Continue) => {}
-            Ok(Flow::EndOfStream) => return NodeOutcome::Finished,
-            Err(e) => {
-                *node = runner.fail(e, node.take());
-                if node.is_none() {
-                    return runner.ended_without_node();
-                }
-            }
+        if let Some(end) = runner.after_fire(r, node, outputs) {
+            return end;
         }
     }
 }
@@ -477,18 +486,8 @@ fn run_consumer(
                 rec,
                 &runner.shared,
             );
-            match r {
-                Ok(Flow::Continue) if outputs.all_consumers_gone() => {
-                    return runner.no_consumers_left();
-                }
-                Ok(Flow::Continue) => {}
-                Ok(Flow::EndOfStream) => return NodeOutcome::Finished,
-                Err(e) => {
-                    *node = runner.fail(e, node.take());
-                    if node.is_none() {
-                        return runner.ended_without_node();
-                    }
-                }
+            if let Some(end) = runner.after_fire(r, node, outputs) {
+                return end;
             }
         }
         if sync.exhausted() {
