@@ -18,6 +18,7 @@ pub fn builtin_registry() -> PluginRegistry {
     let mut r = PluginRegistry::new();
     r.register::<radarflow_plugin_tensor_source::TensorSource>()
         .register::<radarflow_plugin_affine::Affine>()
-        .register::<radarflow_plugin_stats_sink::StatsSink>();
+        .register::<radarflow_plugin_stats_sink::StatsSink>()
+        .register::<radarflow_plugin_coloradar::ColoradarSource>();
     r
 }

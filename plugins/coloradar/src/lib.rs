@@ -4,3 +4,6 @@
 #![warn(missing_docs)]
 
 pub mod format;
+pub mod source;
+
+pub use source::ColoradarSource;

@@ -1,0 +1,296 @@
+//! The `coloradar` source: replays a ColoRadar sequence folder.
+
+use crate::format::{Sequence, Transform, nearest};
+use radarflow_core::kinds::{PointCloud, Pose, RadarVolume};
+use radarflow_core::prelude::*;
+use std::time::{Duration, Instant};
+
+/// Most points a LiDAR output can hold (Ouster OS1-64: 64 x 1024, twice over).
+pub const MAX_LIDAR_POINTS: usize = 131_072;
+/// Azimuth bins of the MMWCAS heat volume (the port schema is fixed to it).
+pub const AZIMUTH_BINS: usize = 128;
+/// Range bins of the MMWCAS heat volume.
+pub const RANGE_BINS: usize = 128;
+/// Longest sleep between two frames under `rate = "recorded"`, so a gap in the
+/// recording does not stall the graph.
+pub const MAX_PACING_SLEEP: Duration = Duration::from_secs(2);
+
+/// The `coloradar` plugin.
+pub struct ColoradarSource {
+    seq: Sequence,
+    elev: std::ops::Range<usize>,
+    azimuth: Vec<f32>,
+    elevation: Vec<f32>,
+    range: Vec<f32>,
+    cascade_from_lidar: Transform,
+    speed: Option<f64>,
+    first: usize,
+    count: usize,
+    sent: usize,
+    started: Option<(Instant, u64)>,
+}
+
+/// Parses `elevation_bins = [lo, hi]` (half-open).
+pub fn elevation_crop(params: &Params) -> Result<(usize, usize), String> {
+    let v = params.usize_list("elevation_bins").map_err(|e| e.0)?;
+    match v.as_slice() {
+        [lo, hi] if lo < hi => Ok((*lo, *hi)),
+        _ => Err(format!(
+            "param `elevation_bins` must be [first, end) with first < end, got {v:?}"
+        )),
+    }
+}
+
+fn imu_schema() -> PortSchema {
+    PortSchema::tensors(vec![
+        TensorSchema::new("accel", DType::F64, Shape::fixed(&[3])),
+        TensorSchema::new("gyro", DType::F64, Shape::fixed(&[3])),
+    ])
+}
+
+fn frame(name: &str) -> FrameId {
+    FrameId::new(name).unwrap_or_default()
+}
+
+impl Plugin for ColoradarSource {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new("coloradar", "Replays a ColoRadar sequence folder: radar heat volume, LiDAR, ground-truth pose, IMU.")
+            .version(env!("CARGO_PKG_VERSION"))
+            .doc("Reads `<sequence>/cascade/heatmaps`, `lidar`, `groundtruth` and `imu`, with calibration from \
+                  `<sequence>/../calib` (or `calib`). Every output of radar frame k carries sequence k and the \
+                  radar stamp, so `exact` sync matches them. `lidar` is the scan nearest in time, in the cascade \
+                  frame; `pose` is T_world<-cascade interpolated at the radar stamp (linear + slerp); `imu` is the \
+                  nearest sample. The folder is validated when the node is created.")
+            .param(ParamSpec::required("sequence", ParamKind::String, "sequence folder (relative to the graph file)"))
+            .param(ParamSpec::optional("calib", ParamKind::String, ParamValue::String(String::new()), "calibration folder; empty: <sequence>/../calib"))
+            .param(ParamSpec::optional(
+                "elevation_bins",
+                ParamKind::IntList,
+                ParamValue::List(vec![ParamValue::Int(8), ParamValue::Int(24)]),
+                "elevation rows kept, [first, end)",
+            ).with_range(0.0, 4096.0))
+            .param(
+                ParamSpec::optional("rate", ParamKind::String, ParamValue::String("recorded".into()), "`recorded`: the recorded frame times divided by `speed`; `fast`: as fast as downstream accepts")
+                    .with_choices(&["recorded", "fast"]),
+            )
+            .param(ParamSpec::optional("speed", ParamKind::Float, ParamValue::Float(1.0), "playback speed under `recorded` (2.0: twice as fast)").with_range(1e-3, 1e6))
+            .param(ParamSpec::optional("frames", ParamKind::Int, ParamValue::Int(0), "frames to play (0: all)").with_range(0.0, 9e18))
+            .param(ParamSpec::optional("start", ParamKind::Int, ParamValue::Int(0), "first frame").with_range(0.0, 9e18))
+            .output(PortSpec::new("radar", RadarVolume::schema(None, Some(AZIMUTH_BINS), Some(RANGE_BINS)), "heat volume (cropped in elevation), frame `cascade`"))
+            .output(PortSpec::new("lidar", PointCloud::schema(Some(MAX_LIDAR_POINTS)), "nearest LiDAR scan in the cascade frame"))
+            .output(PortSpec::new("pose", Pose::schema(), "T_world<-cascade at the radar stamp, frame `world`"))
+            .output(PortSpec::new("imu", imu_schema(), "nearest IMU sample: `accel` m/s^2, `gyro` rad/s"))
+    }
+
+    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        let (lo, hi) = elevation_crop(params)?;
+        Ok(PortSchemas::from([
+            (
+                "radar".to_string(),
+                RadarVolume::schema(Some(hi - lo), Some(AZIMUTH_BINS), Some(RANGE_BINS)),
+            ),
+            (
+                "lidar".to_string(),
+                PointCloud::schema(Some(MAX_LIDAR_POINTS)),
+            ),
+            ("pose".to_string(), Pose::schema()),
+            ("imu".to_string(), imu_schema()),
+        ]))
+    }
+
+    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let seq_dir = ctx.resolve_path(params.str("sequence")?);
+        let calib = params.str("calib")?;
+        let calib = (!calib.is_empty()).then(|| ctx.resolve_path(calib));
+        let seq = Sequence::open(&seq_dir, calib.as_deref()).map_err(|e| e.to_string())?;
+        let h = &seq.calib.heatmap;
+        if h.num_azimuth_bins != AZIMUTH_BINS || h.num_range_bins != RANGE_BINS {
+            return Err(format!(
+                "{}: {} azimuth x {} range bins, expected {AZIMUTH_BINS} x {RANGE_BINS} (the MMWCAS heat volume)",
+                seq_dir.display(),
+                h.num_azimuth_bins,
+                h.num_range_bins
+            )
+            .into());
+        }
+        let (lo, hi) = elevation_crop(params)?;
+        if hi > h.num_elevation_bins {
+            return Err(format!(
+                "param `elevation_bins` = [{lo}, {hi}) exceeds the {} elevation bins of the calibration",
+                h.num_elevation_bins
+            )
+            .into());
+        }
+        if let Some(i) = seq.lidar_points.iter().position(|&n| n > MAX_LIDAR_POINTS) {
+            return Err(format!(
+                "{}: {} points, expected at most {MAX_LIDAR_POINTS}",
+                seq.lidar_path(i).display(),
+                seq.lidar_points[i]
+            )
+            .into());
+        }
+        let first = params.usize("start")?;
+        if first > seq.frames() {
+            return Err(format!(
+                "param `start` = {first} but the sequence has {} frames",
+                seq.frames()
+            )
+            .into());
+        }
+        let mut count = seq.frames() - first;
+        let frames = params.usize("frames")?;
+        if frames != 0 {
+            count = count.min(frames);
+        }
+        let speed = match params.str("rate")? {
+            "fast" => None,
+            _ => Some(params.f64("speed")?),
+        };
+        let azimuth = h.azimuth_bins.iter().map(|&x| x as f32).collect();
+        let elevation = h.elevation_bins[lo..hi].iter().map(|&x| x as f32).collect();
+        let range = h.ranges().iter().map(|&x| x as f32).collect();
+        let cascade_from_lidar = seq.cascade_from_lidar();
+        Ok(ColoradarSource {
+            seq,
+            elev: lo..hi,
+            azimuth,
+            elevation,
+            range,
+            cascade_from_lidar,
+            speed,
+            first,
+            count,
+            sent: 0,
+            started: None,
+        })
+    }
+
+    fn process(&mut self, _inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        if self.sent >= self.count {
+            return Ok(Flow::EndOfStream);
+        }
+        let n = self.first + self.sent;
+        let stamp = self.seq.radar_stamps[n];
+        self.pace(stamp);
+        let header = MessageHeader {
+            sequence: self.sent as u64,
+            stamp_ns: stamp,
+            frame_id: frame("cascade"),
+        };
+
+        // Radar: the cropped rows go straight from the file into the lent buffer.
+        let mut radar = outputs.lend("radar")?;
+        *radar.header_mut() = header;
+        self.seq
+            .read_heatmap_into(
+                n,
+                self.elev.clone(),
+                radar.tensor_mut::<f32>("heat")?.data_mut(),
+            )
+            .map_err(|e| e.to_string())?;
+        radar
+            .tensor_mut::<f32>("azimuth")?
+            .data_mut()
+            .copy_from_slice(&self.azimuth);
+        radar
+            .tensor_mut::<f32>("elevation")?
+            .data_mut()
+            .copy_from_slice(&self.elevation);
+        radar
+            .tensor_mut::<f32>("range")?
+            .data_mut()
+            .copy_from_slice(&self.range);
+        outputs.send("radar", radar)?;
+
+        // LiDAR: read into the lent buffer, then moved into the cascade frame in place.
+        let scan = nearest(&self.seq.lidar_stamps, stamp);
+        let npts = scan.map_or(0, |i| self.seq.lidar_points[i]);
+        let mut lidar = outputs.lend_shaped("lidar", &[&[npts, 4]])?;
+        *lidar.header_mut() = header;
+        {
+            let mut t = lidar.tensor_mut::<f32>("points")?;
+            let pts = t.data_mut();
+            if let Some(i) = scan {
+                self.seq
+                    .read_lidar_into(i, pts)
+                    .map_err(|e| e.to_string())?;
+            }
+            let tf = &self.cascade_from_lidar;
+            for p in pts.chunks_exact_mut(4) {
+                let q = tf.apply([p[0] as f64, p[1] as f64, p[2] as f64]);
+                p[0] = q[0] as f32;
+                p[1] = q[1] as f32;
+                p[2] = q[2] as f32;
+            }
+        }
+        outputs.send("lidar", lidar)?;
+
+        // Pose of the cascade in the world at the radar stamp.
+        let pose = self.seq.cascade_pose_at(stamp);
+        let mut msg = outputs.lend("pose")?;
+        *msg.header_mut() = MessageHeader {
+            frame_id: frame("world"),
+            ..header
+        };
+        msg.tensor_mut::<f64>("pose")?.data_mut().copy_from_slice(
+            &Pose {
+                translation: pose.translation,
+                rotation: pose.rotation,
+            }
+            .to_array(),
+        );
+        outputs.send("pose", msg)?;
+
+        // IMU: nearest sample (zeros when the sequence has none).
+        let imu = nearest(&self.seq.imu_stamps, stamp).map_or([0.0; 6], |i| self.seq.imu[i]);
+        let mut msg = outputs.lend("imu")?;
+        *msg.header_mut() = MessageHeader {
+            frame_id: frame("imu"),
+            ..header
+        };
+        msg.tensor_mut::<f64>("accel")?
+            .data_mut()
+            .copy_from_slice(&imu[..3]);
+        msg.tensor_mut::<f64>("gyro")?
+            .data_mut()
+            .copy_from_slice(&imu[3..]);
+        outputs.send("imu", msg)?;
+
+        self.sent += 1;
+        Ok(if self.sent >= self.count {
+            Flow::EndOfStream
+        } else {
+            Flow::Continue
+        })
+    }
+
+    fn expected_frames(&self) -> Option<u64> {
+        Some(self.count as u64)
+    }
+}
+
+impl ColoradarSource {
+    /// The validated sequence being replayed.
+    pub fn sequence(&self) -> &Sequence {
+        &self.seq
+    }
+
+    /// Under `recorded`, sleeps until this frame's recorded offset from the
+    /// first frame, divided by `speed`, has passed since the first frame.
+    fn pace(&mut self, stamp: u64) {
+        let Some(speed) = self.speed else { return };
+        let (t0, s0) = *self.started.get_or_insert((Instant::now(), stamp));
+        let due = t0 + Duration::from_secs_f64(stamp.saturating_sub(s0) as f64 * 1e-9 / speed);
+        let now = Instant::now();
+        if due > now {
+            let wait = due - now;
+            if wait > MAX_PACING_SLEEP {
+                // A gap in the recording: shorten it, keep the later spacing.
+                if let Some((t, _)) = self.started.as_mut() {
+                    *t = t.checked_sub(wait - MAX_PACING_SLEEP).unwrap_or(*t);
+                }
+            }
+            std::thread::sleep(wait.min(MAX_PACING_SLEEP));
+        }
+    }
+}
