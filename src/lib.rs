@@ -19,6 +19,7 @@ pub fn builtin_registry() -> PluginRegistry {
     r.register::<radarflow_plugin_tensor_source::TensorSource>()
         .register::<radarflow_plugin_affine::Affine>()
         .register::<radarflow_plugin_stats_sink::StatsSink>()
-        .register::<radarflow_plugin_coloradar::ColoradarSource>();
+        .register::<radarflow_plugin_coloradar::ColoradarSource>()
+        .register::<radarflow_plugin_lidar_depth::LidarDepth>();
     r
 }

@@ -1,0 +1,244 @@
+//! `lidar-depth`: a LiDAR scan (already in the radar frame) projected into the
+//! radar's cylindrical depth image, the label for training and evaluation.
+//!
+//! For each point: `az = atan2(y, x)`, `el = asin(z / r)`, the nearest bin of
+//! the radar message's angle tables (sorted, binary search), keeping the
+//! nearest range per pixel. Points outside the tables' span (more than half
+//! the end bins' spacing beyond the first or last centre) are ignored, not
+//! clamped into the border bins. Empty pixels hold `empty_depth`; `valid` is
+//! 1 where the depth is below the last range bin centre (in range).
+
+#![warn(missing_docs)]
+
+use radarflow_core::kinds::{DepthImage, PointCloud, RadarVolume};
+use radarflow_core::prelude::*;
+
+/// The `lidar-depth` plugin.
+pub struct LidarDepth {
+    empty: f32,
+    mask: Vec<u8>,
+}
+
+/// Nearest index of `x` in ascending `table`, or `None` when `x` lies more
+/// than half a bin outside the table's ends.
+pub fn nearest_bin(table: &[f32], x: f32) -> Option<usize> {
+    let n = table.len();
+    if n == 0 || !x.is_finite() {
+        return None;
+    }
+    if n == 1 {
+        return Some(0);
+    }
+    let lo_edge = table[0] - 0.5 * (table[1] - table[0]);
+    let hi_edge = table[n - 1] + 0.5 * (table[n - 1] - table[n - 2]);
+    if x < lo_edge || x > hi_edge {
+        return None;
+    }
+    let i = table.partition_point(|&t| t < x);
+    Some(if i == 0 {
+        0
+    } else if i == n {
+        n - 1
+    } else if x - table[i - 1] <= table[i] - x {
+        i - 1
+    } else {
+        i
+    })
+}
+
+/// Projects points into a depth image over the given tables; returns
+/// `(depth, valid)`, row-major `[elev][azim]`.
+pub fn project(
+    points: impl Iterator<Item = [f32; 4]>,
+    azimuth: &[f32],
+    elevation: &[f32],
+    r_max: f32,
+    empty: f32,
+    depth: &mut [f32],
+    valid: &mut [u8],
+) {
+    let na = azimuth.len();
+    depth.fill(f32::INFINITY);
+    for p in points {
+        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        if r.is_nan() || r <= 0.0 || !r.is_finite() {
+            continue;
+        }
+        let az = p[1].atan2(p[0]);
+        let el = (p[2] / r).clamp(-1.0, 1.0).asin();
+        let (Some(a), Some(e)) = (nearest_bin(azimuth, az), nearest_bin(elevation, el)) else {
+            continue;
+        };
+        let d = &mut depth[e * na + a];
+        if r < *d {
+            *d = r;
+        }
+    }
+    for (d, v) in depth.iter_mut().zip(valid.iter_mut()) {
+        if d.is_infinite() {
+            *d = empty;
+        }
+        *v = u8::from(*d < r_max);
+    }
+}
+
+impl Plugin for LidarDepth {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new("lidar-depth", "LiDAR into the radar's cylindrical depth image (the label).")
+            .version(env!("CARGO_PKG_VERSION"))
+            .doc("Inputs: `lidar` (point cloud in the radar frame, e.g. the coloradar source's) and `radar` \
+                  (for its angle tables and range bins). Output `depth`: nearest range per (elevation, azimuth) \
+                  bin, `empty_depth` where no point fell, `valid` = depth < last range bin centre. \
+                  Points outside the tables' angular span are ignored.")
+            .param(ParamSpec::optional("empty_depth", ParamKind::Float, ParamValue::Float(10.0), "depth of pixels without a point, m"))
+            .input(PortSpec::new("lidar", PointCloud::schema(None), "scan in the radar frame"))
+            .input(PortSpec::new("radar", RadarVolume::schema(None, None, None), "volume whose bins define the image"))
+            .output(PortSpec::new("depth", DepthImage::schema(None, None), "depth image [elev, azim]"))
+    }
+
+    fn output_schemas(_params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        let dim = |name: &str| -> Option<usize> {
+            let t = inputs.get("radar")?.tensor(name)?;
+            t.shape.concrete().and_then(|s| s.first().copied())
+        };
+        Ok(PortSchemas::from([(
+            "depth".to_string(),
+            DepthImage::schema(dim("elevation"), dim("azimuth")),
+        )]))
+    }
+
+    fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
+        Ok(LidarDepth {
+            empty: params.f64("empty_depth")? as f32,
+            mask: Vec::new(),
+        })
+    }
+
+    fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        let radar = inputs.require("radar")?;
+        let lidar = inputs.require("lidar")?;
+        let vol = RadarVolume::view(radar)?;
+        let cloud = PointCloud::view(lidar)?;
+        let (ne, na, _) = vol.dims();
+        let r_max = vol.range().last().copied().unwrap_or(0.0);
+        let mut out = outputs.lend_shaped("depth", &[&[ne, na], &[ne, na], &[na], &[ne]])?;
+        *out.header_mut() = *radar.header();
+        out.tensor_mut::<f32>("azimuth")?
+            .data_mut()
+            .copy_from_slice(vol.azimuth());
+        out.tensor_mut::<f32>("elevation")?
+            .data_mut()
+            .copy_from_slice(vol.elevation());
+        // depth and valid are two tensors of one buffer: project into depth
+        // with the mask in a scratch buffer, then copy the mask in.
+        self.mask.resize(ne * na, 0);
+        project(
+            cloud.iter(),
+            vol.azimuth(),
+            vol.elevation(),
+            r_max,
+            self.empty,
+            out.tensor_mut::<f32>("depth")?.data_mut(),
+            &mut self.mask,
+        );
+        out.tensor_mut::<u8>("valid")?
+            .data_mut()
+            .copy_from_slice(&self.mask);
+        outputs.send("depth", out)?;
+        Ok(Flow::Continue)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tables() -> (Vec<f32>, Vec<f32>) {
+        let c = radarflow_plugin_coloradar::format::Calibration::mmwcas_default();
+        let az = c.heatmap.azimuth_bins.iter().map(|&x| x as f32).collect();
+        let el = c.heatmap.elevation_bins[8..24]
+            .iter()
+            .map(|&x| x as f32)
+            .collect();
+        (az, el)
+    }
+
+    fn point(r: f32, az: f32, el: f32) -> [f32; 4] {
+        [
+            r * el.cos() * az.cos(),
+            r * el.cos() * az.sin(),
+            r * el.sin(),
+            1.0,
+        ]
+    }
+
+    fn image(points: &[[f32; 4]]) -> (Vec<f32>, Vec<u8>) {
+        let (az, el) = tables();
+        let mut d = vec![0.0; az.len() * el.len()];
+        let mut v = vec![0; d.len()];
+        project(points.iter().copied(), &az, &el, 7.59, 10.0, &mut d, &mut v);
+        (d, v)
+    }
+
+    #[test]
+    fn points_land_in_the_nearest_bins_keeping_the_nearest_range() {
+        let (az, el) = tables();
+        // Exactly at bin centres (azimuth 100, elevation row 5), and a
+        // nearer point slightly off the same centre.
+        let (a, e) = (100, 5);
+        let far = point(4.0, az[a], el[e]);
+        let near = point(
+            2.5,
+            az[a] + 0.3 * (az[a + 1] - az[a]),
+            el[e] - 0.2 * (el[e] - el[e - 1]),
+        );
+        let other = point(9.0, az[3], el[15]);
+        let (d, v) = image(&[far, near, other]);
+        let na = az.len();
+        assert!((d[e * na + a] - 2.5).abs() < 1e-5);
+        assert_eq!(v[e * na + a], 1);
+        assert!((d[15 * na + 3] - 9.0).abs() < 1e-5);
+        assert_eq!(v[15 * na + 3], 0, "beyond r_max: not in range");
+        let filled = d.iter().filter(|&&x| x != 10.0).count();
+        assert_eq!(filled, 2);
+        assert_eq!(d[0], 10.0, "empty pixels hold empty_depth");
+        assert_eq!(v[0], 0, "and are not valid");
+        // Mask threshold: strictly below the last range bin centre.
+        let (d, v) = image(&[point(7.58, az[10], el[2]), point(7.6, az[11], el[2])]);
+        assert_eq!((v[2 * na + 10], v[2 * na + 11]), (1, 0));
+        assert!((d[2 * na + 11] - 7.6).abs() < 1e-5);
+    }
+
+    #[test]
+    fn points_outside_the_span_are_ignored_not_clamped() {
+        let (az, el) = tables();
+        // Behind the sensor, far above the cropped elevation rows (+-16 deg
+        // for rows 8..24), and at the origin.
+        let (d, _) = image(&[
+            point(3.0, 3.0, 0.0),
+            point(3.0, 0.0, 0.6),
+            point(3.0, 0.0, -0.6),
+            [0.0, 0.0, 0.0, 1.0],
+            [f32::NAN, 0.0, 0.0, 1.0],
+        ]);
+        assert!(d.iter().all(|&x| x == 10.0));
+        // Just inside half a bin beyond the last elevation centre still lands there.
+        let last = el[el.len() - 1];
+        let step = last - el[el.len() - 2];
+        let (d, _) = image(&[point(3.0, az[64], last + 0.45 * step)]);
+        assert!((d[(el.len() - 1) * az.len() + 64] - 3.0).abs() < 1e-5);
+        let (d, _) = image(&[point(3.0, az[64], last + 0.55 * step)]);
+        assert!(d.iter().all(|&x| x == 10.0));
+    }
+
+    #[test]
+    fn nearest_bin_breaks_ties_low_and_rejects_outside() {
+        let t = [0.0, 1.0, 3.0];
+        assert_eq!(nearest_bin(&t, 0.5), Some(0));
+        assert_eq!(nearest_bin(&t, 2.1), Some(2));
+        assert_eq!(nearest_bin(&t, -0.5), Some(0));
+        assert_eq!(nearest_bin(&t, -0.51), None);
+        assert_eq!(nearest_bin(&t, 4.0), Some(2));
+        assert_eq!(nearest_bin(&t, 4.01), None);
+    }
+}
