@@ -77,6 +77,17 @@ pub enum Command {
         /// A plugin name, or a path to a plugin library.
         name: Option<String>,
     },
+    /// Draw PNGs of a ColoRadar-layout sequence (calib at SEQUENCE/../calib).
+    Render {
+        /// The sequence folder.
+        sequence: PathBuf,
+        /// Output folder.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Frames to draw (0: all).
+        #[arg(long, default_value_t = 0)]
+        frames: usize,
+    },
 }
 
 /// The progress bar, when one is shown, so log lines can be printed above it.
@@ -163,6 +174,20 @@ pub fn main_with(cli: Cli) -> ExitCode {
             Err(code) => code,
         },
         Command::Plugins { name } => plugins(&cli, name.as_deref()),
+        Command::Render {
+            sequence,
+            out,
+            frames,
+        } => match radarflow_plugin_render::render_sequence(sequence, out, *frames) {
+            Ok(n) => {
+                println!("wrote {n} frames to {}", out.display());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
+            }
+        },
     }
 }
 
