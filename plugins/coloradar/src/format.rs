@@ -1133,6 +1133,24 @@ fn write_le(path: &Path, bytes: &[u8]) -> io::Result<()> {
     fs::write(path, bytes)
 }
 
+/// Index of the first NaN or infinity. Branch-free per block (so it
+/// vectorises); only a bad block is searched element by element.
+pub fn first_non_finite(values: &[f32]) -> Option<usize> {
+    const BLOCK: usize = 1024;
+    for (b, block) in values.chunks(BLOCK).enumerate() {
+        let bad = block.iter().fold(0u32, |acc, x| {
+            acc | u32::from(x.to_bits() & 0x7f80_0000 == 0x7f80_0000)
+        });
+        if bad != 0 {
+            return block
+                .iter()
+                .position(|x| !x.is_finite())
+                .map(|i| b * BLOCK + i);
+        }
+    }
+    None
+}
+
 /// A validated sequence folder: every stamp, pose and IMU sample in memory,
 /// the binary files checked for size (their contents are read per frame).
 #[derive(Clone, Debug)]
@@ -1408,7 +1426,7 @@ impl Sequence {
             })?;
         #[cfg(target_endian = "big")]
         compile_error!("the ColoRadar reader assumes a little-endian host");
-        if let Some(i) = out.iter().position(|x| !x.is_finite()) {
+        if let Some(i) = first_non_finite(out) {
             return Err(FormatError::NotFinite {
                 path,
                 index: elev.start * slab + i,
