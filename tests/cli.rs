@@ -53,10 +53,14 @@ fn check_lists_every_mistake_of_a_broken_graph_with_file_line_and_key() {
     }
     assert!(err.contains("did you mean `rate_hz`?"), "{err}");
     assert!(err.contains("did you mean `radar/tensor`?"), "{err}");
-    assert!(
-        err.contains("known plugins: affine, stats-sink, tensor-source"),
-        "{err}"
-    );
+    // Every registered plugin is listed (more join as stages land).
+    let known = err
+        .lines()
+        .find(|l| l.contains("(known plugins: affine, "))
+        .unwrap_or_else(|| panic!("no list of known plugins in:\n{err}"));
+    for p in ["stats-sink", "tensor-source", "coloradar"] {
+        assert!(known.contains(p), "{known}");
+    }
     assert!(
         err.contains("6 errors in tests/graphs/broken.toml"),
         "{err}"
