@@ -110,6 +110,10 @@ pub struct EdgeMetrics {
     pub max_queued: u64,
     /// Producer time spent waiting on a full queue (`block`), milliseconds.
     pub blocked_ms: f64,
+    /// Frames missing from the header sequence numbers that arrived on this
+    /// edge (lost upstream or here, such as while a crashed stage restarted).
+    /// Counted across processes; 0 in threads mode.
+    pub sequence_gaps: u64,
 }
 
 /// A node failure, named.
@@ -232,6 +236,16 @@ impl fmt::Display for RunReport {
                 e.dropped_unmatched,
                 e.max_queued,
                 e.blocked_ms
+            )?;
+        }
+        for e in self.edges.iter().filter(|e| e.sequence_gaps > 0) {
+            writeln!(
+                f,
+                "  gap: {} -> {} missed {} frame{} (sequence numbers skipped)",
+                e.from,
+                e.to,
+                e.sequence_gaps,
+                if e.sequence_gaps == 1 { "" } else { "s" }
             )?;
         }
         for fail in &self.failures {

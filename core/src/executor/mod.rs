@@ -21,7 +21,9 @@ pub use metrics::{EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOut
 pub use stop_signal::StopSignal;
 
 use crate::graph::{Graph, RuntimeMode};
-use crate::plugin::NodeContext;
+use crate::message::Message;
+use crate::plugin::{NodeContext, OutputBackend};
+use crossbeam_channel::Receiver;
 use node_thread::{NodeResult, NodeShared, NodeTask, run_node};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -30,6 +32,102 @@ use std::sync::atomic::Ordering;
 use std::thread::JoinHandle;
 use std::time::Instant;
 use thread_outputs::{OutputPort, ThreadOutputs};
+
+/// The output side of a running node: a transport's [`OutputBackend`] that
+/// also knows when no consumer is left. Threads mode and the shared-memory
+/// transport of process isolation implement it.
+pub trait NodeOutputs: OutputBackend {
+    /// Whether this node feeds at least one edge and every consumer has
+    /// ended: then there is no one left to produce for.
+    fn all_consumers_gone(&self) -> bool;
+}
+
+/// One input of a node run by [`run_single_node`]: messages in arrival
+/// order (the channel closes at end of stream) and the edge's counters.
+pub struct SingleInput {
+    /// Messages of the edge; disconnecting it is end of stream.
+    pub receiver: Receiver<Message>,
+    /// Counters of the edge (unmatched drops are counted here).
+    pub stats: Arc<EdgeStats>,
+}
+
+/// What [`run_single_node`] reports.
+#[derive(Clone, Debug)]
+pub struct SingleNodeReport {
+    /// The node's figures; `sent` is left at 0 for the transport to fill in.
+    pub metrics: NodeMetrics,
+    /// The failure that ended the node, if any.
+    pub failure: Option<NodeFailure>,
+}
+
+/// Runs node `index` of `graph` on the calling thread with the given inputs
+/// (in the node's input order) and outputs, under the same rules as threads
+/// mode (firing, synchronisation, in-process restarts, end of stream).
+/// This is how a node runs in a child process of process isolation.
+pub fn run_single_node<O: NodeOutputs>(
+    graph: &Graph,
+    index: usize,
+    inputs: Vec<SingleInput>,
+    outputs: O,
+    stop: StopSignal,
+) -> SingleNodeReport {
+    let node = &graph.nodes[index];
+    let desc = node.factory.descriptor();
+    let (receivers, input_stats): (Vec<_>, Vec<_>) =
+        inputs.into_iter().map(|i| (i.receiver, i.stats)).unzip();
+    let shared = Arc::new(NodeShared::default());
+    let task = NodeTask {
+        node: node.clone(),
+        ctx: NodeContext {
+            node_id: node.id.clone(),
+            graph_dir: graph.dir(),
+            input_schemas: node.input_schemas.clone(),
+            output_schemas: node.output_schemas.clone(),
+        },
+        input_names: node.inputs.iter().map(|e| e.port.clone()).collect(),
+        output_names: desc.outputs.iter().map(|p| p.name.clone()).collect(),
+        receivers,
+        input_stats,
+        sync_windows: node.inputs.iter().map(|e| e.queue.depth).collect(),
+        outputs,
+        stop: stop.clone(),
+        shared: shared.clone(),
+    };
+    let (id, plugin) = (node.id.clone(), desc.name.clone());
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_node(task)))
+        .unwrap_or_else(|payload| {
+            stop.request();
+            NodeResult::crashed(&id, &plugin, payload.as_ref())
+        });
+    let failure = r.failure.clone();
+    let fired = shared.fired.load(Ordering::Relaxed);
+    SingleNodeReport {
+        metrics: node_metrics(id, plugin, r, fired, 0),
+        failure,
+    }
+}
+
+fn node_metrics(id: String, plugin: String, r: NodeResult, fired: u64, sent: u64) -> NodeMetrics {
+    let active = match (r.first_fire, r.last_fire) {
+        (Some(a), Some(b)) => b.duration_since(a).as_secs_f64(),
+        _ => 0.0,
+    };
+    NodeMetrics {
+        id,
+        plugin,
+        outcome: r.outcome,
+        fired,
+        sent,
+        latency: LatencySummary::from_samples(r.latencies_ns, r.calls, r.max_ns),
+        throughput_hz: if active > 0.0 && fired > 1 {
+            (fired - 1) as f64 / active
+        } else {
+            0.0
+        },
+        restarts: r.restarts,
+        errors: r.errors,
+    }
+}
 
 /// Why a run could not start.
 #[derive(Debug)]
@@ -268,28 +366,11 @@ impl RunningGraph {
                 .join()
                 .unwrap_or_else(|payload| NodeResult::crashed(&id, &plugin, payload.as_ref()));
             let fired = self.shared[i].fired.load(Ordering::Relaxed);
-            let active = match (r.first_fire, r.last_fire) {
-                (Some(a), Some(b)) => b.duration_since(a).as_secs_f64(),
-                _ => 0.0,
-            };
             if let Some(f) = r.failure.clone() {
                 failures.push(f);
             }
-            nodes.push(NodeMetrics {
-                id,
-                plugin,
-                outcome: r.outcome,
-                fired,
-                sent: self.sent[i].iter().map(|s| s.load(Ordering::Relaxed)).sum(),
-                latency: LatencySummary::from_samples(r.latencies_ns, r.calls, r.max_ns),
-                throughput_hz: if active > 0.0 && fired > 1 {
-                    (fired - 1) as f64 / active
-                } else {
-                    0.0
-                },
-                restarts: r.restarts,
-                errors: r.errors,
-            });
+            let sent = self.sent[i].iter().map(|s| s.load(Ordering::Relaxed)).sum();
+            nodes.push(node_metrics(id, plugin, r, fired, sent));
         }
         let edges = self
             .edges
@@ -302,6 +383,7 @@ impl RunningGraph {
                 dropped_unmatched: e.stats.dropped_unmatched.load(Ordering::Relaxed),
                 max_queued: e.stats.max_queued.load(Ordering::Relaxed),
                 blocked_ms: e.stats.blocked_ns.load(Ordering::Relaxed) as f64 / 1e6,
+                sequence_gaps: 0,
             })
             .collect();
         let interrupted = self.stop.is_requested() && failures.is_empty();

@@ -2,11 +2,11 @@
 //! ticks, for sources), restart on failure if allowed, stop, and close its
 //! outputs so end of stream flows downstream.
 
+use crate::executor::NodeOutputs;
 use crate::executor::StopSignal;
 use crate::executor::edge::EdgeStats;
 use crate::executor::input_sync::InputSync;
 use crate::executor::metrics::{NodeFailure, NodeOutcome};
-use crate::executor::thread_outputs::ThreadOutputs;
 use crate::graph::{GraphNode, QueuePolicy, RestartPolicy, SourceRate};
 use crate::message::{FrameId, Message, MessageHeader};
 use crate::node::{Node, PluginFactory};
@@ -75,7 +75,7 @@ impl NodeResult {
 }
 
 /// Everything a node thread needs.
-pub struct NodeTask {
+pub struct NodeTask<O> {
     pub node: GraphNode,
     pub ctx: NodeContext,
     pub input_names: Vec<String>,
@@ -84,7 +84,7 @@ pub struct NodeTask {
     pub input_stats: Vec<Arc<EdgeStats>>,
     /// Per input: most messages held back by `exact` sync awaiting partners.
     pub sync_windows: Vec<usize>,
-    pub outputs: ThreadOutputs,
+    pub outputs: O,
     pub stop: StopSignal,
     pub shared: Arc<NodeShared>,
 }
@@ -166,7 +166,7 @@ impl Runner {
         &mut self,
         r: Result<Flow, PluginError>,
         node: &mut Option<Box<dyn Node>>,
-        outputs: &ThreadOutputs,
+        outputs: &impl NodeOutputs,
     ) -> Option<NodeOutcome> {
         match r {
             Ok(Flow::Continue) if outputs.all_consumers_gone() => Some(self.no_consumers_left()),
@@ -245,7 +245,7 @@ fn fire(
     node: &mut dyn Node,
     inputs: &Inputs,
     names: &[String],
-    outputs: &mut ThreadOutputs,
+    outputs: &mut dyn NodeOutputs,
     header: MessageHeader,
     rec: &mut Recorder,
     shared: &NodeShared,
@@ -259,7 +259,7 @@ fn fire(
 }
 
 /// Runs a node to its end. Called on the node's own thread.
-pub fn run_node(task: NodeTask) -> NodeResult {
+pub fn run_node<O: NodeOutputs>(task: NodeTask<O>) -> NodeResult {
     let NodeTask {
         node: gnode,
         ctx,
@@ -360,12 +360,12 @@ pub fn run_node(task: NodeTask) -> NodeResult {
     }
 }
 
-fn run_source(
+fn run_source<O: NodeOutputs>(
     gnode: &GraphNode,
     node: &mut Option<Box<dyn Node>>,
     runner: &mut Runner,
     output_names: &[String],
-    outputs: &mut ThreadOutputs,
+    outputs: &mut O,
     rec: &mut Recorder,
 ) -> NodeOutcome {
     let period = match gnode.rate {
@@ -412,7 +412,7 @@ fn run_source(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn run_consumer(
+fn run_consumer<O: NodeOutputs>(
     gnode: &GraphNode,
     node: &mut Option<Box<dyn Node>>,
     runner: &mut Runner,
@@ -421,7 +421,7 @@ fn run_consumer(
     receivers: &[Receiver<Message>],
     input_stats: &[Arc<EdgeStats>],
     sync_windows: &[usize],
-    outputs: &mut ThreadOutputs,
+    outputs: &mut O,
     rec: &mut Recorder,
 ) -> NodeOutcome {
     let lossless: Vec<bool> = gnode

@@ -297,6 +297,7 @@ impl Builder {
 const Q: QueueConfig = QueueConfig {
     depth: 4,
     policy: QueuePolicy::Block,
+    spin: false,
 };
 
 fn run_with_timeout(g: &Graph) -> RunReport {
@@ -383,6 +384,7 @@ fn drop_oldest_counts_every_drop() {
     let q = QueueConfig {
         depth: 2,
         policy: QueuePolicy::DropOldest,
+        spin: false,
     };
     b.add::<Counter>("src", &[("frames", ParamValue::Int(200))], &[]);
     b.add::<Collect>(
@@ -415,6 +417,7 @@ fn block_loses_nothing() {
     let q = QueueConfig {
         depth: 2,
         policy: QueuePolicy::Block,
+        spin: false,
     };
     b.add::<Counter>("src", &[("frames", ParamValue::Int(100))], &[]);
     b.add::<Collect>(
@@ -590,6 +593,7 @@ fn exact_sync_behind_a_slow_branch_loses_nothing_under_block() {
     let q = QueueConfig {
         depth: 2,
         policy: QueuePolicy::Block,
+        spin: false,
     };
     b.add::<Counter>("src", &[("frames", ParamValue::Int(40))], &[]);
     b.add::<Relay>(

@@ -98,14 +98,14 @@ pub struct ThreadOutputs {
     pub ports: Vec<OutputPort>,
 }
 
-impl ThreadOutputs {
-    /// Whether this node feeds at least one edge and every consumer has
-    /// ended: then there is no one left to produce for.
-    pub fn all_consumers_gone(&self) -> bool {
+impl crate::executor::NodeOutputs for ThreadOutputs {
+    fn all_consumers_gone(&self) -> bool {
         let mut senders = self.ports.iter().flat_map(|p| p.senders.iter()).peekable();
         senders.peek().is_some() && senders.all(|s| !s.alive())
     }
+}
 
+impl ThreadOutputs {
     fn port(&mut self, port: usize) -> Result<&mut OutputPort, PluginError> {
         self.ports
             .get_mut(port)

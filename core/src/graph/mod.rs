@@ -11,6 +11,7 @@
 //! mode = "threads"              # "threads" | "processes"
 //! plugin_path = ["plugins/lib"] # relative to the graph file's folder
 //! log_level = "info"
+//! shm_budget = "512MiB"         # most shared memory for edges between processes
 //!
 //! [[node]]
 //! id = "radar"                  # required, unique, [A-Za-z0-9_-]+
@@ -31,6 +32,8 @@
 //! inputs = { tensor = "radar/tensor" }      # port = "node/port"
 //! # or, with this input's own queue:
 //! # inputs = { tensor = { from = "radar/tensor", depth = 8, policy = "drop_oldest" } }
+//! # across processes, `spin = true` busy-polls instead of sleeping until woken:
+//! # inputs = { tensor = { from = "radar/tensor", spin = true } }
 //! ```
 //!
 //! [`load_graph`] checks everything at once (syntax, keys, types, ids,
@@ -54,4 +57,7 @@ pub use export::{to_dot, to_mermaid};
 pub use load::{load_graph, load_graph_str};
 pub use model::*;
 pub use overrides::ParamOverride;
-pub use report::{EdgeMemory, MessageSize, check_report, edge_memory};
+pub use report::{
+    EdgeMemory, MessageSize, SHM_IN_FLIGHT, SHM_LOANS, ShmMemory, check_report, edge_memory,
+    shm_memory, shm_problems,
+};

@@ -36,6 +36,9 @@ pub struct QueueConfig {
     pub depth: usize,
     /// Full-queue behaviour.
     pub policy: QueuePolicy,
+    /// Across processes: the consumer busy-polls shared memory instead of
+    /// sleeping until an event wakes it (lowest latency, one core busy).
+    pub spin: bool,
 }
 
 impl Default for QueueConfig {
@@ -43,6 +46,7 @@ impl Default for QueueConfig {
         QueueConfig {
             depth: 4,
             policy: QueuePolicy::Block,
+            spin: false,
         }
     }
 }
@@ -171,6 +175,8 @@ pub struct RuntimeConfig {
     pub plugin_path: Vec<PathBuf>,
     /// Log filter (`info`, `debug`, `radarflow=trace`...).
     pub log_level: String,
+    /// Most shared memory the edges between processes may take, in bytes.
+    pub shm_budget: Option<u64>,
 }
 
 impl Default for RuntimeConfig {
@@ -179,6 +185,7 @@ impl Default for RuntimeConfig {
             mode: RuntimeMode::Threads,
             plugin_path: Vec::new(),
             log_level: String::from("info"),
+            shm_budget: None,
         }
     }
 }
@@ -204,6 +211,11 @@ impl Graph {
     /// The node with id `id`.
     pub fn node(&self, id: &str) -> Option<&GraphNode> {
         self.nodes.iter().find(|n| n.id == id)
+    }
+
+    /// Whether node `i` runs in a process of its own.
+    pub fn is_isolated(&self, i: usize) -> bool {
+        self.runtime.mode == RuntimeMode::Processes || self.nodes[i].isolate
     }
 
     /// Folder of the graph file, for resolving relative paths.

@@ -99,7 +99,41 @@ pub(crate) struct RawGraph {
     pub mode: Option<RuntimeMode>,
     pub plugin_path: Vec<At<String>>,
     pub log_level: Option<String>,
+    pub shm_budget: Option<u64>,
     pub nodes: Vec<RawNode>,
+}
+
+/// `4096`, `"64KiB"`, `"512 MiB"`, `"2GiB"`, `"1.5GB"`: bytes.
+pub(crate) fn parse_bytes(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (num, unit) = (t[..split].trim(), t[split..].trim());
+    let x: f64 = num
+        .parse()
+        .map_err(|_| format!("found {text:?}, which does not start with a number"))?;
+    let scale: f64 = match unit.to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kib" => 1024.0,
+        "m" | "mib" => 1024.0 * 1024.0,
+        "g" | "gib" => 1024.0 * 1024.0 * 1024.0,
+        "t" | "tib" => 1024.0f64.powi(4),
+        "kb" => 1e3,
+        "mb" => 1e6,
+        "gb" => 1e9,
+        "tb" => 1e12,
+        _ => {
+            return Err(format!(
+                "unknown unit `{unit}` in {text:?} (B, KiB, MiB, GiB, KB, MB, GB)"
+            ));
+        }
+    };
+    let b = x * scale;
+    if !b.is_finite() || b < 1.0 || b > u64::MAX as f64 {
+        return Err(format!("{text:?} is not a positive size"));
+    }
+    Ok(b as u64)
 }
 
 /// Converts a TOML value to a param value (no tables or datetimes).
@@ -398,6 +432,9 @@ impl<'m, 'f> Reader<'m, 'f> {
                 _ => QueuePolicy::DropOldest,
             };
         }
+        if let Field::Ok(s) = self.boolean(table, "spin", scope) {
+            q.spin = s.value;
+        }
         q
     }
 
@@ -453,7 +490,11 @@ impl<'m, 'f> Reader<'m, 'f> {
             return;
         };
         let t = t.value;
-        self.check_keys(t, &["mode", "plugin_path", "log_level"], &scope);
+        self.check_keys(
+            t,
+            &["mode", "plugin_path", "log_level", "shm_budget"],
+            &scope,
+        );
         if let Field::Ok(m) = self.choice(t, "mode", &scope, &["threads", "processes"]) {
             raw.mode = Some(match m.value {
                 "threads" => RuntimeMode::Threads,
@@ -483,6 +524,26 @@ impl<'m, 'f> Reader<'m, 'f> {
         }
         if let Field::Ok(l) = self.string(t, "log_level", &scope) {
             raw.log_level = Some(l.value);
+        }
+        if let Some(v) = t.get("shm_budget") {
+            let bytes = match v.get_ref() {
+                DeValue::Integer(_) => match param_value(v.get_ref()) {
+                    Ok(ParamValue::Int(n)) if n > 0 => Ok(n as u64),
+                    _ => Err(format!("found {}", describe(v.get_ref()))),
+                },
+                DeValue::String(s) => parse_bytes(s),
+                other => Err(format!("found {}", describe(other))),
+            };
+            match bytes {
+                Ok(b) => raw.shm_budget = Some(b),
+                Err(e) if !recovered(v) => self.push(
+                    v.span(),
+                    (scope.key)("shm_budget"),
+                    format!("[runtime]: `shm_budget` must be a positive number of bytes or a size such as \"512MiB\": {e}"),
+                    None,
+                ),
+                Err(_) => {}
+            }
         }
     }
 
@@ -610,7 +671,7 @@ impl<'m, 'f> Reader<'m, 'f> {
                 label: scope.label.clone(),
                 key: Box::new(|k| (scope.key)(&format!("queue.{k}"))),
             };
-            self.check_keys(q.value, &["depth", "policy"], &qscope);
+            self.check_keys(q.value, &["depth", "policy", "spin"], &qscope);
             queue = self.queue_fields(q.value, &qscope, queue);
         }
 
@@ -639,7 +700,7 @@ impl<'m, 'f> Reader<'m, 'f> {
                             label: format!("{}: input `{port}`", scope.label),
                             key: Box::new(|k| (scope.key)(&format!("{key}.{k}"))),
                         };
-                        self.check_keys(it, &["from", "depth", "policy"], &iscope);
+                        self.check_keys(it, &["from", "depth", "policy", "spin"], &iscope);
                         match self.string(it, "from", &iscope) {
                             Field::Ok(f) => input.from = Some(f),
                             Field::Missing => self.push(

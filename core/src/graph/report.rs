@@ -3,7 +3,7 @@
 
 use super::export::queue_label;
 use super::model::{Graph, QueueConfig, RuntimeMode, SourceRate, SyncKey, SyncPolicy};
-use crate::message::{MessageLayout, PortSchema};
+use crate::message::{MessageLayout, PortSchema, TENSOR_ALIGN};
 use std::fmt::Write;
 
 /// Size of one message on an edge.
@@ -81,6 +81,217 @@ pub fn edge_memory(graph: &Graph) -> Vec<EdgeMemory> {
         }
     }
     out
+}
+
+/// Samples a consumer in another process may hold besides its queue: the one
+/// being processed, one handed over to the node's thread, one being received.
+pub const SHM_IN_FLIGHT: usize = 3;
+/// Samples a producer may have lent at once.
+pub const SHM_LOANS: usize = 2;
+
+/// Shared memory of one producing port whose messages cross a process
+/// boundary: one publish-subscribe service with one segment, sized up front.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShmMemory {
+    /// Producer node index.
+    pub from_node: usize,
+    /// Producer port.
+    pub from_port: String,
+    /// Consumers `(node index, port)`.
+    pub readers: Vec<(usize, String)>,
+    /// Deepest queue among the readers (every reader's buffer has this size).
+    pub depth: usize,
+    /// Samples each reader may hold besides its queue.
+    pub in_flight: usize,
+    /// One message.
+    pub message: MessageSize,
+    /// Bytes of one sample's payload (the largest message, padding
+    /// included), or `None` when the size is dynamic.
+    pub slot_bytes: Option<usize>,
+    /// Samples in the segment: `readers x (depth + in_flight) + loans`.
+    pub slots: usize,
+    /// `slot_bytes x slots`.
+    pub bytes: Option<usize>,
+}
+
+/// The shared memory of every port that feeds another process (in
+/// processes mode: every connected port), producers in file order.
+pub fn shm_memory(graph: &Graph) -> Vec<ShmMemory> {
+    let mut out: Vec<ShmMemory> = Vec::new();
+    for e in edge_memory(graph) {
+        if !(graph.is_isolated(e.from_node) || graph.is_isolated(e.to_node)) {
+            continue;
+        }
+        let consumer = &graph.nodes[e.to_node];
+        let in_flight = SHM_IN_FLIGHT
+            + if consumer.inputs.len() > 1 {
+                e.queue.depth
+            } else {
+                0
+            };
+        let i = match out
+            .iter()
+            .position(|s| s.from_node == e.from_node && s.from_port == e.from_port)
+        {
+            Some(i) => i,
+            None => {
+                let schema = graph.nodes[e.from_node].output_schemas.get(&e.from_port);
+                let tensors = schema
+                    .and_then(|s| s.tensors.as_ref())
+                    .map_or(0, |t| t.len());
+                let slot_bytes = match e.message {
+                    MessageSize::Fixed(b) => Some(b),
+                    // Bounded: the payload plus the worst alignment padding.
+                    MessageSize::Max(b) => Some(b + tensors * TENSOR_ALIGN),
+                    MessageSize::Dynamic => None,
+                };
+                out.push(ShmMemory {
+                    from_node: e.from_node,
+                    from_port: e.from_port.clone(),
+                    readers: Vec::new(),
+                    depth: 0,
+                    in_flight: 0,
+                    message: e.message,
+                    slot_bytes,
+                    slots: 0,
+                    bytes: None,
+                });
+                out.len() - 1
+            }
+        };
+        let s = &mut out[i];
+        s.readers.push((e.to_node, e.port.clone()));
+        s.depth = s.depth.max(e.queue.depth);
+        s.in_flight = s.in_flight.max(in_flight);
+    }
+    for s in &mut out {
+        s.slots = s.readers.len() * (s.depth + s.in_flight) + SHM_LOANS;
+        s.bytes = s.slot_bytes.map(|b| b * s.slots);
+    }
+    out
+}
+
+/// Why the edges between processes cannot be laid out: a message of
+/// dynamic size, or more shared memory than `[runtime] shm_budget`. Each
+/// problem is one line with the numbers.
+pub fn shm_problems(graph: &Graph) -> Vec<String> {
+    let services = shm_memory(graph);
+    let mut problems = Vec::new();
+    for s in &services {
+        if s.bytes.is_none() {
+            problems.push(format!(
+                "`{}/{}` feeds another process with messages of dynamic size: shared memory is sized up front, so give the port a bounded shape (`<=N`)",
+                graph.nodes[s.from_node].id, s.from_port
+            ));
+        }
+    }
+    let total: usize = services.iter().filter_map(|s| s.bytes).sum();
+    if let Some(budget) = graph.runtime.shm_budget
+        && total as u64 > budget
+    {
+        let mut parts: Vec<(usize, String)> = services
+            .iter()
+            .filter_map(|s| {
+                s.bytes.map(|b| {
+                    (
+                        b,
+                        format!(
+                            "{}/{} {}",
+                            graph.nodes[s.from_node].id,
+                            s.from_port,
+                            human_bytes(b)
+                        ),
+                    )
+                })
+            })
+            .collect();
+        parts.sort_by(|a, b| b.0.cmp(&a.0));
+        problems.push(format!(
+            "the edges between processes need {} ({total} B) of shared memory, over [runtime] shm_budget = {} ({budget} B): {}; lower queue depths or message sizes, or raise the budget",
+            human_bytes(total),
+            human_bytes(budget as usize),
+            parts
+                .into_iter()
+                .map(|p| p.1)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    problems
+}
+
+fn shm_section(graph: &Graph, s: &mut String) {
+    let services = shm_memory(graph);
+    if services.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "
+shared memory (edges between processes):"
+    );
+    let rows: Vec<[String; 5]> = services
+        .iter()
+        .map(|m| {
+            [
+                format!("{}/{}", graph.nodes[m.from_node].id, m.from_port),
+                m.readers
+                    .iter()
+                    .map(|(n, p)| format!("{}/{p}", graph.nodes[*n].id))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                message_text(m.message),
+                format!(
+                    "{} x ({} + {}) + {SHM_LOANS} = {}",
+                    m.readers.len(),
+                    m.depth,
+                    m.in_flight,
+                    m.slots
+                ),
+                match m.bytes {
+                    Some(b) => format!("{} ({b} B)", human_bytes(b)),
+                    None => "dynamic".into(),
+                },
+            ]
+        })
+        .collect();
+    let header = [
+        "from",
+        "to",
+        "message",
+        "samples: readers x (depth + in flight) + loans",
+        "memory",
+    ]
+    .map(String::from);
+    table(s, &header, &rows);
+    let total: usize = services.iter().filter_map(|m| m.bytes).sum();
+    let _ = write!(s, "total shared memory: {} ({total} B)", human_bytes(total));
+    if let Some(b) = graph.runtime.shm_budget {
+        let _ = write!(
+            s,
+            ", budget {} ({b} B){}",
+            human_bytes(b as usize),
+            if total as u64 > b { ": OVER" } else { "" }
+        );
+    }
+    s.push('\n');
+}
+
+fn table<const N: usize>(s: &mut String, header: &[String; N], rows: &[[String; N]]) {
+    let mut widths = [0usize; N];
+    for row in std::iter::once(header).chain(rows) {
+        for (w, c) in widths.iter_mut().zip(row) {
+            *w = (*w).max(c.chars().count());
+        }
+    }
+    for row in std::iter::once(header).chain(rows) {
+        let line: Vec<String> = row
+            .iter()
+            .zip(widths)
+            .map(|(c, w)| format!("{c:<w$}"))
+            .collect();
+        let _ = writeln!(s, "  {}", line.join("  ").trim_end());
+    }
 }
 
 /// `1 MiB`, `1.5 KiB`, `12 B`.
@@ -258,20 +469,7 @@ pub fn check_report(graph: &Graph) -> String {
         })
         .collect();
     let header = ["from", "to", "queue", "message", "queue memory"].map(String::from);
-    let mut widths = [0usize; 5];
-    for row in std::iter::once(&header).chain(&rows) {
-        for (w, c) in widths.iter_mut().zip(row) {
-            *w = (*w).max(c.chars().count());
-        }
-    }
-    for row in std::iter::once(&header).chain(&rows) {
-        let line: Vec<String> = row
-            .iter()
-            .zip(widths)
-            .map(|(c, w)| format!("{c:<w$}"))
-            .collect();
-        let _ = writeln!(s, "  {}", line.join("  ").trim_end());
-    }
+    table(&mut s, &header, &rows);
     let total: usize = edges.iter().filter_map(|e| e.queue_bytes).sum();
     let dynamic = edges.iter().filter(|e| e.queue_bytes.is_none()).count();
     let bounded = edges
@@ -289,5 +487,6 @@ pub fn check_report(graph: &Graph) -> String {
         );
     }
     s.push('\n');
+    shm_section(graph, &mut s);
     s
 }

@@ -507,6 +507,7 @@ pub(crate) fn resolve(
             log_level: raw
                 .log_level
                 .unwrap_or_else(|| RuntimeConfig::default().log_level),
+            shm_budget: raw.shm_budget,
         },
         nodes: graph_nodes,
         topo_order: topo,

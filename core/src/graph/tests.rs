@@ -593,7 +593,8 @@ fn valid_graphs_resolve_with_defaults_and_topo_order() {
         relay.inputs[0].queue,
         QueueConfig {
             depth: 2,
-            policy: QueuePolicy::Block
+            policy: QueuePolicy::Block,
+            spin: false,
         }
     );
     assert_eq!(
@@ -614,7 +615,8 @@ fn valid_graphs_resolve_with_defaults_and_topo_order() {
         stats.inputs[0].queue,
         QueueConfig {
             depth: 8,
-            policy: QueuePolicy::DropOldest
+            policy: QueuePolicy::DropOldest,
+            spin: false,
         }
     );
     assert_eq!(
