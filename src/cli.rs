@@ -77,6 +77,25 @@ pub enum Command {
         /// A plugin name, or a path to a plugin library.
         name: Option<String>,
     },
+    /// Internal: run one node of a processes-mode graph (started by `run`).
+    #[command(name = "__node", hide = true)]
+    Node {
+        /// The graph file.
+        #[arg(long)]
+        graph: PathBuf,
+        /// The node to run.
+        #[arg(long)]
+        node: String,
+        /// The run, which names its shared-memory services.
+        #[arg(long)]
+        run_id: String,
+        /// Where to write the node's figures (JSON).
+        #[arg(long)]
+        report: PathBuf,
+        /// Parameter overrides, as given to `run`.
+        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+        set: Vec<String>,
+    },
 }
 
 /// The progress bar, when one is shown, so log lines can be printed above it.
@@ -148,7 +167,15 @@ pub fn main_with(cli: Cli) -> ExitCode {
         Command::Check { graph, set } => match load(&cli, graph, set) {
             Ok(g) => {
                 print!("{}", graph::check_report(&g));
-                ExitCode::SUCCESS
+                let problems = graph::shm_problems(&g);
+                for p in &problems {
+                    eprintln!("error: {p}");
+                }
+                if problems.is_empty() {
+                    ExitCode::SUCCESS
+                } else {
+                    ExitCode::from(2)
+                }
             }
             Err(code) => code,
         },
@@ -163,7 +190,38 @@ pub fn main_with(cli: Cli) -> ExitCode {
             Err(code) => code,
         },
         Command::Plugins { name } => plugins(&cli, name.as_deref()),
+        Command::Node {
+            graph,
+            node,
+            run_id,
+            report,
+            set,
+        } => match load(&cli, graph, set) {
+            Ok(g) => {
+                init_logging(cli.log.as_deref(), &g.runtime.log_level);
+                ExitCode::from(radarflow_ipc::child::run_child(&g, node, run_id, report))
+            }
+            Err(code) => code,
+        },
     }
+}
+
+/// The arguments that make a child load the graph as this process did.
+fn child_args(cli: &Cli, set: &[String]) -> Vec<std::ffi::OsString> {
+    let mut args = Vec::new();
+    for s in set {
+        args.push("--set".into());
+        args.push(s.into());
+    }
+    for p in &cli.plugin_path {
+        args.push("--plugin-path".into());
+        args.push(p.into());
+    }
+    if let Some(l) = &cli.log {
+        args.push("--log".into());
+        args.push(l.into());
+    }
+    args
 }
 
 fn plugins(cli: &Cli, name: Option<&str>) -> ExitCode {
@@ -211,12 +269,20 @@ fn run(
     let stop = StopSignal::new();
     let presses = AtomicU32::new(0);
     let on_signal = stop.clone();
+    let processes = g.runtime.mode == graph::RuntimeMode::Processes;
+    let abort = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let on_abort = abort.clone();
     let handler = ctrlc::set_handler(move || {
-        if presses.fetch_add(1, Ordering::SeqCst) == 0 {
+        let n = presses.fetch_add(1, Ordering::SeqCst);
+        if n == 0 {
             eprintln!(
                 "\nstopping: sources stop, in-flight messages drain (press Ctrl-C again to abort)"
             );
             on_signal.request();
+        } else if processes && n == 1 {
+            // The supervisor kills and reaps the children, then cleans up.
+            eprintln!("aborting");
+            on_abort.store(true, Ordering::SeqCst);
         } else {
             eprintln!("aborted");
             std::process::exit(130);
@@ -226,6 +292,27 @@ fn run(
         tracing::warn!("Ctrl-C handling unavailable: {e}");
     }
     tracing::info!(graph = %g.name, nodes = g.nodes.len(), "starting");
+    if processes {
+        let launch = radarflow_ipc::supervisor::Launch {
+            exe: std::env::current_exe().unwrap_or_else(|_| PathBuf::from("radarflow")),
+            graph_file: path.to_path_buf(),
+            args: child_args(cli, set),
+            pid_dir: std::env::var_os("RADARFLOW_PID_DIR").map(PathBuf::from),
+        };
+        return match radarflow_ipc::supervisor::run_processes(&g, &launch, stop, abort.clone()) {
+            Ok(report) => finish(&report, metrics, abort.load(Ordering::SeqCst)),
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        };
+    }
+    if g.nodes.iter().any(|n| n.isolate) {
+        eprintln!(
+            "error: `isolate = true` in threads mode (mixing threads and processes) is not implemented yet; set `[runtime] mode = \"processes\"` to run every node in its own process"
+        );
+        return ExitCode::from(2);
+    }
     let running = match executor::start(&g, stop) {
         Ok(r) => r,
         Err(e) => {
@@ -254,17 +341,24 @@ fn run(
     if let Some(pb) = PROGRESS.get() {
         pb.finish_and_clear();
     }
+    finish(&report, metrics, false)
+}
+
+/// Prints the report, writes the metrics file; the exit code.
+fn finish(report: &executor::RunReport, metrics: Option<&Path>, aborted: bool) -> ExitCode {
     eprint!("{report}");
     if let Some(m) = metrics {
         let written = std::fs::File::create(m)
             .map_err(|e| e.to_string())
-            .and_then(|f| serde_json::to_writer_pretty(f, &report).map_err(|e| e.to_string()));
+            .and_then(|f| serde_json::to_writer_pretty(f, report).map_err(|e| e.to_string()));
         if let Err(e) = written {
             eprintln!("error: cannot write metrics to {}: {e}", m.display());
             return ExitCode::from(1);
         }
     }
-    if report.succeeded() {
+    if aborted {
+        ExitCode::from(130)
+    } else if report.succeeded() {
         ExitCode::SUCCESS
     } else {
         for f in &report.failures {

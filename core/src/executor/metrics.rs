@@ -2,12 +2,12 @@
 //! drops. Printed at the end of `radarflow run` and written as JSON with
 //! `--metrics FILE`.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::time::Duration;
 
 /// Latency percentiles of a node's `process` calls.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct LatencySummary {
     /// Calls measured.
     pub count: u64,
@@ -59,7 +59,7 @@ impl LatencySummary {
 }
 
 /// How a node ended.
-#[derive(Clone, Debug, Serialize, PartialEq, Eq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum NodeOutcome {
     /// Ran to end of stream.
@@ -71,7 +71,7 @@ pub enum NodeOutcome {
 }
 
 /// One node's figures.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct NodeMetrics {
     /// Node id.
     pub id: String,
@@ -117,7 +117,7 @@ pub struct EdgeMetrics {
 }
 
 /// A node failure, named.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct NodeFailure {
     /// Node id.
     pub node: String,

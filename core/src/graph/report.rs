@@ -205,7 +205,7 @@ pub fn shm_problems(graph: &Graph) -> Vec<String> {
                 })
             })
             .collect();
-        parts.sort_by(|a, b| b.0.cmp(&a.0));
+        parts.sort_by_key(|p| std::cmp::Reverse(p.0));
         problems.push(format!(
             "the edges between processes need {} ({total} B) of shared memory, over [runtime] shm_budget = {} ({budget} B): {}; lower queue depths or message sizes, or raise the budget",
             human_bytes(total),

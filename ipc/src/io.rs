@@ -1,0 +1,443 @@
+//! A node's inputs and outputs over shared memory, in the shapes the core
+//! executor drives: an [`OutputBackend`] whose lent buffers are loaned
+//! iceoryx2 samples, and input channels of messages whose storage is the
+//! received sample. Nothing is copied on either side.
+
+use crate::transport::{EdgeService, Loan, Received, ShmPublisher, ShmSubscriber, fnv1a};
+use crossbeam_channel::{Receiver, bounded};
+use radarflow_core::executor::{EdgeStats, NodeOutputs};
+use radarflow_core::message::{
+    BufferPool, ExternalStorage, Message, MessageHeader, MessageLayout, OutputMessage, PortSchema,
+    Storage,
+};
+use radarflow_core::plugin::{OutputBackend, PluginError};
+use std::any::Any;
+use std::ops::ControlFlow;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::thread::JoinHandle;
+
+/// A loaned sample as the storage of an [`OutputMessage`].
+pub struct LoanStorage {
+    sample: Loan,
+    /// Which publisher lent it.
+    owner: u64,
+}
+
+// SAFETY: the sample is only reached through `&self` (reads of its payload)
+// or `&mut self`; iceoryx2's thread-safe service makes the sample `Send`.
+// It lacks `Sync` only because it holds raw pointers into the segment.
+unsafe impl Sync for LoanStorage {}
+
+impl ExternalStorage for LoanStorage {
+    fn bytes(&self) -> &[u8] {
+        self.sample.payload()
+    }
+    fn bytes_mut(&mut self) -> Option<&mut [u8]> {
+        Some(self.sample.payload_mut())
+    }
+}
+
+/// A received sample as the storage of a [`Message`]: the message's bytes
+/// are the shared memory the producer wrote. Dropping the last handle
+/// returns the sample to the publisher.
+pub struct SampleStorage(Received);
+
+// SAFETY: shared access only reads the payload, which the publisher no
+// longer writes once sent; the thread-safe service makes the sample `Send`.
+unsafe impl Sync for SampleStorage {}
+
+impl ExternalStorage for SampleStorage {
+    fn bytes(&self) -> &[u8] {
+        self.0.payload()
+    }
+    fn bytes_mut(&mut self) -> Option<&mut [u8]> {
+        None
+    }
+}
+
+/// How long the ends of an edge wait for each other at start.
+pub const CONNECT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(20);
+
+static NEXT_OWNER: AtomicU64 = AtomicU64::new(1);
+
+/// One output port of an isolated node.
+pub struct ShmOutPort {
+    name: String,
+    schema: PortSchema,
+    fixed: Option<Arc<MessageLayout>>,
+    shaped: Option<(Vec<Vec<usize>>, Arc<MessageLayout>)>,
+    /// `None` for a port nobody consumes (its messages go nowhere).
+    publisher: Option<ShmPublisher>,
+    owner: u64,
+    pool: BufferPool,
+    /// Service whose subscribers are this port's consumers.
+    service: Option<Arc<EdgeService>>,
+    /// Whether the port's consumers may come back after a crash (then a
+    /// moment without subscribers does not mean they are gone).
+    readers_restart: bool,
+    /// Messages sent.
+    pub sent: Arc<AtomicU64>,
+}
+
+impl ShmOutPort {
+    /// A port publishing on `service` (or nowhere, for `None`).
+    pub fn new(
+        name: &str,
+        schema: PortSchema,
+        service: Option<Arc<EdgeService>>,
+        notify: bool,
+        readers_restart: bool,
+    ) -> Result<ShmOutPort, String> {
+        let publisher = match &service {
+            Some(s) => Some(ShmPublisher::new(s, fnv1a(&schema.to_string()), notify)?),
+            None => None,
+        };
+        let sent = publisher
+            .as_ref()
+            .map_or_else(|| Arc::new(AtomicU64::new(0)), |p| p.sent.clone());
+        Ok(ShmOutPort {
+            name: name.to_string(),
+            fixed: MessageLayout::for_schema(&schema).ok().map(Arc::new),
+            schema,
+            shaped: None,
+            publisher,
+            owner: NEXT_OWNER.fetch_add(1, Ordering::Relaxed),
+            pool: BufferPool::new(2),
+            service,
+            readers_restart,
+            sent,
+        })
+    }
+
+    /// Time the publisher waited for full readers, nanoseconds.
+    pub fn blocked_ns(&self) -> Option<Arc<AtomicU64>> {
+        self.publisher.as_ref().map(|p| p.blocked_ns.clone())
+    }
+
+    fn layout(&mut self, shapes: Option<&[&[usize]]>) -> Result<Arc<MessageLayout>, PluginError> {
+        match shapes {
+            None => self.fixed.clone().ok_or_else(|| {
+                PluginError::new(format!(
+                    "output `{}` has open axes ({}): lend it with lend_shaped",
+                    self.name, self.schema
+                ))
+            }),
+            Some(shapes) => {
+                if let Some((s, l)) = &self.shaped
+                    && s.len() == shapes.len()
+                    && s.iter().zip(shapes).all(|(a, b)| a == b)
+                {
+                    return Ok(l.clone());
+                }
+                let l = Arc::new(
+                    MessageLayout::for_schema_with_shapes(&self.schema, shapes)
+                        .map_err(|e| PluginError::new(format!("output `{}`: {e}", self.name)))?,
+                );
+                self.shaped = Some((shapes.iter().map(|s| s.to_vec()).collect(), l.clone()));
+                Ok(l)
+            }
+        }
+    }
+
+    fn check_fits(&self, what: &str, layout: &MessageLayout) -> Result<(), PluginError> {
+        let Some(want) = &self.schema.tensors else {
+            return Ok(());
+        };
+        let fits = want.len() == layout.tensors().len()
+            && want.iter().all(|t| {
+                layout
+                    .tensor(&t.name)
+                    .is_some_and(|l| l.dtype == t.dtype && t.shape.admits(&l.shape))
+            });
+        if fits {
+            Ok(())
+        } else {
+            Err(PluginError::new(format!(
+                "{what} on `{}`: the message does not match the port schema {}",
+                self.name, self.schema
+            )))
+        }
+    }
+
+    /// Publishes bytes that are not a loan of this port: one copy into a
+    /// fresh sample (a relay across processes, or foreign storage).
+    fn publish_copy(
+        &mut self,
+        header: &MessageHeader,
+        layout: &MessageLayout,
+        bytes: &[u8],
+    ) -> Result<(), PluginError> {
+        let Some(p) = self.publisher.as_mut() else {
+            self.sent.fetch_add(1, Ordering::Relaxed);
+            return Ok(());
+        };
+        let n = layout.total_bytes();
+        let mut loan = p
+            .loan(n)
+            .map_err(|e| PluginError::new(format!("`{}`: {e}", self.name)))?;
+        loan.payload_mut().copy_from_slice(&bytes[..n]);
+        p.publish(loan, header, layout)
+            .map_err(|e| PluginError::new(format!("`{}`: {e}", self.name)))
+    }
+}
+
+impl Drop for ShmOutPort {
+    fn drop(&mut self) {
+        if let Some(p) = self.publisher.as_mut()
+            && let Err(e) = p.send_eos()
+        {
+            tracing::warn!(port = %self.name, "cannot send end of stream: {e}");
+        }
+    }
+}
+
+/// All output ports of an isolated node: the [`OutputBackend`] in a child.
+/// Dropping it publishes end of stream on every port.
+pub struct ShmOutputs {
+    /// Ports in the plugin's declared order.
+    pub ports: Vec<ShmOutPort>,
+}
+
+impl ShmOutputs {
+    fn port(&mut self, port: usize) -> Result<&mut ShmOutPort, PluginError> {
+        self.ports
+            .get_mut(port)
+            .ok_or_else(|| PluginError::new(format!("no output port #{port}")))
+    }
+}
+
+impl OutputBackend for ShmOutputs {
+    fn lend(
+        &mut self,
+        port: usize,
+        shapes: Option<&[&[usize]]>,
+        header: MessageHeader,
+    ) -> Result<OutputMessage, PluginError> {
+        let p = self.port(port)?;
+        let layout = p.layout(shapes)?;
+        let n = layout.total_bytes();
+        let storage = match &p.publisher {
+            Some(publisher) => {
+                let sample = publisher
+                    .loan(n)
+                    .map_err(|e| PluginError::new(format!("output `{}`: {e}", p.name)))?;
+                Storage::External(Box::new(LoanStorage {
+                    sample,
+                    owner: p.owner,
+                }))
+            }
+            None => Storage::Pooled(p.pool.take(n)),
+        };
+        Ok(OutputMessage::new(header, layout, storage))
+    }
+
+    fn send(&mut self, port: usize, message: OutputMessage) -> Result<(), PluginError> {
+        let p = self.port(port)?;
+        let lent_here = p
+            .fixed
+            .as_ref()
+            .is_some_and(|l| Arc::ptr_eq(l, message.layout()))
+            || p.shaped
+                .as_ref()
+                .is_some_and(|(_, l)| Arc::ptr_eq(l, message.layout()));
+        if !lent_here {
+            p.check_fits("send", message.layout())?;
+        }
+        let (header, layout, storage) = message.into_parts();
+        match storage {
+            Storage::External(e)
+                if (&*e as &dyn Any)
+                    .downcast_ref::<LoanStorage>()
+                    .is_some_and(|l| l.owner == p.owner) =>
+            {
+                let any: Box<dyn Any> = e;
+                let Ok(loan) = any.downcast::<LoanStorage>() else {
+                    unreachable!("checked just above");
+                };
+                let publisher = p.publisher.as_mut().expect("a loan implies a publisher");
+                publisher
+                    .publish(loan.sample, &header, &layout)
+                    .map_err(|e| PluginError::new(format!("output `{}`: {e}", p.name)))
+            }
+            Storage::External(e) => p.publish_copy(&header, &layout, e.bytes()),
+            Storage::Pooled(b) if p.publisher.is_some() => {
+                p.publish_copy(&header, &layout, b.bytes())
+            }
+            Storage::Pooled(_) => {
+                p.sent.fetch_add(1, Ordering::Relaxed);
+                Ok(())
+            }
+        }
+    }
+
+    fn forward(&mut self, port: usize, message: &Message) -> Result<(), PluginError> {
+        let p = self.port(port)?;
+        p.check_fits("forward", message.layout())?;
+        p.publish_copy(message.header(), message.layout(), message.bytes())
+    }
+}
+
+impl NodeOutputs for ShmOutputs {
+    fn all_consumers_gone(&self) -> bool {
+        let mut connected = self
+            .ports
+            .iter()
+            .filter_map(|p| p.service.as_ref().map(|s| (p, s)))
+            .peekable();
+        connected.peek().is_some()
+            && connected.all(|(p, s)| !p.readers_restart && s.subscribers() == 0)
+    }
+}
+
+/// What a receiving thread counted on one input.
+#[derive(Debug, Default)]
+pub struct InputCounters {
+    /// Samples lost to overflow (`drop_oldest`): gaps in a publisher's
+    /// edge sequence.
+    pub dropped_full: AtomicU64,
+    /// Frames missing in the header sequence numbers.
+    pub sequence_gaps: AtomicU64,
+    /// Most samples taken in one wake-up (a lower bound of the queue length).
+    pub max_queued: AtomicU64,
+    /// Samples received.
+    pub received: AtomicU64,
+}
+
+/// One input of an isolated node: a thread that receives samples and hands
+/// them to the node's thread as messages, without copying.
+pub struct InputBridge {
+    /// Counters.
+    pub counters: Arc<InputCounters>,
+    /// Counters the executor fills in (unmatched drops).
+    pub stats: Arc<EdgeStats>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl InputBridge {
+    /// Subscribes to `service` with a buffer of `depth` and starts the
+    /// receiving thread. `schema` is the producer's resolved schema, which
+    /// lays out the bytes. Returns once the subscriber is connected, with
+    /// the node's end of the hand-over channel.
+    pub fn start(
+        service: Arc<EdgeService>,
+        schema: PortSchema,
+        depth: usize,
+        spin: bool,
+        done: Arc<AtomicBool>,
+        label: String,
+    ) -> Result<(InputBridge, Receiver<Message>), String> {
+        let subscriber = ShmSubscriber::new(&service, depth, spin, CONNECT_TIMEOUT)?;
+        let (tx, rx) = bounded::<Message>(1);
+        let counters = Arc::new(InputCounters::default());
+        let c = counters.clone();
+        let fixed = MessageLayout::for_schema(&schema).ok().map(Arc::new);
+        let want_hash = fnv1a(&schema.to_string());
+        let thread = std::thread::Builder::new()
+            .name(format!("rf-in-{label}"))
+            .spawn(move || {
+                let _keep = service;
+                let mut origin = None;
+                let mut last_edge_seq: Option<u64> = None;
+                let mut last_seq: Option<u64> = None;
+                let mut shaped: Option<(Vec<Vec<usize>>, Arc<MessageLayout>)> = None;
+                let burst = std::cell::Cell::new(0u64);
+                let r = subscriber.receive_loop(
+                    || {
+                        c.max_queued.fetch_max(burst.replace(0), Ordering::Relaxed);
+                        !done.load(Ordering::Acquire)
+                    },
+                    |sample| {
+                        burst.set(burst.get() + 1);
+                        let h = *sample.user_header();
+                        if h.is_eos() {
+                            return ControlFlow::Break(());
+                        }
+                        if h.schema_hash != want_hash {
+                            tracing::error!(input = %label, "a sample of another schema arrived: skipped");
+                            return ControlFlow::Continue(());
+                        }
+                        let from = sample.origin();
+                        if origin != Some(from) {
+                            // A new publisher (the producer restarted).
+                            origin = Some(from);
+                            last_edge_seq = None;
+                        }
+                        if let Some(l) = last_edge_seq
+                            && h.edge_seq > l + 1
+                        {
+                            tracing::debug!(input = %label, after = l, next = h.edge_seq, "overflow gap");
+                            c.dropped_full.fetch_add(h.edge_seq - l - 1, Ordering::Relaxed);
+                        }
+                        last_edge_seq = Some(h.edge_seq);
+                        if let Some(l) = last_seq
+                            && h.sequence > l + 1
+                        {
+                            c.sequence_gaps.fetch_add(h.sequence - l - 1, Ordering::Relaxed);
+                        }
+                        last_seq = Some(h.sequence);
+                        c.received.fetch_add(1, Ordering::Relaxed);
+                        let layout = match &fixed {
+                            Some(l) => l.clone(),
+                            None => {
+                                let shapes = h.shapes();
+                                match &shaped {
+                                    Some((s, l)) if *s == shapes => l.clone(),
+                                    _ => {
+                                        let refs: Vec<&[usize]> =
+                                            shapes.iter().map(|s| s.as_slice()).collect();
+                                        match MessageLayout::for_schema_with_shapes(&schema, &refs) {
+                                            Ok(l) => {
+                                                let l = Arc::new(l);
+                                                shaped = Some((shapes, l.clone()));
+                                                l
+                                            }
+                                            Err(e) => {
+                                                tracing::error!(input = %label, "bad shapes in a sample: {e}");
+                                                return ControlFlow::Continue(());
+                                            }
+                                        }
+                                    }
+                                }
+                            }
+                        };
+                        let header = h.message_header();
+                        match Message::from_storage(
+                            header,
+                            layout,
+                            Storage::External(Box::new(SampleStorage(sample))),
+                        ) {
+                            Ok(msg) => {
+                                if tx.send(msg).is_err() {
+                                    return ControlFlow::Break(());
+                                }
+                            }
+                            Err(e) => tracing::error!(input = %label, "torn sample skipped: {e}"),
+                        }
+                        ControlFlow::Continue(())
+                    },
+                );
+                if let Err(e) = r {
+                    tracing::error!(input = %label, "{e}");
+                }
+                // Dropping `tx` here is end of stream for the node.
+            })
+            .map_err(|e| format!("cannot start a receiving thread: {e}"))?;
+        Ok((
+            InputBridge {
+                counters,
+                stats: Arc::new(EdgeStats::default()),
+                thread: Some(thread),
+            },
+            rx,
+        ))
+    }
+
+    /// Waits for the receiving thread (after the node has ended and `done`
+    /// was raised).
+    pub fn join(&mut self) {
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}

@@ -1,0 +1,539 @@
+//! One edge between processes: an iceoryx2 publish-subscribe service of byte
+//! slices with a [`ShmHeader`], plus an event service to wake readers.
+//!
+//! The runtime (producer and consumer children) and the transport benchmark
+//! both go through these types, so the bench measures the runtime's path.
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut::SampleMut;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use radarflow_core::message::{FRAME_ID_CAPACITY, MessageHeader, MessageLayout};
+use std::ops::ControlFlow;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+/// The iceoryx2 service flavour: inter-process, ports usable from any thread
+/// (samples travel from a receiving thread to the node's thread).
+pub type Svc = ipc_threadsafe::Service;
+
+/// Most tensors a message crossing processes may have.
+pub const MAX_TENSORS: usize = 8;
+/// Highest rank of a tensor crossing processes.
+pub const MAX_RANK: usize = 8;
+
+/// `flags` bit: end of stream (no payload).
+pub const FLAG_EOS: u32 = 1;
+
+/// The user header of every sample: what a [`MessageHeader`] carries, the
+/// tensor shapes (so open-shaped ports need no side channel), the schema
+/// fingerprint and the per-publisher sequence that reveals overflow drops.
+///
+/// `repr(C)` with an explicit type name, so separately built binaries agree.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("radarflow::ShmHeader.v1")]
+#[repr(C)]
+pub struct ShmHeader {
+    /// FNV-1a of the producing port's resolved schema text.
+    pub schema_hash: u64,
+    /// Position among this publisher's samples, from 0 (gaps are drops).
+    pub edge_seq: u64,
+    /// [`MessageHeader::sequence`].
+    pub sequence: u64,
+    /// [`MessageHeader::stamp_ns`].
+    pub stamp_ns: u64,
+    /// [`MessageHeader::frame_id`], NUL padded.
+    pub frame_id: [u8; FRAME_ID_CAPACITY],
+    /// [`FLAG_EOS`].
+    pub flags: u32,
+    /// Tensors in the message.
+    pub tensors: u32,
+    /// Rank of each tensor.
+    pub ranks: [u32; MAX_TENSORS],
+    /// Shape of each tensor (first `ranks[i]` entries).
+    pub shapes: [[u64; MAX_RANK]; MAX_TENSORS],
+}
+
+impl ShmHeader {
+    /// A header with nothing set.
+    pub fn empty(schema_hash: u64) -> ShmHeader {
+        ShmHeader {
+            schema_hash,
+            edge_seq: 0,
+            sequence: 0,
+            stamp_ns: 0,
+            frame_id: [0; FRAME_ID_CAPACITY],
+            flags: 0,
+            tensors: 0,
+            ranks: [0; MAX_TENSORS],
+            shapes: [[0; MAX_RANK]; MAX_TENSORS],
+        }
+    }
+
+    /// Fills in the message header and the layout's shapes.
+    pub fn describe(
+        &mut self,
+        header: &MessageHeader,
+        layout: &MessageLayout,
+    ) -> Result<(), String> {
+        self.sequence = header.sequence;
+        self.stamp_ns = header.stamp_ns;
+        let name = header.frame_id.as_str().as_bytes();
+        self.frame_id = [0; FRAME_ID_CAPACITY];
+        self.frame_id[..name.len()].copy_from_slice(name);
+        let tensors = layout.tensors();
+        if tensors.len() > MAX_TENSORS {
+            return Err(format!(
+                "a message crossing processes has at most {MAX_TENSORS} tensors, this one {}",
+                tensors.len()
+            ));
+        }
+        self.tensors = tensors.len() as u32;
+        for (i, t) in tensors.iter().enumerate() {
+            if t.shape.len() > MAX_RANK {
+                return Err(format!(
+                    "tensor `{}` has rank {}; across processes the most is {MAX_RANK}",
+                    t.name,
+                    t.shape.len()
+                ));
+            }
+            self.ranks[i] = t.shape.len() as u32;
+            for (d, n) in t.shape.iter().enumerate() {
+                self.shapes[i][d] = *n as u64;
+            }
+        }
+        Ok(())
+    }
+
+    /// The message header it carries.
+    pub fn message_header(&self) -> MessageHeader {
+        let end = self
+            .frame_id
+            .iter()
+            .position(|&b| b == 0)
+            .unwrap_or(FRAME_ID_CAPACITY);
+        let frame = std::str::from_utf8(&self.frame_id[..end]).unwrap_or("");
+        MessageHeader {
+            sequence: self.sequence,
+            stamp_ns: self.stamp_ns,
+            frame_id: radarflow_core::message::FrameId::new(frame).unwrap_or_default(),
+        }
+    }
+
+    /// The shapes it carries, one per tensor.
+    pub fn shapes(&self) -> Vec<Vec<usize>> {
+        (0..(self.tensors as usize).min(MAX_TENSORS))
+            .map(|i| {
+                self.shapes[i][..(self.ranks[i] as usize).min(MAX_RANK)]
+                    .iter()
+                    .map(|&n| n as usize)
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Whether this is the end-of-stream marker.
+    pub fn is_eos(&self) -> bool {
+        self.flags & FLAG_EOS != 0
+    }
+}
+
+impl Default for ShmHeader {
+    fn default() -> Self {
+        ShmHeader::empty(0)
+    }
+}
+
+/// FNV-1a, 64 bits: the schema fingerprint in [`ShmHeader::schema_hash`].
+pub fn fnv1a(text: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// How one service is laid out; producers, consumers and the supervisor
+/// open it with the same spec.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ServiceSpec {
+    /// Service name, unique per run: `radarflow/<run>/<node>/<port>`.
+    pub name: String,
+    /// Largest payload of one sample.
+    pub slot_bytes: usize,
+    /// Subscribers.
+    pub readers: usize,
+    /// Buffer of each subscriber.
+    pub depth: usize,
+    /// Samples a subscriber may hold outside its buffer.
+    pub in_flight: usize,
+    /// Samples a publisher may have lent at once.
+    pub loans: usize,
+    /// Full buffer: overwrite the oldest sample (`drop_oldest`) instead of
+    /// making the publisher wait (`block`).
+    pub safe_overflow: bool,
+}
+
+/// A node (an iceoryx2 participant) that leaves signals to radarflow.
+pub fn open_node(name: &str) -> Result<Node<Svc>, String> {
+    // iceoryx2 warns that it runs on its default config: not news here.
+    set_log_level_from_env_or(LogLevel::Error);
+    let name = NodeName::new(name).map_err(|e| format!("node name {name:?}: {e:?}"))?;
+    NodeBuilder::new()
+        .name(&name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| format!("cannot create an iceoryx2 node: {e:?}"))
+}
+
+/// Removes what dead iceoryx2 nodes left behind (a crashed child, an earlier
+/// run killed hard): their ports, and their shared memory and files.
+pub fn cleanup_dead_nodes(node: &Node<Svc>) {
+    let state = node.try_cleanup_dead_nodes();
+    if state.cleanups > 0 || state.failed_cleanups > 0 {
+        tracing::debug!(
+            cleaned = state.cleanups,
+            failed = state.failed_cleanups,
+            "removed resources of dead iceoryx2 nodes"
+        );
+    }
+}
+
+/// Whether any iceoryx2 node (alive or not) is registered on this machine.
+pub fn any_nodes_left() -> bool {
+    let mut any = false;
+    let _ = Node::<Svc>::list(Config::global_config(), |_| {
+        any = true;
+        CallbackProgression::Stop
+    });
+    any
+}
+
+/// Once no iceoryx2 node is left on the machine, removes iceoryx2's last
+/// file in /dev/shm: the global management segment (a node counter) that it
+/// otherwise keeps for the next participant.
+pub fn remove_global_segment_if_unused() {
+    if any_nodes_left() {
+        return;
+    }
+    // SAFETY: no node exists, so no process uses the segment; one starting
+    // right now creates it anew.
+    let _ =
+        unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Svc>(Config::global_config()) };
+}
+
+/// The two services of one edge.
+pub struct EdgeService {
+    /// The spec it was opened with.
+    pub spec: ServiceSpec,
+    /// Publish-subscribe of byte slices.
+    pub pubsub: publish_subscribe::PortFactory<Svc, [u8], ShmHeader>,
+    /// Wake-ups.
+    pub event: event::PortFactory<Svc>,
+}
+
+impl EdgeService {
+    /// Opens (or creates) both services of `spec`.
+    pub fn open(node: &Node<Svc>, spec: &ServiceSpec) -> Result<EdgeService, String> {
+        let name = ServiceName::new(&spec.name)
+            .map_err(|e| format!("service name {:?}: {e:?}", spec.name))?;
+        let pubsub = node
+            .service_builder(&name)
+            .publish_subscribe::<[u8]>()
+            .user_header::<ShmHeader>()
+            .max_publishers(2)
+            .max_subscribers(spec.readers.max(1))
+            .max_nodes(spec.readers + 3)
+            .history_size(0)
+            .subscriber_max_buffer_size(spec.depth.max(1))
+            .subscriber_max_borrowed_samples(spec.in_flight.max(1))
+            .enable_safe_overflow(spec.safe_overflow)
+            .open_or_create()
+            .map_err(|e| format!("cannot open service {:?}: {e:?}", spec.name))?;
+        let event = node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(4)
+            .max_listeners(spec.readers.max(1) + 1)
+            .max_nodes(spec.readers + 3)
+            .open_or_create()
+            .map_err(|e| format!("cannot open event service {:?}: {e:?}", spec.name))?;
+        Ok(EdgeService {
+            spec: spec.clone(),
+            pubsub,
+            event,
+        })
+    }
+
+    /// Subscribers connected now.
+    pub fn subscribers(&self) -> usize {
+        self.pubsub.dynamic_config().number_of_subscribers()
+    }
+
+    /// Readers ready: a reader listens only once it has connected to the
+    /// publisher (see [`ShmSubscriber::new`]).
+    pub fn ready_readers(&self) -> usize {
+        self.event.dynamic_config().number_of_listeners()
+    }
+
+    /// Publishers now (the producer, and the supervisor's stand-in).
+    pub fn publishers(&self) -> usize {
+        self.pubsub.dynamic_config().number_of_publishers()
+    }
+
+    /// Waits until `n` readers are ready to receive, at most `timeout`.
+    /// Until then a sample to a full reader would be discarded, not wait.
+    pub fn wait_for_readers(&self, n: usize, timeout: Duration) -> bool {
+        let t0 = Instant::now();
+        while self.ready_readers() < n {
+            if t0.elapsed() > timeout {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        true
+    }
+}
+
+/// A loaned, writable sample.
+pub type Loan = SampleMut<Svc, [u8], ShmHeader>;
+/// A received sample.
+pub type Received = Sample<Svc, [u8], ShmHeader>;
+
+/// The producing end of an edge.
+pub struct ShmPublisher {
+    publisher: Publisher<Svc, [u8], ShmHeader>,
+    notifier: Notifier<Svc>,
+    /// Whether readers sleep until notified (`false`: every reader spins).
+    notify: bool,
+    schema_hash: u64,
+    edge_seq: u64,
+    /// Samples sent.
+    pub sent: Arc<AtomicU64>,
+    /// Time spent waiting for full readers (`block`), nanoseconds.
+    pub blocked_ns: Arc<AtomicU64>,
+    blocking_now: Arc<AtomicU64>,
+}
+
+impl ShmPublisher {
+    /// A publisher on `service` for messages of the schema with fingerprint
+    /// `schema_hash`; `notify` wakes sleeping readers after each send.
+    pub fn new(service: &EdgeService, schema_hash: u64, notify: bool) -> Result<Self, String> {
+        Self::with_max_len(service, service.spec.slot_bytes, schema_hash, notify)
+    }
+
+    /// As [`ShmPublisher::new`], with samples of at most `max_len` bytes
+    /// (the supervisor's end-of-stream stand-in needs almost none).
+    pub fn with_max_len(
+        service: &EdgeService,
+        max_len: usize,
+        schema_hash: u64,
+        notify: bool,
+    ) -> Result<Self, String> {
+        let blocking_now = Arc::new(AtomicU64::new(0));
+        let waiting = blocking_now.clone();
+        let publisher = service
+            .pubsub
+            .publisher_builder()
+            .initial_max_slice_len(max_len.max(1))
+            .max_loaned_samples(service.spec.loans.max(1))
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(move |info: &BackpressureInfo| {
+                waiting.store(info.elapsed_time.as_nanos() as u64, Ordering::Relaxed);
+                BackpressureAction::Retry
+            })
+            .create()
+            .map_err(|e| {
+                format!(
+                    "cannot create a publisher on {:?}: {e:?}",
+                    service.spec.name
+                )
+            })?;
+        let notifier =
+            service.event.notifier_builder().create().map_err(|e| {
+                format!("cannot create a notifier on {:?}: {e:?}", service.spec.name)
+            })?;
+        Ok(ShmPublisher {
+            publisher,
+            notifier,
+            notify,
+            schema_hash,
+            edge_seq: 0,
+            sent: Arc::new(AtomicU64::new(0)),
+            blocked_ns: Arc::new(AtomicU64::new(0)),
+            blocking_now,
+        })
+    }
+
+    /// Lends a sample of `len` bytes, written in place by the producer.
+    pub fn loan(&self, len: usize) -> Result<Loan, String> {
+        let sample = self
+            .publisher
+            .loan_slice_uninit(len)
+            .map_err(|e| format!("cannot loan {len} bytes of shared memory: {e:?}"))?;
+        // SAFETY: the slice lies in a shared-memory segment mapped from a
+        // file: its bytes are initialised (zero pages, or an earlier
+        // sample's bytes), never uninitialised memory of the Rust heap. The
+        // producer overwrites what it sends, as with pooled buffers.
+        Ok(unsafe { sample.assume_init() })
+    }
+
+    /// Publishes a filled sample with the message header and layout.
+    pub fn publish(
+        &mut self,
+        mut sample: Loan,
+        header: &MessageHeader,
+        layout: &MessageLayout,
+    ) -> Result<(), String> {
+        let h = sample.user_header_mut();
+        *h = ShmHeader::empty(self.schema_hash);
+        h.describe(header, layout)?;
+        self.send(sample)
+    }
+
+    fn send(&mut self, mut sample: Loan) -> Result<(), String> {
+        sample.user_header_mut().edge_seq = self.edge_seq;
+        self.edge_seq += 1;
+        let r = sample.send();
+        let blocked = self.blocking_now.swap(0, Ordering::Relaxed);
+        if blocked > 0 {
+            self.blocked_ns.fetch_add(blocked, Ordering::Relaxed);
+        }
+        r.map_err(|e| format!("cannot publish: {e:?}"))?;
+        self.sent.fetch_add(1, Ordering::Relaxed);
+        if self.notify {
+            let _ = self.notifier.notify();
+        }
+        Ok(())
+    }
+
+    /// Publishes the end-of-stream marker (and always wakes readers).
+    pub fn send_eos(&mut self) -> Result<(), String> {
+        let sample = self.loan(0)?;
+        let mut sample = sample;
+        let h = sample.user_header_mut();
+        *h = ShmHeader::empty(self.schema_hash);
+        h.flags = FLAG_EOS;
+        sample.user_header_mut().edge_seq = self.edge_seq;
+        sample
+            .send()
+            .map_err(|e| format!("cannot publish: {e:?}"))?;
+        let _ = self.notifier.notify();
+        Ok(())
+    }
+}
+
+/// The consuming end of an edge.
+pub struct ShmSubscriber {
+    subscriber: Subscriber<Svc, [u8], ShmHeader>,
+    listener: Listener<Svc>,
+    spin: bool,
+}
+
+/// How long a sleeping reader waits before it looks at `keep_going` again.
+pub const POLL: Duration = Duration::from_millis(50);
+
+impl ShmSubscriber {
+    /// A subscriber with a buffer of `depth` samples; `spin` busy-polls
+    /// instead of sleeping on the event service.
+    ///
+    /// A publisher's blocking send waits on a full reader only once the
+    /// reader has connected its end, which happens when it looks for
+    /// samples. So this waits (up to `timeout`) for the publisher, connects,
+    /// and only then creates the listener that producers count as a ready
+    /// reader ([`EdgeService::wait_for_readers`]).
+    pub fn new(
+        service: &EdgeService,
+        depth: usize,
+        spin: bool,
+        timeout: Duration,
+    ) -> Result<Self, String> {
+        let subscriber = service
+            .pubsub
+            .subscriber_builder()
+            .buffer_size(depth.max(1))
+            .create()
+            .map_err(|e| format!("cannot subscribe to {:?}: {e:?}", service.spec.name))?;
+        let t0 = Instant::now();
+        while service.publishers() == 0 && t0.elapsed() < timeout {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        subscriber
+            .has_samples()
+            .map_err(|e| format!("cannot connect to {:?}: {e:?}", service.spec.name))?;
+        let listener = service
+            .event
+            .listener_builder()
+            .create()
+            .map_err(|e| format!("cannot listen on {:?}: {e:?}", service.spec.name))?;
+        Ok(ShmSubscriber {
+            subscriber,
+            listener,
+            spin,
+        })
+    }
+
+    /// Receives samples until `on_sample` breaks or `keep_going` says no
+    /// (asked between samples and at least every [`POLL`]). Sleeps in a
+    /// WaitSet on the event service unless spinning.
+    pub fn receive_loop(
+        &self,
+        mut keep_going: impl FnMut() -> bool,
+        mut on_sample: impl FnMut(Received) -> ControlFlow<()>,
+    ) -> Result<(), String> {
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| format!("cannot create a waitset: {e:?}"))?;
+        let _guard = if self.spin {
+            None
+        } else {
+            Some(
+                waitset
+                    .attach_notification(&self.listener)
+                    .map_err(|e| format!("cannot attach to the waitset: {e:?}"))?,
+            )
+        };
+        let mut spins = 0u32;
+        loop {
+            loop {
+                match self.subscriber.receive() {
+                    Ok(Some(sample)) => {
+                        if on_sample(sample).is_break() {
+                            return Ok(());
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => return Err(format!("cannot receive: {e:?}")),
+                }
+            }
+            if self.spin {
+                spins = spins.wrapping_add(1);
+                if spins.is_multiple_of(1 << 16) && !keep_going() {
+                    return Ok(());
+                }
+                std::hint::spin_loop();
+                continue;
+            }
+            if !keep_going() {
+                return Ok(());
+            }
+            waitset
+                .wait_and_process_once_with_timeout(
+                    |_| {
+                        let _ = self.listener.try_wait(|_| {});
+                        CallbackProgression::Continue
+                    },
+                    POLL,
+                )
+                .map_err(|e| format!("waitset: {e:?}"))?;
+        }
+    }
+}
