@@ -1,5 +1,15 @@
 //! Per-hop latency of messages through chains of nodes in threads mode,
-//! against a plain memcpy of the same payload, for payloads 4 KiB to 16 MiB.
+//! across processes over iceoryx2 shared memory (event wake-up and
+//! spinning), against a Unix-socket copy and a plain memcpy of the same
+//! payload, for payloads 4 KiB to 16 MiB.
+//!
+//! The process rows drive the runtime's transport (`radarflow_ipc::transport`:
+//! the same services, header, publisher and WaitSet loop as a child node)
+//! between this process and a peer: the bench binary itself, started again
+//! with `RF_BENCH_PEER` set. The producer stamps CLOCK_MONOTONIC in the
+//! header just before `send`; the peer takes the age on receipt and sends it
+//! back on a small pong service. The Unix-socket row writes the whole payload
+//! through a `UnixStream` pair to a reader thread that reads all of it.
 //!
 //! One message is in flight at a time (ping-pong): the source stamps it just
 //! before `send`, relays forward it unchanged (zero copy), and the sink takes
@@ -183,7 +193,7 @@ fn bench_chains(c: &mut Criterion) {
             result_rx.recv().expect("graph alive");
             *WIRES.lock().unwrap() = None;
             let hops = (nodes - 1) as f64;
-            let name = format!("threads/{nodes}-nodes");
+            let name = format!("threads, {nodes} nodes");
             group.throughput(Throughput::Bytes(bytes as u64));
             group.bench_function(BenchmarkId::new(&name, bytes), |b| {
                 b.iter_custom(|iters| {
@@ -274,10 +284,211 @@ fn summary() {
     }
 }
 
-criterion_group!(benches, bench_memcpy, bench_chains);
+fn mono_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+mod shm {
+    use radarflow_core::message::{MessageHeader, MessageLayout};
+    use radarflow_ipc::transport::{EdgeService, ServiceSpec, ShmPublisher, ShmSubscriber};
+    use std::ops::ControlFlow;
+    use std::time::Duration;
+
+    pub fn spec(name: String, bytes: usize) -> ServiceSpec {
+        ServiceSpec {
+            name,
+            slot_bytes: bytes,
+            readers: 1,
+            depth: 1,
+            in_flight: 3,
+            loans: 2,
+            safe_overflow: false,
+        }
+    }
+
+    pub fn names(run: &str, spin: bool, bytes: usize) -> (String, String) {
+        let m = if spin { "spin" } else { "event" };
+        (
+            format!("radarflow/bench-{run}/{m}-{bytes}/ping"),
+            format!("radarflow/bench-{run}/{m}-{bytes}/pong"),
+        )
+    }
+
+    /// The peer process: receive pings, answer with their age.
+    pub fn peer(config: &str) {
+        let mut it = config.split(':');
+        let (run, spin, bytes) = (
+            it.next().unwrap().to_string(),
+            it.next().unwrap() == "spin",
+            it.next().unwrap().parse::<usize>().unwrap(),
+        );
+        let (ping_name, pong_name) = names(&run, spin, bytes);
+        let node = radarflow_ipc::transport::open_node("rf-bench-peer").unwrap();
+        let ping = EdgeService::open(&node, &spec(ping_name, bytes)).unwrap();
+        let pong = EdgeService::open(&node, &spec(pong_name, 8)).unwrap();
+        let mut publisher = ShmPublisher::new(&pong, 0, !spin).unwrap();
+        let sub = ShmSubscriber::new(&ping, 1, spin, Duration::from_secs(20)).unwrap();
+        assert!(pong.wait_for_readers(1, Duration::from_secs(20)));
+        let layout = MessageLayout::new(&[]);
+        sub.receive_loop(
+            || true,
+            |sample| {
+                let age = super::mono_ns().saturating_sub(sample.user_header().stamp_ns);
+                if sample.user_header().is_eos() {
+                    return ControlFlow::Break(());
+                }
+                drop(sample);
+                let reply = publisher.loan(0).unwrap();
+                let h = MessageHeader {
+                    stamp_ns: age,
+                    ..Default::default()
+                };
+                publisher.publish(reply, &h, &layout).unwrap();
+                ControlFlow::Continue(())
+            },
+        )
+        .unwrap();
+    }
+}
+
+fn bench_processes(c: &mut Criterion) {
+    use radarflow_ipc::transport::{EdgeService, ShmPublisher, ShmSubscriber, open_node};
+    use std::ops::ControlFlow;
+    let mut group = c.benchmark_group("hop");
+    group
+        .sample_size(30)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
+    let run = format!("{:x}", std::process::id());
+    let node = open_node("rf-bench").unwrap();
+    let layout = radarflow_core::message::MessageLayout::new(&[]);
+    for spin in [false, true] {
+        for bytes in PAYLOADS {
+            let (ping_name, pong_name) = shm::names(&run, spin, bytes);
+            let ping = EdgeService::open(&node, &shm::spec(ping_name, bytes)).unwrap();
+            let pong = EdgeService::open(&node, &shm::spec(pong_name, 8)).unwrap();
+            let mut publisher = ShmPublisher::new(&ping, 0, !spin).unwrap();
+            let mut peer = std::process::Command::new(std::env::current_exe().unwrap())
+                .env(
+                    "RF_BENCH_PEER",
+                    format!("{run}:{}:{bytes}", if spin { "spin" } else { "event" }),
+                )
+                .spawn()
+                .expect("peer");
+            let sub = ShmSubscriber::new(&pong, 1, spin, Duration::from_secs(20)).unwrap();
+            assert!(ping.wait_for_readers(1, Duration::from_secs(20)));
+            let name = if spin {
+                "processes, spinning"
+            } else {
+                "processes, event wake-up"
+            };
+            let mut hop = || {
+                let sample = publisher.loan(bytes).unwrap();
+                let h = MessageHeader {
+                    stamp_ns: mono_ns(),
+                    ..Default::default()
+                };
+                publisher.publish(sample, &h, &layout).unwrap();
+                let mut age = 0;
+                sub.receive_loop(
+                    || true,
+                    |s| {
+                        age = s.user_header().stamp_ns;
+                        ControlFlow::Break(())
+                    },
+                )
+                .unwrap();
+                age
+            };
+            hop();
+            group.throughput(Throughput::Bytes(bytes as u64));
+            group.bench_function(BenchmarkId::new(name, bytes), |b| {
+                b.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        let age = hop();
+                        record(name, bytes, age as f64);
+                        total += Duration::from_nanos(age);
+                    }
+                    total
+                })
+            });
+            publisher.send_eos().unwrap();
+            let _ = peer.wait();
+        }
+    }
+    group.finish();
+}
+
+fn bench_unix_socket(c: &mut Criterion) {
+    use std::io::{Read, Write};
+    use std::os::unix::net::UnixStream;
+    let mut group = c.benchmark_group("hop");
+    group
+        .sample_size(30)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
+    for bytes in PAYLOADS {
+        let (mut a, mut b) = UnixStream::pair().unwrap();
+        let reader = std::thread::spawn(move || {
+            let mut buf = vec![0u8; bytes];
+            while b.read_exact(&mut buf).is_ok() {
+                let stamp = u64::from_le_bytes(buf[..8].try_into().unwrap());
+                let age = mono_ns().saturating_sub(stamp);
+                if b.write_all(&age.to_le_bytes()).is_err() {
+                    break;
+                }
+            }
+        });
+        let mut payload = vec![1u8; bytes];
+        let name = "unix socket copy";
+        let mut hop = || {
+            payload[..8].copy_from_slice(&mono_ns().to_le_bytes());
+            a.write_all(&payload).unwrap();
+            let mut age = [0u8; 8];
+            a.read_exact(&mut age).unwrap();
+            u64::from_le_bytes(age)
+        };
+        hop();
+        group.throughput(Throughput::Bytes(bytes as u64));
+        group.bench_function(BenchmarkId::new(name, bytes), |bch| {
+            bch.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    let age = hop();
+                    record(name, bytes, age as f64);
+                    total += Duration::from_nanos(age);
+                }
+                total
+            })
+        });
+        drop(a);
+        let _ = reader.join();
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_memcpy,
+    bench_chains,
+    bench_processes,
+    bench_unix_socket
+);
 
 fn main() {
+    if let Ok(config) = std::env::var("RF_BENCH_PEER") {
+        shm::peer(&config);
+        return;
+    }
     benches();
     Criterion::default().configure_from_args().final_summary();
     summary();
+    radarflow_ipc::transport::remove_global_segment_if_unused();
 }

@@ -94,7 +94,6 @@ fn the_consumer_reads_the_bytes_the_producer_wrote_in_shared_memory() {
         "the consumer reads the same bytes of the same segment"
     );
 
-    drop(t);
     drop(msg);
     drop(outputs);
     done.store(true, Ordering::Release);

@@ -1035,3 +1035,42 @@ fn the_broken_fixture_reports_every_listed_mistake() {
     }
     assert_eq!(e.len(), listed.len(), "{e}");
 }
+
+#[test]
+fn shm_budget_and_spin_parse_and_size_the_edges_between_processes() {
+    let text = "[graph]\nname = \"p\"\n[runtime]\nmode = \"processes\"\nshm_budget = 256\n\n[[node]]\nid = \"radar\"\nplugin = \"src\"\n\n[[node]]\nid = \"s\"\nplugin = \"any-sink\"\ninputs = { tensor = { from = \"radar/tensor\", depth = 2, spin = true } }\n";
+    let g = load(text).unwrap();
+    assert_eq!(g.runtime.shm_budget, Some(256));
+    assert!(g.nodes[1].inputs[0].queue.spin);
+    let m = super::shm_memory(&g);
+    assert_eq!(m.len(), 1);
+    // One 64-byte message; 1 reader x (2 + 3) + 2 loans.
+    assert_eq!((m[0].slots, m[0].bytes), (7, Some(448)));
+    let problems = super::shm_problems(&g);
+    assert_eq!(problems.len(), 1);
+    assert!(
+        problems[0].contains("need 448 B (448 B) of shared memory, over [runtime] shm_budget = 256 B (256 B): radar/tensor 448 B"),
+        "{problems:?}"
+    );
+    assert!(
+        super::check_report(&g)
+            .contains("total shared memory: 448 B (448 B), budget 256 B (256 B): OVER")
+    );
+
+    let bad = text.replace("= 256", "= \"2 parsecs\"");
+    let e = errors(&bad);
+    find(&e, "unknown unit `parsecs`");
+    let bad = text.replace("spin = true", "spin = 1");
+    find(&errors(&bad), "`spin` must be `true` or `false`");
+}
+
+#[test]
+fn byte_sizes_parse_with_binary_and_decimal_units() {
+    use super::parse::parse_bytes;
+    assert_eq!(parse_bytes("4096"), Ok(4096));
+    assert_eq!(parse_bytes("512MiB"), Ok(512 << 20));
+    assert_eq!(parse_bytes("1.5 GiB"), Ok(3 << 29));
+    assert_eq!(parse_bytes("2GB"), Ok(2_000_000_000));
+    assert!(parse_bytes("0").is_err());
+    assert!(parse_bytes("MiB").is_err());
+}
