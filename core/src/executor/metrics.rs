@@ -2,12 +2,12 @@
 //! drops. Printed at the end of `radarflow run` and written as JSON with
 //! `--metrics FILE`.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::time::Duration;
 
 /// Latency percentiles of a node's `process` calls.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct LatencySummary {
     /// Calls measured.
     pub count: u64,
@@ -59,7 +59,7 @@ impl LatencySummary {
 }
 
 /// How a node ended.
-#[derive(Clone, Debug, Serialize, PartialEq, Eq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum NodeOutcome {
     /// Ran to end of stream.
@@ -71,7 +71,7 @@ pub enum NodeOutcome {
 }
 
 /// One node's figures.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct NodeMetrics {
     /// Node id.
     pub id: String,
@@ -110,10 +110,14 @@ pub struct EdgeMetrics {
     pub max_queued: u64,
     /// Producer time spent waiting on a full queue (`block`), milliseconds.
     pub blocked_ms: f64,
+    /// Frames missing from the header sequence numbers that arrived on this
+    /// edge (lost upstream or here, such as while a crashed stage restarted).
+    /// Counted across processes; 0 in threads mode.
+    pub sequence_gaps: u64,
 }
 
 /// A node failure, named.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct NodeFailure {
     /// Node id.
     pub node: String,
@@ -232,6 +236,16 @@ impl fmt::Display for RunReport {
                 e.dropped_unmatched,
                 e.max_queued,
                 e.blocked_ms
+            )?;
+        }
+        for e in self.edges.iter().filter(|e| e.sequence_gaps > 0) {
+            writeln!(
+                f,
+                "  gap: {} -> {} missed {} frame{} (sequence numbers skipped)",
+                e.from,
+                e.to,
+                e.sequence_gaps,
+                if e.sequence_gaps == 1 { "" } else { "s" }
             )?;
         }
         for fail in &self.failures {
