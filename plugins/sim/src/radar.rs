@@ -1,0 +1,870 @@
+//! The cascade radar's heat volume from a physical model.
+//!
+//! Per frame:
+//!
+//! 1. **Scatterers** ([`RadarSim::echoes`]). Rays are cast from the radar on
+//!    a jittered grid evenly spaced in (sin az, sin el) (default 256 x 64)
+//!    over the front hemisphere; where a ray first meets a surface, a point
+//!    scatterer stands for the patch of surface the ray's cell covers, of
+//!    area `dA = R^2 dOmega / cos(theta)`. That is "density by area": the
+//!    scatterers' summed cross-section per square metre of surface is the
+//!    material's backscatter coefficient `sigma0(theta)` (diffuse lobe plus
+//!    specular lobe, [`crate::scene::Material::backscatter`]). Where a cell's
+//!    footprint spans more than half a range bin (grazing floor, walls seen
+//!    edge-on) it is split into up to `max_subsamples` scatterers so surfaces
+//!    stay continuous in range. Glass reflects weakly and passes the ray on
+//!    (two-way amplitude factor = its one-way power transmission). Visibility
+//!    and occlusion come from the ray cast.
+//! 2. **Echoes.** Each scatterer's beat-signal amplitude (ADC counts) is
+//!    `reflectivity_scale * sqrt(sigma) / R^2` times the element pattern
+//!    `cos(off-boresight)^element_exponent` (two-way), the carrier phase
+//!    `exp(j 4 pi R / lambda)`, and a speckle factor `sqrt(1 - s) + sqrt(s) CN(0, 1)`
+//!    (unit mean power; `s = speckle`). Multipath: for every large flat
+//!    surface (floor, ceiling, long walls) that the bounce point lies on, the
+//!    scatterer's mirror image adds a "mixed" path (out direct, back via the
+//!    mirror, and the reverse: range (R + R')/2, amplitude x fresnel x
+//!    multipath_gain x R/R') and a double bounce (range R', amplitude x
+//!    fresnel^2 x multipath_gain x (R/R')^2): delayed, weaker copies.
+//!    Doppler: a static scene seen from a radar moving at `v` (radar frame)
+//!    has range rate `-u . v` along the (unit) direction `u`; the heat
+//!    volume's Doppler channel is this range rate, m/s: **negative when
+//!    approaching**.
+//! 3. **Snapshot** ([`RadarSim::render`]). Every echo adds, to the
+//!    range-Doppler-virtual-element cube, its amplitude times the exact
+//!    Hann-windowed 256-point range DFT response (6 bins around its range)
+//!    times the Hann-windowed 16-point Doppler DFT response (5 bins around
+//!    its velocity, aliased past +-v_max) times the phase of each virtual
+//!    element `exp(j pi g (tx . u_tx + rx . u_rx))` of the real MMWCAS array
+//!    (positions from `AntennaConfig`, half-wavelength units), plus the
+//!    TDM-MIMO phase `exp(j 2 pi f_d k T_chirp)` of transmitter slot k (the
+//!    chain of REFERENCE section 3 does not compensate it). Where several
+//!    (tx, rx) pairs share a virtual position the first (in firing order)
+//!    is kept: 86 azimuth positions on the main row plus three sparse rows
+//!    at elevation 1, 4 and 6, 134 elements. Thermal noise is white complex
+//!    Gaussian at the ADC (`noise_sigma` counts per I/Q component), passed
+//!    through the same windows (so neighbouring range and Doppler bins are
+//!    correlated exactly as in the real chain).
+//! 4. **Beamforming.** Per (range, Doppler) cell, a zero-padded 128-point
+//!    FFT over azimuth positions per elevation row, then an exact DFT over
+//!    the (sparse) elevation rows, evaluated at the sines of the
+//!    `heatmap_cfg` angle tables. `g`, the antenna pitch in carrier
+//!    half-wavelengths, is read from the azimuth table (its sine step is
+//!    `2 / (128 g)`; g = 1.0132 for the MMWCAS tables), so a target appears
+//!    in the bin whose table angle is its direction. No angle window: the
+//!    sidelobes and the elevation ambiguity of the sparse array are those
+//!    of the real chain.
+//! 5. **Doppler collapse**, as the real chain: intensity = peak magnitude
+//!    over the 16 Doppler bins, Doppler = velocity of that bin,
+//!    `(d - 8) * v_res`.
+//!
+//! **Intensity scale.** The intensity is the magnitude of the unnormalised
+//! FFT chain applied to ADC counts (range FFT gain 128 for Hann, Doppler 8,
+//! angle up to 134), times `intensity_scale` (default 1). With the default
+//! `noise_sigma = 8` the noise-only beam before the collapse is circular
+//! complex Gaussian with rms `sqrt(2 * 134) * 64 * 8 * 3/8 = 3143`
+//! ([`RadarSim::noise_rms`]); after the peak over Doppler the noise floor's
+//! mean is about 1.6x that. A point echo of amplitude A counts peaks at
+//! `A * 128 * 8 * 134`. CFAR calibration against real numbers is issue 5:
+//! the physical knobs are in [`RadarModel`].
+
+use crate::math::{Rand, Stream, V3, dot, norm, rng_for, scale, sub};
+use crate::scene::Scene;
+use radarflow_plugin_coloradar::format::{Calibration, Transform};
+use rustfft::num_complex::Complex32;
+use rustfft::{Fft, FftPlanner};
+use std::f64::consts::PI;
+use std::ops::Range;
+use std::sync::Arc;
+
+/// The physical parameters of the radar model, with documented defaults.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RadarModel {
+    /// Thermal noise at the ADC, counts rms per I/Q component (default 8).
+    pub noise_sigma: f64,
+    /// Beat-signal amplitude, ADC counts, of a 1 m^2 cross-section at 1 m
+    /// on boresight (default 50: a concrete wall at 4 m stands about 35-40 dB
+    /// over the noise floor at normal incidence).
+    pub reflectivity_scale: f64,
+    /// Extra amplitude factor of multipath bounces on top of the mirror's
+    /// Fresnel coefficient (default 0.5; 0 turns multipath off).
+    pub multipath_gain: f64,
+    /// Fraction of each scatterer's power that is Rayleigh (complex
+    /// Gaussian) speckle, 0..1 (default 1).
+    pub speckle: f64,
+    /// Two-way element pattern: amplitude x cos(off-boresight)^exponent
+    /// (default 1).
+    pub element_exponent: f64,
+    /// Rays across sin(azimuth) (default 256).
+    pub rays_azimuth: usize,
+    /// Rays across sin(elevation) (default 64).
+    pub rays_elevation: usize,
+    /// Most scatterers one ray cell is split into (default 8).
+    pub max_subsamples: usize,
+    /// Apply the TDM-MIMO motion phase per transmitter slot (default true).
+    pub tdm_motion_phase: bool,
+    /// Echoes whose peak would be below this fraction of the noise rms are
+    /// skipped (default 0.01; their summed power is negligible).
+    pub min_echo_snr: f64,
+    /// Multiplies the output intensity (default 1).
+    pub intensity_scale: f64,
+}
+
+impl Default for RadarModel {
+    fn default() -> Self {
+        RadarModel {
+            noise_sigma: 8.0,
+            reflectivity_scale: 50.0,
+            multipath_gain: 0.5,
+            speckle: 1.0,
+            element_exponent: 1.0,
+            rays_azimuth: 256,
+            rays_elevation: 64,
+            max_subsamples: 8,
+            tdm_motion_phase: true,
+            min_echo_snr: 0.01,
+            intensity_scale: 1.0,
+        }
+    }
+}
+
+impl RadarModel {
+    /// No noise, no speckle, no multipath (for tests of the array response).
+    pub fn noiseless() -> Self {
+        RadarModel {
+            noise_sigma: 0.0,
+            speckle: 0.0,
+            multipath_gain: 0.0,
+            ..RadarModel::default()
+        }
+    }
+}
+
+/// One propagation path from the radar to a scatterer and back.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Echo {
+    /// Half the path length, m (what the range FFT measures).
+    pub range: f64,
+    /// Unit direction the wave leaves the transmitters in (radar frame).
+    pub dir_tx: V3,
+    /// Unit direction the wave arrives at the receivers from (radar frame).
+    pub dir_rx: V3,
+    /// Rate of change of `range`, m/s (negative: approaching).
+    pub radial_velocity: f64,
+    /// Complex beat-signal amplitude, ADC counts (before the element pattern).
+    pub re: f64,
+    /// Imaginary part of the amplitude.
+    pub im: f64,
+}
+
+impl Echo {
+    /// A direct echo from a point at `p` (radar frame) with a real
+    /// amplitude, seen from a radar moving at `v` (radar frame).
+    pub fn point(p: V3, amplitude: f64, v: V3) -> Echo {
+        let r = norm(p);
+        let u = scale(p, 1.0 / r);
+        Echo {
+            range: r,
+            dir_tx: u,
+            dir_rx: u,
+            radial_velocity: -dot(u, v),
+            re: amplitude,
+            im: 0.0,
+        }
+    }
+}
+
+/// One virtual element kept on the imaging grid.
+#[derive(Clone, Copy, Debug)]
+struct Element {
+    az: usize,
+    row: usize,
+    tx: usize,
+    rx: usize,
+}
+
+const LUT_HALF: f64 = 4.0;
+const LUT_STEPS: f64 = 512.0;
+
+/// Hann-windowed N-point DFT response at `eps` bins off a tone.
+fn hann_response(eps: f64, n: usize) -> (f64, f64) {
+    let nf = n as f64;
+    let dirichlet = |x: f64| -> (f64, f64) {
+        let den = (PI * x / nf).sin();
+        let mag = if den.abs() < 1e-12 {
+            nf
+        } else {
+            (PI * x).sin() / den
+        };
+        let ph = PI * x * (nf - 1.0) / nf;
+        (mag * ph.cos(), mag * ph.sin())
+    };
+    let (a, b, c) = (dirichlet(eps), dirichlet(eps + 1.0), dirichlet(eps - 1.0));
+    (
+        0.5 * a.0 - 0.25 * (b.0 + c.0),
+        0.5 * a.1 - 0.25 * (b.1 + c.1),
+    )
+}
+
+/// A table of [`hann_response`] over [-4, 4] bins, linearly interpolated.
+struct ResponseTable {
+    values: Vec<(f64, f64)>,
+}
+
+impl ResponseTable {
+    fn new(n: usize) -> Self {
+        let count = (2.0 * LUT_HALF * LUT_STEPS) as usize + 2;
+        ResponseTable {
+            values: (0..count)
+                .map(|i| hann_response(-LUT_HALF + i as f64 / LUT_STEPS, n))
+                .collect(),
+        }
+    }
+
+    #[inline]
+    fn at(&self, eps: f64) -> (f64, f64) {
+        let x = ((eps + LUT_HALF) * LUT_STEPS).clamp(0.0, (self.values.len() - 2) as f64);
+        let i = x as usize;
+        let f = x - i as f64;
+        let (a, b) = (self.values[i], self.values[i + 1]);
+        (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1))
+    }
+}
+
+/// The simulator of one cascade radar: geometry, waveform and model.
+pub struct RadarSim {
+    /// The physical parameters.
+    pub model: RadarModel,
+    n_range: usize,
+    n_az: usize,
+    n_el: usize,
+    n_samples: usize,
+    n_chirps: usize,
+    range_bin: f64,
+    wavelength: f64,
+    v_res: f64,
+    chirp_cycle: f64,
+    g: f64,
+    tx: Vec<[f64; 2]>,
+    rx: Vec<[f64; 2]>,
+    elements: Vec<Element>,
+    row_positions: Vec<usize>,
+    az_pretwiddle: Vec<Complex32>,
+    /// [elevation bin][row]
+    el_phasor: Vec<Vec<Complex32>>,
+    fft: Arc<dyn Fft<f32>>,
+    range_lut: ResponseTable,
+    doppler_lut: ResponseTable,
+    azimuth: Vec<f32>,
+    elevation: Vec<f32>,
+    ranges: Vec<f32>,
+}
+
+/// An evenly-spaced-in-sine table's first sine and step.
+fn sine_grid(table: &[f64], what: &str) -> Result<(f64, f64), String> {
+    let n = table.len();
+    if n < 2 {
+        return Err(format!("{what} table has {n} bins"));
+    }
+    let s: Vec<f64> = table.iter().map(|a| a.sin()).collect();
+    let step = (s[n - 1] - s[0]) / (n - 1) as f64;
+    if step <= 0.0 {
+        return Err(format!("{what} table is not ascending"));
+    }
+    for (i, &x) in s.iter().enumerate() {
+        if (x - (s[0] + step * i as f64)).abs() > 1e-4 * step.max(1e-3) * n as f64 {
+            return Err(format!(
+                "{what} table is not evenly spaced in sine (bin {i}): the FFT beamformer needs it"
+            ));
+        }
+    }
+    Ok((s[0], step))
+}
+
+impl RadarSim {
+    /// A simulator for the radar described by `calib` (angle tables, range
+    /// bins, antenna positions, waveform).
+    pub fn new(calib: &Calibration, model: RadarModel) -> Result<RadarSim, String> {
+        let h = &calib.heatmap;
+        let w = &calib.waveform;
+        let a = &calib.antenna;
+        let (s_az0, step_az) = sine_grid(&h.azimuth_bins, "azimuth")?;
+        let n_az = h.num_azimuth_bins;
+        let g = 2.0 / (n_az as f64 * step_az);
+        let s_el: Vec<f64> = h.elevation_bins.iter().map(|e| e.sin()).collect();
+        // Virtual array on the integer grid, first pair per position kept.
+        let int = |x: f64, what: &str| -> Result<usize, String> {
+            let r = x.round();
+            if (x - r).abs() > 1e-6 || r < 0.0 {
+                return Err(format!(
+                    "antenna {what} position {x} is not a non-negative integer number of half wavelengths"
+                ));
+            }
+            Ok(r as usize)
+        };
+        let mut seen = std::collections::HashSet::new();
+        let mut raw = Vec::new();
+        for (ti, t) in a.tx.iter().enumerate() {
+            for (ri, r) in a.rx.iter().enumerate() {
+                let az = int(t[0] + r[0], "azimuth")?;
+                let el = int(t[1] + r[1], "elevation")?;
+                if az >= n_az {
+                    return Err(format!(
+                        "virtual azimuth position {az} does not fit {n_az} bins"
+                    ));
+                }
+                if seen.insert((az, el)) {
+                    raw.push((az, el, ti, ri));
+                }
+            }
+        }
+        let mut row_positions: Vec<usize> = raw.iter().map(|x| x.1).collect();
+        row_positions.sort_unstable();
+        row_positions.dedup();
+        let elements = raw
+            .iter()
+            .map(|&(az, el, tx, rx)| Element {
+                az,
+                row: row_positions.iter().position(|&p| p == el).unwrap_or(0),
+                tx,
+                rx,
+            })
+            .collect();
+        let cis = |ph: f64| Complex32::new(ph.cos() as f32, ph.sin() as f32);
+        let az_pretwiddle = (0..n_az).map(|p| cis(-PI * g * p as f64 * s_az0)).collect();
+        let el_phasor = s_el
+            .iter()
+            .map(|&s| {
+                row_positions
+                    .iter()
+                    .map(|&p| cis(-PI * g * p as f64 * s))
+                    .collect()
+            })
+            .collect();
+        let fft = FftPlanner::new().plan_fft_forward(n_az);
+        let n_tx = a.tx.len();
+        let chirp_cycle = w.idle_time + w.ramp_end_time;
+        let wavelength = w.wavelength();
+        let v_res = wavelength / (2.0 * w.num_chirps_per_frame as f64 * n_tx as f64 * chirp_cycle);
+        Ok(RadarSim {
+            model,
+            n_range: h.num_range_bins,
+            n_az,
+            n_el: h.num_elevation_bins,
+            n_samples: w.num_adc_samples_per_chirp,
+            n_chirps: w.num_chirps_per_frame,
+            range_bin: h.range_bin_width,
+            wavelength,
+            v_res,
+            chirp_cycle,
+            g,
+            tx: a.tx.clone(),
+            rx: a.rx.clone(),
+            elements,
+            row_positions,
+            az_pretwiddle,
+            el_phasor,
+            fft,
+            range_lut: ResponseTable::new(w.num_adc_samples_per_chirp),
+            doppler_lut: ResponseTable::new(w.num_chirps_per_frame),
+            azimuth: h.azimuth_bins.iter().map(|&x| x as f32).collect(),
+            elevation: h.elevation_bins.iter().map(|&x| x as f32).collect(),
+            ranges: h.ranges().iter().map(|&x| x as f32).collect(),
+        })
+    }
+
+    /// (elevation, azimuth, range) bins of the full volume.
+    pub fn dims(&self) -> (usize, usize, usize) {
+        (self.n_el, self.n_az, self.n_range)
+    }
+
+    /// Azimuth bin centres, radians.
+    pub fn azimuth(&self) -> &[f32] {
+        &self.azimuth
+    }
+
+    /// Elevation bin centres, radians.
+    pub fn elevation(&self) -> &[f32] {
+        &self.elevation
+    }
+
+    /// Range bin centres, m.
+    pub fn ranges(&self) -> &[f32] {
+        &self.ranges
+    }
+
+    /// Doppler resolution, m/s (0.2247 for the MMWCAS waveform).
+    pub fn velocity_resolution(&self) -> f64 {
+        self.v_res
+    }
+
+    /// Virtual elements kept on the grid (134 for the MMWCAS).
+    pub fn num_elements(&self) -> usize {
+        self.elements.len()
+    }
+
+    /// Antenna pitch in carrier half-wavelengths, read from the tables.
+    pub fn pitch_factor(&self) -> f64 {
+        self.g
+    }
+
+    /// Distinct elevation positions of the virtual array (0, 1, 4, 6).
+    pub fn elevation_rows(&self) -> &[usize] {
+        &self.row_positions
+    }
+
+    /// Virtual element positions (azimuth, elevation), half-wavelength units.
+    pub fn element_positions(&self) -> Vec<(usize, usize)> {
+        self.elements
+            .iter()
+            .map(|e| (e.az, self.row_positions[e.row]))
+            .collect()
+    }
+
+    /// Peak beam magnitude of a unit-amplitude point echo on the grid.
+    pub fn point_gain(&self) -> f64 {
+        (self.n_samples as f64 / 2.0) * (self.n_chirps as f64 / 2.0) * self.elements.len() as f64
+    }
+
+    /// Rms magnitude of a noise-only beam before the Doppler collapse:
+    /// `sqrt(2 * elements) * sqrt(samples * chirps) * noise_sigma * 3/8`.
+    pub fn noise_rms(&self) -> f64 {
+        let per_axis = 3.0 / 8.0;
+        (2.0 * self.elements.len() as f64).sqrt()
+            * ((self.n_samples * self.n_chirps) as f64).sqrt()
+            * self.model.noise_sigma
+            * per_axis
+    }
+
+    /// Farthest range that reaches the kept bins, m.
+    pub fn max_range(&self) -> f64 {
+        (self.n_range + 3) as f64 * self.range_bin
+    }
+
+    /// Samples the scene's scatterers seen from `pose` (T_world<-radar) and
+    /// returns their echoes (direct and multipath); `v` is the radar's
+    /// velocity in its own frame.
+    pub fn echoes(&self, scene: &Scene, pose: &Transform, v: V3, rng: &mut Rand) -> Vec<Echo> {
+        let m = &self.model;
+        let inv = pose.inverse();
+        let o = pose.translation;
+        let r_max = self.max_range();
+        let mirrors: Vec<usize> = if m.multipath_gain > 0.0 {
+            (0..scene.patches.len())
+                .filter(|&i| {
+                    let p = &scene.patches[i];
+                    p.mirror && p.plane_distance(o).abs() < r_max
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let (na, ne) = (m.rays_azimuth, m.rays_elevation);
+        let (du, dv) = (2.0 / na as f64, 2.0 / ne as f64);
+        let skip_below = m.min_echo_snr * self.noise_rms() / self.point_gain();
+        let mut out = Vec::new();
+        let four_pi_over_lambda = 4.0 * PI / self.wavelength;
+        let add_scatterer = |point: V3,
+                             normal: V3,
+                             mat: crate::scene::Material,
+                             area: f64,
+                             trans: f64,
+                             rng: &mut Rand,
+                             out: &mut Vec<Echo>| {
+            let d = sub(point, o);
+            let r = norm(d);
+            if r < 0.05 || r > r_max {
+                return;
+            }
+            let u_w = scale(d, 1.0 / r);
+            let cos_inc = dot(normal, u_w).abs();
+            let sigma = mat.backscatter(cos_inc) * area;
+            let amp = m.reflectivity_scale * sigma.sqrt() / (r * r) * trans;
+            let (sr, si) = if m.speckle > 0.0 {
+                let (a, b) = rng.normal_pair();
+                let s = (m.speckle / 2.0).sqrt();
+                ((1.0 - m.speckle).sqrt() + s * a, s * b)
+            } else {
+                (1.0, 0.0)
+            };
+            let u = inv.rotate(u_w);
+            let push = |range: f64, ut: V3, ur: V3, a: f64, out: &mut Vec<Echo>| {
+                if a * (sr * sr + si * si).sqrt() < skip_below {
+                    return;
+                }
+                let (ps, pc) = (four_pi_over_lambda * range).sin_cos();
+                let (cr, ci) = (a * sr, a * si);
+                out.push(Echo {
+                    range,
+                    dir_tx: ut,
+                    dir_rx: ur,
+                    radial_velocity: -(dot(ut, v) + dot(ur, v)) / 2.0,
+                    re: cr * pc - ci * ps,
+                    im: cr * ps + ci * pc,
+                });
+            };
+            push(r, u, u, amp, out);
+            for &mi in &mirrors {
+                let mp = &scene.patches[mi];
+                let (ds, dp) = (mp.plane_distance(o), mp.plane_distance(point));
+                if ds * dp <= 0.0 || dp.abs() < 0.05 || ds.abs() < 0.05 {
+                    continue;
+                }
+                let img = sub(point, scale(mp.normal, 2.0 * dp));
+                let di = sub(img, o);
+                let ri = norm(di);
+                if (r + ri) / 2.0 > r_max {
+                    continue;
+                }
+                let bounce = crate::math::add(o, scale(di, ds / (ds + dp)));
+                if !mp.contains(bounce) {
+                    continue;
+                }
+                let ui = inv.rotate(scale(di, 1.0 / ri));
+                let gamma = mp.material.props().fresnel * m.multipath_gain;
+                let mixed = amp * gamma * r / ri;
+                push((r + ri) / 2.0, u, ui, mixed, out);
+                push((r + ri) / 2.0, ui, u, mixed, out);
+                if ri <= r_max {
+                    push(ri, ui, ui, amp * gamma * gamma * (r / ri) * (r / ri), out);
+                }
+            }
+        };
+        for ia in 0..na {
+            for ie in 0..ne {
+                let uy = -1.0 + (ia as f64 + rng.uniform()) * du;
+                let uz = -1.0 + (ie as f64 + rng.uniform()) * dv;
+                let q = uy * uy + uz * uz;
+                if q >= 0.98 {
+                    continue;
+                }
+                let ux = (1.0 - q).sqrt();
+                let d_omega = du * dv / ux;
+                let mut origin = o;
+                let mut trans = 1.0;
+                let dir = pose.rotate([ux, uy, uz]);
+                for _layer in 0..3 {
+                    let remaining = r_max - norm(sub(origin, o));
+                    let Some(hit) = scene.cast(origin, dir, remaining, |_| false) else {
+                        break;
+                    };
+                    let patch = &scene.patches[hit.patch];
+                    let r = norm(sub(hit.point, o));
+                    let c = dot(hit.normal, dir).abs().max(1e-3);
+                    let extent = r * (1.0 - c * c).sqrt() / c * dv;
+                    let k = ((extent / (0.5 * self.range_bin)).ceil() as usize)
+                        .clamp(1, m.max_subsamples.max(1));
+                    if k == 1 {
+                        add_scatterer(
+                            hit.point,
+                            hit.normal,
+                            patch.material,
+                            r * r * d_omega / c,
+                            trans,
+                            rng,
+                            &mut out,
+                        );
+                    } else {
+                        for _ in 0..k {
+                            let sy = -1.0 + (ia as f64 + rng.uniform()) * du;
+                            let sz = -1.0 + (ie as f64 + rng.uniform()) * dv;
+                            let sq = sy * sy + sz * sz;
+                            if sq >= 1.0 {
+                                continue;
+                            }
+                            let sd = pose.rotate([(1.0 - sq).sqrt(), sy, sz]);
+                            let Some(t) = patch.intersect(o, sd, r_max) else {
+                                continue;
+                            };
+                            let p = crate::math::add(o, scale(sd, t));
+                            add_scatterer(
+                                p,
+                                hit.normal,
+                                patch.material,
+                                t * t * d_omega / c / k as f64,
+                                trans,
+                                rng,
+                                &mut out,
+                            );
+                        }
+                    }
+                    let tr = patch.material.props().transmission;
+                    if tr <= 0.0 {
+                        break;
+                    }
+                    trans *= tr;
+                    origin = crate::math::add(hit.point, scale(dir, 1e-4));
+                }
+            }
+        }
+        out
+    }
+
+    /// Adds the echoes' contributions for range bins `bins` to a snapshot
+    /// cube laid out `[range bin - bins.start][doppler][element]`, planar.
+    fn accumulate(&self, echoes: &[Echo], bins: Range<usize>, re: &mut [f32], im: &mut [f32]) {
+        let nel = self.elements.len();
+        let nd = self.n_chirps;
+        let m = &self.model;
+        let mut ere = vec![0f32; nel];
+        let mut eim = vec![0f32; nel];
+        let mut tx_ph = vec![(0.0f64, 0.0f64); self.tx.len()];
+        let mut rx_ph = vec![(0.0f64, 0.0f64); self.rx.len()];
+        let half_d = (nd / 2) as f64;
+        for e in echoes {
+            let beta = e.range / self.range_bin;
+            let k0 = beta.floor() as i64;
+            let lo = (k0 - 2).max(bins.start as i64 + 1);
+            let hi = (k0 + 3).min(bins.end as i64);
+            if lo > hi {
+                continue;
+            }
+            let pat = (e.dir_tx[0].max(0.0) * e.dir_rx[0].max(0.0)).powf(m.element_exponent / 2.0);
+            if pat == 0.0 {
+                continue;
+            }
+            let (are, aim) = (e.re * pat, e.im * pat);
+            let f_d = 2.0 * e.radial_velocity / self.wavelength;
+            let pg = PI * self.g;
+            for (k, t) in self.tx.iter().enumerate() {
+                let mut ph = pg * (t[0] * e.dir_tx[1] + t[1] * e.dir_tx[2]);
+                if m.tdm_motion_phase {
+                    ph += 2.0 * PI * f_d * k as f64 * self.chirp_cycle;
+                }
+                tx_ph[k] = ph.sin_cos();
+            }
+            for (k, r) in self.rx.iter().enumerate() {
+                rx_ph[k] = (pg * (r[0] * e.dir_rx[1] + r[1] * e.dir_rx[2])).sin_cos();
+            }
+            for (n, el) in self.elements.iter().enumerate() {
+                let (s1, c1) = tx_ph[el.tx];
+                let (s2, c2) = rx_ph[el.rx];
+                ere[n] = (c1 * c2 - s1 * s2) as f32;
+                eim[n] = (s1 * c2 + c1 * s2) as f32;
+            }
+            // Doppler bins (shifted index d: velocity (d - nd/2) v_res).
+            let bd = e.radial_velocity / self.v_res;
+            let mut dop = [(0usize, 0.0f64, 0.0f64); 5];
+            let mut nd_used = 0;
+            for d in 0..nd {
+                let eps = (bd - (d as f64 - half_d) + half_d).rem_euclid(nd as f64) - half_d;
+                if eps.abs() < 2.5 && nd_used < 5 {
+                    let (r, i) = self.doppler_lut.at(eps);
+                    dop[nd_used] = (d, r, i);
+                    nd_used += 1;
+                }
+            }
+            for k in lo..=hi {
+                let (rr, ri) = self.range_lut.at(beta - k as f64);
+                let (xr, xi) = (are * rr - aim * ri, are * ri + aim * rr);
+                let rb = k as usize - 1 - bins.start;
+                for &(d, dr, di) in &dop[..nd_used] {
+                    let (cr, ci) = ((xr * dr - xi * di) as f32, (xr * di + xi * dr) as f32);
+                    let base = (rb * nd + d) * nel;
+                    let (sr, si) = (&mut re[base..base + nel], &mut im[base..base + nel]);
+                    for n in 0..nel {
+                        sr[n] += cr * ere[n] - ci * eim[n];
+                        si[n] += cr * eim[n] + ci * ere[n];
+                    }
+                }
+            }
+        }
+    }
+
+    /// Adds windowed thermal noise for range bins `bins`; row k of the
+    /// unwindowed noise comes from its own random stream, so the result does
+    /// not depend on how bins are split between threads.
+    fn add_noise(&self, seed: u64, frame: u64, bins: Range<usize>, re: &mut [f32], im: &mut [f32]) {
+        if self.model.noise_sigma <= 0.0 {
+            return;
+        }
+        let nel = self.elements.len();
+        let nd = self.n_chirps;
+        let sd = self.model.noise_sigma * ((self.n_samples * self.n_chirps) as f64).sqrt();
+        let row = |k: usize| -> Vec<(f32, f32)> {
+            let mut r = rng_for(seed, Stream::Radar, (frame << 20) | (1 << 19) | k as u64);
+            (0..nd * nel)
+                .map(|_| {
+                    let (a, b) = r.normal_pair();
+                    ((a * sd) as f32, (b * sd) as f32)
+                })
+                .collect()
+        };
+        // FFT bin k = heatmap bin + 1; windowing mixes k-1, k, k+1.
+        let mut prev = row(bins.start);
+        let mut cur = row(bins.start + 1);
+        let mut tmp = vec![(0f32, 0f32); nd * nel];
+        for (bi, b) in bins.clone().enumerate() {
+            let next = row(b + 2);
+            for i in 0..nd * nel {
+                tmp[i] = (
+                    0.5 * cur[i].0 - 0.25 * (prev[i].0 + next[i].0),
+                    0.5 * cur[i].1 - 0.25 * (prev[i].1 + next[i].1),
+                );
+            }
+            let base = bi * nd * nel;
+            for d in 0..nd {
+                let (dm, dp) = ((d + nd - 1) % nd, (d + 1) % nd);
+                for n in 0..nel {
+                    let (a, l, r) = (tmp[d * nel + n], tmp[dm * nel + n], tmp[dp * nel + n]);
+                    re[base + d * nel + n] += 0.5 * a.0 - 0.25 * (l.0 + r.0);
+                    im[base + d * nel + n] += 0.5 * a.1 - 0.25 * (l.1 + r.1);
+                }
+            }
+            prev = cur;
+            cur = next;
+        }
+    }
+
+    /// The complex beams of range bin `b` of a snapshot chunk: `[doppler][elev
+    /// in elev][azim]`.
+    fn beams_of(
+        &self,
+        re: &[f32],
+        im: &[f32],
+        bi: usize,
+        elev: &Range<usize>,
+        out: &mut Vec<Complex32>,
+        scratch: &mut Vec<Complex32>,
+    ) {
+        let nel = self.elements.len();
+        let nd = self.n_chirps;
+        let na = self.n_az;
+        let nrows = self.row_positions.len();
+        let ne = elev.len();
+        out.clear();
+        out.resize(nd * ne * na, Complex32::new(0.0, 0.0));
+        let mut rows = vec![Complex32::new(0.0, 0.0); nrows * na];
+        for d in 0..nd {
+            rows.iter_mut().for_each(|x| *x = Complex32::new(0.0, 0.0));
+            let base = (bi * nd + d) * nel;
+            for (n, el) in self.elements.iter().enumerate() {
+                let v = Complex32::new(re[base + n], im[base + n]);
+                rows[el.row * na + el.az] = v * self.az_pretwiddle[el.az];
+            }
+            for r in 0..nrows {
+                self.fft
+                    .process_with_scratch(&mut rows[r * na..(r + 1) * na], scratch);
+            }
+            for (ei, e) in elev.clone().enumerate() {
+                let ph = &self.el_phasor[e];
+                let o = &mut out[(d * ne + ei) * na..(d * ne + ei + 1) * na];
+                for (r, p) in ph.iter().enumerate() {
+                    let row = &rows[r * na..(r + 1) * na];
+                    for a in 0..na {
+                        o[a] += row[a] * p;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Renders the heat volume of `echoes` plus thermal noise (stream
+    /// (`seed`, `frame`)) for elevation bins `elev` into `out`, laid out
+    /// `[elev.len()][128][128][2]`, using up to `threads` threads. The
+    /// result does not depend on `threads`.
+    pub fn render(
+        &self,
+        echoes: &[Echo],
+        seed: u64,
+        frame: u64,
+        elev: Range<usize>,
+        threads: usize,
+        out: &mut [f32],
+    ) {
+        let (na, nr) = (self.n_az, self.n_range);
+        let ne = elev.len();
+        assert!(
+            elev.end <= self.n_el,
+            "elevation bins {elev:?} outside 0..{}",
+            self.n_el
+        );
+        assert_eq!(out.len(), ne * na * nr * 2, "output buffer size");
+        let threads = threads.clamp(1, nr);
+        let chunk = nr.div_ceil(threads);
+        let parts: Vec<Range<usize>> = (0..threads)
+            .map(|t| (t * chunk).min(nr)..((t + 1) * chunk).min(nr))
+            .filter(|r| !r.is_empty())
+            .collect();
+        let work = |bins: Range<usize>| -> Vec<(f32, f32)> {
+            let nel = self.elements.len();
+            let size = bins.len() * self.n_chirps * nel;
+            let (mut re, mut im) = (vec![0f32; size], vec![0f32; size]);
+            self.accumulate(echoes, bins.clone(), &mut re, &mut im);
+            self.add_noise(seed, frame, bins.clone(), &mut re, &mut im);
+            let mut beams = Vec::new();
+            let mut scratch = vec![Complex32::new(0.0, 0.0); self.fft.get_inplace_scratch_len()];
+            // [bin][e][a] -> (intensity, doppler)
+            let mut res = vec![(0f32, 0f32); bins.len() * ne * na];
+            let scale = self.model.intensity_scale as f32;
+            let half = (self.n_chirps / 2) as f32;
+            for bi in 0..bins.len() {
+                self.beams_of(&re, &im, bi, &elev, &mut beams, &mut scratch);
+                let cell = &mut res[bi * ne * na..(bi + 1) * ne * na];
+                let mut best = vec![(-1f32, 0usize); ne * na];
+                for d in 0..self.n_chirps {
+                    let b = &beams[d * ne * na..(d + 1) * ne * na];
+                    for (x, bst) in b.iter().zip(best.iter_mut()) {
+                        let p = x.norm_sqr();
+                        if p > bst.0 {
+                            *bst = (p, d);
+                        }
+                    }
+                }
+                for (c, (p, d)) in cell.iter_mut().zip(best) {
+                    *c = (p.sqrt() * scale, (d as f32 - half) * self.v_res as f32);
+                }
+            }
+            res
+        };
+        let results: Vec<(Range<usize>, Vec<(f32, f32)>)> = if parts.len() == 1 {
+            vec![(parts[0].clone(), work(parts[0].clone()))]
+        } else {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = parts
+                    .iter()
+                    .map(|p| {
+                        let p = p.clone();
+                        let w = &work;
+                        s.spawn(move || (p.clone(), w(p)))
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("radar render thread panicked"))
+                    .collect()
+            })
+        };
+        for (bins, res) in results {
+            for (bi, r) in bins.enumerate() {
+                let cell = &res[bi * ne * na..(bi + 1) * ne * na];
+                for e in 0..ne {
+                    for a in 0..na {
+                        let (i, v) = cell[e * na + a];
+                        let idx = ((e * na + a) * nr + r) * 2;
+                        out[idx] = i;
+                        out[idx + 1] = v;
+                    }
+                }
+            }
+        }
+    }
+
+    /// One full frame: scatterers of `scene` seen from `pose` (T_world<-radar)
+    /// moving at `v` (radar frame), rendered for elevation bins `elev`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn frame(
+        &self,
+        scene: &Scene,
+        pose: &Transform,
+        v: V3,
+        seed: u64,
+        frame: u64,
+        elev: Range<usize>,
+        threads: usize,
+        out: &mut [f32],
+    ) {
+        let mut rng = rng_for(seed, Stream::Radar, frame << 20);
+        let echoes = self.echoes(scene, pose, v, &mut rng);
+        self.render(&echoes, seed, frame, elev, threads, out);
+    }
+}
