@@ -63,11 +63,11 @@
 //! `noise_sigma = 8` the noise-only beam before the collapse is circular
 //! complex Gaussian with rms `sqrt(2 * 134) * 64 * 8 * 3/8 = 3143`
 //! ([`RadarSim::noise_rms`]); after the peak over Doppler the noise floor's
-//! mean is about 1.6x that. A point echo of amplitude A counts peaks at
+//! mean is 1.73x that (measured; the max of 16 Hann-correlated Rayleigh values). A point echo of amplitude A counts peaks at
 //! `A * 128 * 8 * 134`. CFAR calibration against real numbers is issue 5:
 //! the physical knobs are in [`RadarModel`].
 
-use crate::math::{Rand, Stream, V3, dot, norm, rng_for, scale, sub};
+use crate::math::{Rand, Stream, V3, add as add3, dot, norm, rng_for, scale, sub};
 use crate::scene::Scene;
 use radarflow_plugin_coloradar::format::{Calibration, Transform};
 use rustfft::num_complex::Complex32;
@@ -94,11 +94,11 @@ pub struct RadarModel {
     /// Two-way element pattern: amplitude x cos(off-boresight)^exponent
     /// (default 1).
     pub element_exponent: f64,
-    /// Rays across sin(azimuth) (default 256).
+    /// Rays across sin(azimuth) (default 128: one per azimuth bin).
     pub rays_azimuth: usize,
-    /// Rays across sin(elevation) (default 64).
+    /// Rays across sin(elevation) (default 32: one per elevation bin).
     pub rays_elevation: usize,
-    /// Most scatterers one ray cell is split into (default 8).
+    /// Most scatterers one ray cell is split into (default 12).
     pub max_subsamples: usize,
     /// Apply the TDM-MIMO motion phase per transmitter slot (default true).
     pub tdm_motion_phase: bool,
@@ -117,9 +117,9 @@ impl Default for RadarModel {
             multipath_gain: 0.5,
             speckle: 1.0,
             element_exponent: 1.0,
-            rays_azimuth: 256,
-            rays_elevation: 64,
-            max_subsamples: 8,
+            rays_azimuth: 128,
+            rays_elevation: 32,
+            max_subsamples: 12,
             tdm_motion_phase: true,
             min_echo_snr: 0.01,
             intensity_scale: 1.0,
@@ -139,21 +139,31 @@ impl RadarModel {
     }
 }
 
-/// One propagation path from the radar to a scatterer and back.
+/// A delayed copy within one [`Echo`]: range, range rate and amplitude.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Echo {
+pub struct Tap {
     /// Half the path length, m (what the range FFT measures).
     pub range: f64,
+    /// Rate of change of `range`, m/s (negative: approaching).
+    pub radial_velocity: f64,
+    /// Complex beat-signal amplitude, ADC counts (before the element
+    /// pattern): real part.
+    pub re: f64,
+    /// Imaginary part.
+    pub im: f64,
+}
+
+/// Propagation paths that leave and arrive along one pair of directions:
+/// the scatterers of one ray cell (or their mirror images), each a [`Tap`].
+/// Sharing the directions, they share the virtual array's steering vector.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Echo {
     /// Unit direction the wave leaves the transmitters in (radar frame).
     pub dir_tx: V3,
     /// Unit direction the wave arrives at the receivers from (radar frame).
     pub dir_rx: V3,
-    /// Rate of change of `range`, m/s (negative: approaching).
-    pub radial_velocity: f64,
-    /// Complex beat-signal amplitude, ADC counts (before the element pattern).
-    pub re: f64,
-    /// Imaginary part of the amplitude.
-    pub im: f64,
+    /// The delayed copies.
+    pub taps: Vec<Tap>,
 }
 
 impl Echo {
@@ -163,12 +173,14 @@ impl Echo {
         let r = norm(p);
         let u = scale(p, 1.0 / r);
         Echo {
-            range: r,
             dir_tx: u,
             dir_rx: u,
-            radial_velocity: -dot(u, v),
-            re: amplitude,
-            im: 0.0,
+            taps: vec![Tap {
+                range: r,
+                radial_velocity: -dot(u, v),
+                re: amplitude,
+                im: 0.0,
+            }],
         }
     }
 }
@@ -461,74 +473,26 @@ impl RadarSim {
         let (na, ne) = (m.rays_azimuth, m.rays_elevation);
         let (du, dv) = (2.0 / na as f64, 2.0 / ne as f64);
         let skip_below = m.min_echo_snr * self.noise_rms() / self.point_gain();
-        let mut out = Vec::new();
-        let four_pi_over_lambda = 4.0 * PI / self.wavelength;
-        let add_scatterer = |point: V3,
-                             normal: V3,
-                             mat: crate::scene::Material,
-                             area: f64,
-                             trans: f64,
-                             rng: &mut Rand,
-                             out: &mut Vec<Echo>| {
-            let d = sub(point, o);
-            let r = norm(d);
-            if r < 0.05 || r > r_max {
-                return;
-            }
-            let u_w = scale(d, 1.0 / r);
-            let cos_inc = dot(normal, u_w).abs();
-            let sigma = mat.backscatter(cos_inc) * area;
-            let amp = m.reflectivity_scale * sigma.sqrt() / (r * r) * trans;
-            let (sr, si) = if m.speckle > 0.0 {
-                let (a, b) = rng.normal_pair();
-                let s = (m.speckle / 2.0).sqrt();
-                ((1.0 - m.speckle).sqrt() + s * a, s * b)
-            } else {
-                (1.0, 0.0)
-            };
-            let u = inv.rotate(u_w);
-            let push = |range: f64, ut: V3, ur: V3, a: f64, out: &mut Vec<Echo>| {
-                if a * (sr * sr + si * si).sqrt() < skip_below {
-                    return;
-                }
-                let (ps, pc) = (four_pi_over_lambda * range).sin_cos();
-                let (cr, ci) = (a * sr, a * si);
-                out.push(Echo {
-                    range,
-                    dir_tx: ut,
-                    dir_rx: ur,
-                    radial_velocity: -(dot(ut, v) + dot(ur, v)) / 2.0,
-                    re: cr * pc - ci * ps,
-                    im: cr * ps + ci * pc,
-                });
-            };
-            push(r, u, u, amp, out);
-            for &mi in &mirrors {
-                let mp = &scene.patches[mi];
-                let (ds, dp) = (mp.plane_distance(o), mp.plane_distance(point));
-                if ds * dp <= 0.0 || dp.abs() < 0.05 || ds.abs() < 0.05 {
-                    continue;
-                }
-                let img = sub(point, scale(mp.normal, 2.0 * dp));
-                let di = sub(img, o);
-                let ri = norm(di);
-                if (r + ri) / 2.0 > r_max {
-                    continue;
-                }
-                let bounce = crate::math::add(o, scale(di, ds / (ds + dp)));
-                if !mp.contains(bounce) {
-                    continue;
-                }
-                let ui = inv.rotate(scale(di, 1.0 / ri));
-                let gamma = mp.material.props().fresnel * m.multipath_gain;
-                let mixed = amp * gamma * r / ri;
-                push((r + ri) / 2.0, u, ui, mixed, out);
-                push((r + ri) / 2.0, ui, u, mixed, out);
-                if ri <= r_max {
-                    push(ri, ui, ui, amp * gamma * gamma * (r / ri) * (r / ri), out);
-                }
+        let k4 = 4.0 * PI / self.wavelength;
+        let tap = |range: f64, vel: f64, a: f64, (sr, si): (f64, f64)| {
+            let (ps, pc) = (k4 * range).sin_cos();
+            let (cr, ci) = (a * sr, a * si);
+            Tap {
+                range,
+                radial_velocity: vel,
+                re: cr * pc - ci * ps,
+                im: cr * ps + ci * pc,
             }
         };
+        let strong = |taps: &[Tap]| {
+            taps.iter()
+                .map(|t| (t.re * t.re + t.im * t.im).sqrt())
+                .sum::<f64>()
+                >= skip_below
+        };
+        let mut out = Vec::new();
+        // (point, range, amplitude, speckle) of the cell being traced
+        let mut pts: Vec<(V3, f64, f64, (f64, f64))> = Vec::new();
         for ia in 0..na {
             for ie in 0..ne {
                 let uy = -1.0 + (ia as f64 + rng.uniform()) * du;
@@ -539,9 +503,10 @@ impl RadarSim {
                 }
                 let ux = (1.0 - q).sqrt();
                 let d_omega = du * dv / ux;
+                let u_r = [ux, uy, uz];
+                let dir = pose.rotate(u_r);
                 let mut origin = o;
                 let mut trans = 1.0;
-                let dir = pose.rotate([ux, uy, uz]);
                 for _layer in 0..3 {
                     let remaining = r_max - norm(sub(origin, o));
                     let Some(hit) = scene.cast(origin, dir, remaining, |_| false) else {
@@ -550,19 +515,28 @@ impl RadarSim {
                     let patch = &scene.patches[hit.patch];
                     let r = norm(sub(hit.point, o));
                     let c = dot(hit.normal, dir).abs().max(1e-3);
-                    let extent = r * (1.0 - c * c).sqrt() / c * dv;
+                    let extent = r * (1.0 - c * c).sqrt() / c * dv.max(du);
                     let k = ((extent / (0.5 * self.range_bin)).ceil() as usize)
                         .clamp(1, m.max_subsamples.max(1));
+                    let sigma0 = patch.material.backscatter(c);
+                    pts.clear();
+                    let mut add = |p: V3, area: f64, rng: &mut Rand| {
+                        let rr = norm(sub(p, o));
+                        if !(0.05..=r_max).contains(&rr) {
+                            return;
+                        }
+                        let amp = m.reflectivity_scale * (sigma0 * area).sqrt() / (rr * rr) * trans;
+                        let sp = if m.speckle > 0.0 {
+                            let (a, b) = rng.normal_pair();
+                            let s = (m.speckle / 2.0).sqrt();
+                            ((1.0 - m.speckle).sqrt() + s * a, s * b)
+                        } else {
+                            (1.0, 0.0)
+                        };
+                        pts.push((p, rr, amp, sp));
+                    };
                     if k == 1 {
-                        add_scatterer(
-                            hit.point,
-                            hit.normal,
-                            patch.material,
-                            r * r * d_omega / c,
-                            trans,
-                            rng,
-                            &mut out,
-                        );
+                        add(hit.point, r * r * d_omega / c, rng);
                     } else {
                         for _ in 0..k {
                             let sy = -1.0 + (ia as f64 + rng.uniform()) * du;
@@ -572,19 +546,71 @@ impl RadarSim {
                                 continue;
                             }
                             let sd = pose.rotate([(1.0 - sq).sqrt(), sy, sz]);
-                            let Some(t) = patch.intersect(o, sd, r_max) else {
-                                continue;
-                            };
-                            let p = crate::math::add(o, scale(sd, t));
-                            add_scatterer(
-                                p,
-                                hit.normal,
-                                patch.material,
-                                t * t * d_omega / c / k as f64,
-                                trans,
-                                rng,
-                                &mut out,
-                            );
+                            if let Some(t) = patch.intersect(o, sd, r_max) {
+                                add(add3(o, scale(sd, t)), t * t * d_omega / c / k as f64, rng);
+                            }
+                        }
+                    }
+                    let vel = -dot(u_r, v);
+                    let taps: Vec<Tap> = pts
+                        .iter()
+                        .map(|&(_, rr, a, sp)| tap(rr, vel, a, sp))
+                        .collect();
+                    if strong(&taps) {
+                        out.push(Echo {
+                            dir_tx: u_r,
+                            dir_rx: u_r,
+                            taps,
+                        });
+                    }
+                    for &mi in &mirrors {
+                        let mp = &scene.patches[mi];
+                        let (ds, dp) = (mp.plane_distance(o), mp.plane_distance(hit.point));
+                        if ds * dp <= 0.0 || dp.abs() < 0.05 || ds.abs() < 0.05 {
+                            continue;
+                        }
+                        let di = sub(sub(hit.point, scale(mp.normal, 2.0 * dp)), o);
+                        let bounce = add3(o, scale(di, ds / (ds + dp)));
+                        if !mp.contains(bounce) {
+                            continue;
+                        }
+                        let u_i = inv.rotate(scale(di, 1.0 / norm(di)));
+                        let gamma = mp.material.props().fresnel * m.multipath_gain;
+                        let (vm, vd) = (-(dot(u_r, v) + dot(u_i, v)) / 2.0, -dot(u_i, v));
+                        let (mut mixed, mut double) = (Vec::new(), Vec::new());
+                        for &(p, rr, a, sp) in &pts {
+                            let ri =
+                                norm(sub(sub(p, scale(mp.normal, 2.0 * mp.plane_distance(p))), o));
+                            if (rr + ri) / 2.0 <= r_max {
+                                mixed.push(tap((rr + ri) / 2.0, vm, a * gamma * rr / ri, sp));
+                            }
+                            if ri <= r_max {
+                                double.push(tap(
+                                    ri,
+                                    vd,
+                                    a * gamma * gamma * (rr / ri) * (rr / ri),
+                                    sp,
+                                ));
+                            }
+                        }
+                        if strong(&mixed) {
+                            out.push(Echo {
+                                dir_tx: u_r,
+                                dir_rx: u_i,
+                                taps: mixed.clone(),
+                            });
+                            out.push(Echo {
+                                dir_tx: u_i,
+                                dir_rx: u_r,
+                                taps: mixed,
+                            });
+                        }
+                        if strong(&double) {
+                            out.push(Echo {
+                                dir_tx: u_i,
+                                dir_rx: u_i,
+                                taps: double,
+                            });
                         }
                     }
                     let tr = patch.material.props().transmission;
@@ -592,7 +618,7 @@ impl RadarSim {
                         break;
                     }
                     trans *= tr;
-                    origin = crate::math::add(hit.point, scale(dir, 1e-4));
+                    origin = add3(hit.point, scale(dir, 1e-4));
                 }
             }
         }
@@ -609,12 +635,21 @@ impl RadarSim {
         let mut eim = vec![0f32; nel];
         let mut tx_ph = vec![(0.0f64, 0.0f64); self.tx.len()];
         let mut rx_ph = vec![(0.0f64, 0.0f64); self.rx.len()];
+        let mut coef: Vec<(f64, f64)> = Vec::new();
         let half_d = (nd / 2) as f64;
         for e in echoes {
-            let beta = e.range / self.range_bin;
-            let k0 = beta.floor() as i64;
-            let lo = (k0 - 2).max(bins.start as i64 + 1);
-            let hi = (k0 + 3).min(bins.end as i64);
+            let Some(first) = e.taps.first() else {
+                continue;
+            };
+            // Main lobe of the Hann range response: FFT bins floor(beta) - 1 ..= floor(beta) + 2.
+            let (mut kmin, mut kmax) = (i64::MAX, i64::MIN);
+            for t in &e.taps {
+                let k0 = (t.range / self.range_bin).floor() as i64;
+                kmin = kmin.min(k0 - 1);
+                kmax = kmax.max(k0 + 2);
+            }
+            let lo = kmin.max(bins.start as i64 + 1);
+            let hi = kmax.min(bins.end as i64);
             if lo > hi {
                 continue;
             }
@@ -622,8 +657,20 @@ impl RadarSim {
             if pat == 0.0 {
                 continue;
             }
-            let (are, aim) = (e.re * pat, e.im * pat);
-            let f_d = 2.0 * e.radial_velocity / self.wavelength;
+            coef.clear();
+            coef.resize((hi - lo + 1) as usize, (0.0, 0.0));
+            for t in &e.taps {
+                let beta = t.range / self.range_bin;
+                let k0 = beta.floor() as i64;
+                for k in (k0 - 1).max(lo)..=(k0 + 2).min(hi) {
+                    let (rr, ri) = self.range_lut.at(beta - k as f64);
+                    let c = &mut coef[(k - lo) as usize];
+                    c.0 += (t.re * rr - t.im * ri) * pat;
+                    c.1 += (t.re * ri + t.im * rr) * pat;
+                }
+            }
+            let vel = first.radial_velocity;
+            let f_d = 2.0 * vel / self.wavelength;
             let pg = PI * self.g;
             for (k, t) in self.tx.iter().enumerate() {
                 let mut ph = pg * (t[0] * e.dir_tx[1] + t[1] * e.dir_tx[2]);
@@ -635,35 +682,40 @@ impl RadarSim {
             for (k, r) in self.rx.iter().enumerate() {
                 rx_ph[k] = (pg * (r[0] * e.dir_rx[1] + r[1] * e.dir_rx[2])).sin_cos();
             }
-            for (n, el) in self.elements.iter().enumerate() {
+            for ((er, ei), el) in ere.iter_mut().zip(eim.iter_mut()).zip(&self.elements) {
                 let (s1, c1) = tx_ph[el.tx];
                 let (s2, c2) = rx_ph[el.rx];
-                ere[n] = (c1 * c2 - s1 * s2) as f32;
-                eim[n] = (s1 * c2 + c1 * s2) as f32;
+                *er = (c1 * c2 - s1 * s2) as f32;
+                *ei = (s1 * c2 + c1 * s2) as f32;
             }
-            // Doppler bins (shifted index d: velocity (d - nd/2) v_res).
-            let bd = e.radial_velocity / self.v_res;
-            let mut dop = [(0usize, 0.0f64, 0.0f64); 5];
-            let mut nd_used = 0;
+            // Main lobe of the Doppler response (shifted index d: velocity (d - nd/2) v_res).
+            let bd = vel / self.v_res;
+            let mut dop = [(0usize, 0.0f64, 0.0f64); 4];
+            let mut n_dop = 0;
             for d in 0..nd {
                 let eps = (bd - (d as f64 - half_d) + half_d).rem_euclid(nd as f64) - half_d;
-                if eps.abs() < 2.5 && nd_used < 5 {
+                if eps.abs() < 2.0 && n_dop < 4 {
                     let (r, i) = self.doppler_lut.at(eps);
-                    dop[nd_used] = (d, r, i);
-                    nd_used += 1;
+                    dop[n_dop] = (d, r, i);
+                    n_dop += 1;
                 }
             }
-            for k in lo..=hi {
-                let (rr, ri) = self.range_lut.at(beta - k as f64);
-                let (xr, xi) = (are * rr - aim * ri, are * ri + aim * rr);
-                let rb = k as usize - 1 - bins.start;
-                for &(d, dr, di) in &dop[..nd_used] {
+            for (ki, &(xr, xi)) in coef.iter().enumerate() {
+                if xr == 0.0 && xi == 0.0 {
+                    continue;
+                }
+                let rb = (lo as usize + ki) - 1 - bins.start;
+                for &(d, dr, di) in &dop[..n_dop] {
                     let (cr, ci) = ((xr * dr - xi * di) as f32, (xr * di + xi * dr) as f32);
                     let base = (rb * nd + d) * nel;
                     let (sr, si) = (&mut re[base..base + nel], &mut im[base..base + nel]);
-                    for n in 0..nel {
-                        sr[n] += cr * ere[n] - ci * eim[n];
-                        si[n] += cr * eim[n] + ci * ere[n];
+                    for ((a, b), (x, y)) in sr
+                        .iter_mut()
+                        .zip(si.iter_mut())
+                        .zip(ere.iter().zip(eim.iter()))
+                    {
+                        *a += cr * x - ci * y;
+                        *b += cr * y + ci * x;
                     }
                 }
             }
@@ -866,5 +918,217 @@ impl RadarSim {
         let mut rng = rng_for(seed, Stream::Radar, frame << 20);
         let echoes = self.echoes(scene, pose, v, &mut rng);
         self.render(&echoes, seed, frame, elev, threads, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sim(model: RadarModel) -> RadarSim {
+        RadarSim::new(&Calibration::mmwcas_default(), model).unwrap()
+    }
+
+    fn peak(vol: &[f32]) -> (usize, usize, usize) {
+        let (na, nr) = (128, 128);
+        let mut best = (0.0, 0);
+        for (i, c) in vol.chunks_exact(2).enumerate() {
+            if c[0] > best.0 {
+                best = (c[0], i);
+            }
+        }
+        let i = best.1;
+        (i / (na * nr), (i / nr) % na, i % nr)
+    }
+
+    fn nearest(table: &[f32], x: f64) -> usize {
+        (0..table.len())
+            .min_by(|&a, &b| {
+                (table[a] as f64 - x)
+                    .abs()
+                    .total_cmp(&(table[b] as f64 - x).abs())
+            })
+            .unwrap()
+    }
+
+    fn at(vol: &[f32], e: usize, a: usize, r: usize, c: usize) -> f32 {
+        vol[((e * 128 + a) * 128 + r) * 2 + c]
+    }
+
+    #[test]
+    fn the_mmwcas_virtual_array_is_sparse_in_elevation() {
+        let s = sim(RadarModel::noiseless());
+        assert_eq!(s.num_elements(), 134);
+        assert_eq!(s.elevation_rows(), &[0, 1, 4, 6]);
+        let main_row = s.element_positions().iter().filter(|p| p.1 == 0).count();
+        assert_eq!(main_row, 86);
+        assert!(
+            (s.pitch_factor() - 1.0132).abs() < 1e-3,
+            "{}",
+            s.pitch_factor()
+        );
+        assert!((s.velocity_resolution() - 0.2247).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_point_scatterer_peaks_in_its_bins_with_the_sparse_array_sidelobes() {
+        let s = sim(RadarModel::noiseless());
+        let (r, az, el) = (3.0f64, 20f64.to_radians(), 10f64.to_radians());
+        let p = [
+            r * el.cos() * az.cos(),
+            r * el.cos() * az.sin(),
+            r * el.sin(),
+        ];
+        let echo = Echo::point(p, 1.0, [0.0; 3]);
+        let mut vol = vec![0f32; 32 * 128 * 128 * 2];
+        s.render(&[echo], 0, 0, 0..32, 2, &mut vol);
+        let (pe, pa, pr) = peak(&vol);
+        let want_r = (r / 0.0592943951488).round() as usize - 1;
+        let want_a = nearest(s.azimuth(), az);
+        let want_e = nearest(s.elevation(), el);
+        assert!(
+            pr.abs_diff(want_r) <= 1,
+            "range bin {pr}, expected {want_r}"
+        );
+        assert!(
+            pa.abs_diff(want_a) <= 1,
+            "azimuth bin {pa}, expected {want_a}"
+        );
+        assert!(
+            pe.abs_diff(want_e) <= 1,
+            "elevation bin {pe}, expected {want_e}"
+        );
+        // Peak height: gain x element pattern x range/Doppler responses.
+        let top = at(&vol, pe, pa, pr, 0) as f64;
+        assert!(
+            top > 0.7 * s.point_gain() * p[0] / r && top <= s.point_gain(),
+            "{top}"
+        );
+        // Doppler of a static scene from a static radar: 0.
+        assert_eq!(at(&vol, pe, pa, pr, 1), 0.0);
+
+        // Elevation cut through the peak: the array factor of the virtual
+        // array, with the ambiguity of its sparse rows.
+        let cut: Vec<f64> = (0..32).map(|e| at(&vol, e, pa, pr, 0) as f64).collect();
+        let (uy, uz) = (p[1] / r, p[2] / r);
+        let sa = (s.azimuth()[pa] as f64).sin();
+        let g = s.pitch_factor();
+        let af: Vec<f64> = (0..32)
+            .map(|e| {
+                let se = (s.elevation()[e] as f64).sin();
+                let (mut re, mut im) = (0.0, 0.0);
+                for (x, z) in s.element_positions() {
+                    let ph = PI * g * (x as f64 * (uy - sa) + z as f64 * (uz - se));
+                    re += ph.cos();
+                    im += ph.sin();
+                }
+                (re * re + im * im).sqrt()
+            })
+            .collect();
+        let (cmax, amax) = (
+            cut.iter().cloned().fold(0.0, f64::max),
+            af.iter().cloned().fold(0.0, f64::max),
+        );
+        for e in 0..32 {
+            let d = (cut[e] / cmax - af[e] / amax).abs();
+            assert!(
+                d < 0.02,
+                "elevation bin {e}: {} vs array factor {}",
+                cut[e] / cmax,
+                af[e] / amax
+            );
+        }
+        // Secondary maxima (elevation ambiguity), and no deep null: the
+        // range-azimuth slices at all elevations look alike (thesis Fig. 4.1).
+        let secondary: Vec<usize> = (1usize..31)
+            .filter(|&e| {
+                e.abs_diff(pe) > 2
+                    && cut[e] > cut[e - 1]
+                    && cut[e] > cut[e + 1]
+                    && cut[e] > 0.3 * cmax
+            })
+            .collect();
+        assert!(
+            !secondary.is_empty(),
+            "no secondary elevation maxima: {cut:?}"
+        );
+        let cmin = cut.iter().cloned().fold(f64::MAX, f64::min);
+        assert!(cmin > 0.2 * cmax, "elevation cut min/max {}", cmin / cmax);
+        // Azimuth sidelobes above -26 dB outside the main lobe.
+        let acut: Vec<f64> = (0..128).map(|a| at(&vol, pe, a, pr, 0) as f64).collect();
+        let side = (1usize..127)
+            .filter(|&a| a.abs_diff(pa) > 3 && acut[a] > acut[a - 1] && acut[a] > acut[a + 1])
+            .map(|a| acut[a] / top)
+            .fold(0.0, f64::max);
+        assert!(side > 0.05 && side < 0.9, "highest azimuth sidelobe {side}");
+    }
+
+    #[test]
+    fn moving_toward_a_scatterer_gives_negative_doppler() {
+        let s = sim(RadarModel::noiseless());
+        for (v, want) in [(1.0, -1.0), (-1.0, 1.0), (0.5, -0.5)] {
+            let echo = Echo::point([3.0, 0.0, 0.0], 1.0, [v, 0.0, 0.0]);
+            assert_eq!(echo.taps[0].radial_velocity, -v);
+            let mut vol = vec![0f32; 16 * 128 * 128 * 2];
+            s.render(&[echo], 0, 0, 8..24, 1, &mut vol);
+            let (e, a, r) = peak(&vol);
+            let d = at(&vol, e, a, r, 1) as f64;
+            assert!(
+                (d - want).abs() <= s.velocity_resolution() / 2.0 + 1e-6,
+                "v {v}: Doppler {d}"
+            );
+        }
+    }
+
+    #[test]
+    fn noise_only_volumes_have_the_documented_statistics() {
+        let s = sim(RadarModel::default());
+        // Before the collapse: circular Gaussian beams of rms noise_rms().
+        let bins = 40..44;
+        let nel = s.num_elements();
+        let size = bins.len() * 16 * nel;
+        let (mut re, mut im) = (vec![0f32; size], vec![0f32; size]);
+        s.add_noise(5, 0, bins.clone(), &mut re, &mut im);
+        let mut beams = Vec::new();
+        let mut scratch = vec![Complex32::new(0.0, 0.0); s.fft.get_inplace_scratch_len()];
+        let mut sum = 0.0;
+        let mut n = 0;
+        for bi in 0..bins.len() {
+            s.beams_of(&re, &im, bi, &(0..32), &mut beams, &mut scratch);
+            sum += beams.iter().map(|b| b.norm_sqr() as f64).sum::<f64>();
+            n += beams.len();
+        }
+        let rms = (sum / n as f64).sqrt();
+        assert!(
+            (rms / s.noise_rms() - 1.0).abs() < 0.03,
+            "{rms} vs {}",
+            s.noise_rms()
+        );
+        // After the peak over Doppler: mean about 1.73 x rms, Doppler spread
+        // over the bins (mean -v_res / 2).
+        let mut vol = vec![0f32; 32 * 128 * 128 * 2];
+        s.render(&[], 5, 0, 0..32, 2, &mut vol);
+        let cells = vol.len() / 2;
+        let mean_i = vol.iter().step_by(2).map(|&x| x as f64).sum::<f64>() / cells as f64;
+        let mean_d = vol
+            .iter()
+            .skip(1)
+            .step_by(2)
+            .map(|&x| x as f64)
+            .sum::<f64>()
+            / cells as f64;
+        let ratio = mean_i / s.noise_rms();
+        assert!(
+            (ratio - 1.73).abs() < 0.05,
+            "collapsed noise mean / rms = {ratio}"
+        );
+        assert!(
+            (mean_d + s.velocity_resolution() / 2.0).abs() < 0.03,
+            "{mean_d}"
+        );
+        // Thread count does not change the bytes.
+        let mut one = vec![0f32; 32 * 128 * 128 * 2];
+        s.render(&[], 5, 0, 0..32, 1, &mut one);
+        assert!(one == vol);
     }
 }
