@@ -9,3 +9,13 @@ pub mod math;
 pub mod radar;
 pub mod scene;
 pub mod trajectory;
+pub mod plugin;
+pub mod simulator;
+pub mod writer;
+mod cli;
+
+pub use cli::cli_simulate;
+pub use plugin::SimSource;
+pub use scene::SceneKind;
+pub use simulator::{SimOptions, Simulator};
+pub use writer::{SimReport, simulate};
