@@ -18,6 +18,10 @@ pub fn builtin_registry() -> PluginRegistry {
     let mut r = PluginRegistry::new();
     r.register::<radarflow_plugin_tensor_source::TensorSource>()
         .register::<radarflow_plugin_affine::Affine>()
-        .register::<radarflow_plugin_stats_sink::StatsSink>();
+        .register::<radarflow_plugin_stats_sink::StatsSink>()
+        .register::<radarflow_plugin_coloradar::ColoradarSource>()
+        .register::<radarflow_plugin_lidar_depth::LidarDepth>()
+        .register::<radarflow_plugin_cascade_dsp::CascadeDsp>()
+        .register::<radarflow_plugin_render::RenderSink>();
     r
 }
