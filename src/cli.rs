@@ -88,6 +88,21 @@ pub enum Command {
         #[arg(long, default_value_t = 0)]
         frames: usize,
     },
+    /// Simulate a sequence in the ColoRadar layout (DIR/calib, DIR/<scene>_seed<S>).
+    Simulate {
+        /// Scene kind.
+        #[arg(long, value_parser = ["hallway", "lab", "office"])]
+        scene: String,
+        /// Seed of scene, motion and noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Radar frames (5 Hz).
+        #[arg(long, default_value_t = 100)]
+        frames: u64,
+        /// Output folder.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
 }
 
 /// The progress bar, when one is shown, so log lines can be printed above it.
@@ -183,6 +198,18 @@ pub fn main_with(cli: Cli) -> ExitCode {
                 println!("wrote {n} frames to {}", out.display());
                 ExitCode::SUCCESS
             }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
+            }
+        },
+        Command::Simulate {
+            scene,
+            seed,
+            frames,
+            out,
+        } => match radarflow_plugin_sim::cli_simulate(scene, *seed, *frames, out, false) {
+            Ok(_) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e}");
                 ExitCode::from(1)

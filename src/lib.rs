@@ -22,6 +22,7 @@ pub fn builtin_registry() -> PluginRegistry {
         .register::<radarflow_plugin_coloradar::ColoradarSource>()
         .register::<radarflow_plugin_lidar_depth::LidarDepth>()
         .register::<radarflow_plugin_cascade_dsp::CascadeDsp>()
-        .register::<radarflow_plugin_render::RenderSink>();
+        .register::<radarflow_plugin_render::RenderSink>()
+        .register::<radarflow_plugin_sim::SimSource>();
     r
 }

@@ -4,15 +4,15 @@
 
 #![warn(missing_docs)]
 
+mod cli;
 pub mod lidar;
 pub mod math;
+pub mod plugin;
 pub mod radar;
 pub mod scene;
-pub mod trajectory;
-pub mod plugin;
 pub mod simulator;
+pub mod trajectory;
 pub mod writer;
-mod cli;
 
 pub use cli::cli_simulate;
 pub use plugin::SimSource;

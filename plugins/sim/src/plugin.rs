@@ -74,11 +74,32 @@ impl Plugin for SimSource {
              a seed. `radarflow simulate` writes the same frames as a ColoRadar sequence.",
         )
         .param(
-            ParamSpec::optional("scene", ParamKind::String, ParamValue::String("hallway".into()), "scene kind")
-                .with_choices(&["hallway", "lab", "office"]),
+            ParamSpec::optional(
+                "scene",
+                ParamKind::String,
+                ParamValue::String("hallway".into()),
+                "scene kind",
+            )
+            .with_choices(&["hallway", "lab", "office"]),
         )
-        .param(ParamSpec::optional("seed", ParamKind::Int, ParamValue::Int(0), "seed of scene, motion and noise").with_range(0.0, 9e15))
-        .param(ParamSpec::optional("frames", ParamKind::Int, ParamValue::Int(100), "radar frames to produce").with_range(1.0, 9e15))
+        .param(
+            ParamSpec::optional(
+                "seed",
+                ParamKind::Int,
+                ParamValue::Int(0),
+                "seed of scene, motion and noise",
+            )
+            .with_range(0.0, 9e15),
+        )
+        .param(
+            ParamSpec::optional(
+                "frames",
+                ParamKind::Int,
+                ParamValue::Int(100),
+                "radar frames to produce",
+            )
+            .with_range(1.0, 9e15),
+        )
         .param(
             ParamSpec::optional(
                 "elevation_bins",
@@ -88,18 +109,49 @@ impl Plugin for SimSource {
             )
             .with_range(0.0, 32.0),
         )
-        .param(ParamSpec::optional("threads", ParamKind::Int, ParamValue::Int(0), "threads per frame (0: all cores)").with_range(0.0, 256.0))
-        .output(PortSpec::new("radar", RadarVolume::schema(None, Some(128), Some(128)), "heat volume, frame cascade"))
-        .output(PortSpec::new("lidar", PointCloud::schema(Some(MAX_LIDAR_POINTS)), "LiDAR scan at the radar stamp, cascade frame"))
-        .output(PortSpec::new("pose", Pose::schema(), "T_world<-cascade at the radar stamp"))
-        .output(PortSpec::new("imu", imu_schema(), "IMU sample at the radar stamp, base frame"))
-        .output(PortSpec::new("gt_velocity", Velocity::schema(), "ground-truth cascade velocity in the cascade frame"))
+        .param(
+            ParamSpec::optional(
+                "threads",
+                ParamKind::Int,
+                ParamValue::Int(0),
+                "threads per frame (0: all cores)",
+            )
+            .with_range(0.0, 256.0),
+        )
+        .output(PortSpec::new(
+            "radar",
+            RadarVolume::schema(None, Some(128), Some(128)),
+            "heat volume, frame cascade",
+        ))
+        .output(PortSpec::new(
+            "lidar",
+            PointCloud::schema(Some(MAX_LIDAR_POINTS)),
+            "LiDAR scan at the radar stamp, cascade frame",
+        ))
+        .output(PortSpec::new(
+            "pose",
+            Pose::schema(),
+            "T_world<-cascade at the radar stamp",
+        ))
+        .output(PortSpec::new(
+            "imu",
+            imu_schema(),
+            "IMU sample at the radar stamp, base frame",
+        ))
+        .output(PortSpec::new(
+            "gt_velocity",
+            Velocity::schema(),
+            "ground-truth cascade velocity in the cascade frame",
+        ))
     }
 
     fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
         let e = elevation_range(params)?;
         let mut out = Self::descriptor().declared_outputs();
-        out.insert("radar".into(), RadarVolume::schema(Some(e.len()), Some(128), Some(128)));
+        out.insert(
+            "radar".into(),
+            RadarVolume::schema(Some(e.len()), Some(128), Some(128)),
+        );
         Ok(out)
     }
 
@@ -131,13 +183,21 @@ impl Plugin for SimSource {
 
         let mut radar = outputs.lend("radar")?;
         *radar.header_mut() = header(k, stamp, "cascade");
-        sim.radar_frame(k, self.elev.clone(), self.threads, radar.tensor_mut::<f32>("heat")?.data_mut());
+        sim.radar_frame(
+            k,
+            self.elev.clone(),
+            self.threads,
+            radar.tensor_mut::<f32>("heat")?.data_mut(),
+        );
         for (name, values) in [
             ("azimuth", &sim.radar.azimuth()[..]),
             ("elevation", &sim.radar.elevation()[self.elev.clone()]),
             ("range", sim.radar.ranges()),
         ] {
-            radar.tensor_mut::<f32>(name)?.data_mut().copy_from_slice(values);
+            radar
+                .tensor_mut::<f32>(name)?
+                .data_mut()
+                .copy_from_slice(values);
         }
         outputs.send("radar", radar)?;
 
@@ -162,22 +222,32 @@ impl Plugin for SimSource {
             translation: pose.translation,
             rotation: pose.rotation,
         };
-        msg.tensor_mut::<f64>("pose")?.data_mut().copy_from_slice(&p.to_array());
+        msg.tensor_mut::<f64>("pose")?
+            .data_mut()
+            .copy_from_slice(&p.to_array());
         outputs.send("pose", msg)?;
 
         let (accel, gyro) = sim.imu_sample((t / IMU_PERIOD).round() as u64);
         let mut msg = outputs.lend("imu")?;
         *msg.header_mut() = header(k, stamp, "imu");
-        msg.tensor_mut::<f64>("accel")?.data_mut().copy_from_slice(&accel);
-        msg.tensor_mut::<f64>("gyro")?.data_mut().copy_from_slice(&gyro);
+        msg.tensor_mut::<f64>("accel")?
+            .data_mut()
+            .copy_from_slice(&accel);
+        msg.tensor_mut::<f64>("gyro")?
+            .data_mut()
+            .copy_from_slice(&gyro);
         outputs.send("imu", msg)?;
 
         let v = sim.cascade_velocity(t);
         let mut msg = outputs.lend("gt_velocity")?;
         *msg.header_mut() = header(k, stamp, "cascade");
-        msg.tensor_mut::<f64>("velocity")?.data_mut().copy_from_slice(&v);
+        msg.tensor_mut::<f64>("velocity")?
+            .data_mut()
+            .copy_from_slice(&v);
         msg.tensor_mut::<f64>("covariance")?.data_mut().fill(0.0);
-        msg.tensor_mut::<u32>("quality")?.data_mut().copy_from_slice(&[0, 0]);
+        msg.tensor_mut::<u32>("quality")?
+            .data_mut()
+            .copy_from_slice(&[0, 0]);
         outputs.send("gt_velocity", msg)?;
 
         self.sent += 1;

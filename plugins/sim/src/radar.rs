@@ -16,8 +16,9 @@
 //!    (two-way amplitude factor = its one-way power transmission). Visibility
 //!    and occlusion come from the ray cast.
 //! 2. **Echoes.** Each scatterer's beat-signal amplitude (ADC counts) is
-//!    `reflectivity_scale * sqrt(sigma) / R^2` times the element pattern
-//!    `cos(off-boresight)^element_exponent` (two-way), the carrier phase
+//!    `reflectivity_scale * sqrt(sigma) / R^2` times the two-way element
+//!    pattern `cos(az)^0.8 cos(el)^5.6` (wide in azimuth, narrow in
+//!    elevation, [`RadarSim::element_pattern`]), the carrier phase
 //!    `exp(j 4 pi R / lambda)`, and a speckle factor `sqrt(1 - s) + sqrt(s) CN(0, 1)`
 //!    (unit mean power; `s = speckle`). Multipath: for every large flat
 //!    surface (floor, ceiling, long walls) that the bounce point lies on, the
@@ -91,9 +92,14 @@ pub struct RadarModel {
     /// Fraction of each scatterer's power that is Rayleigh (complex
     /// Gaussian) speckle, 0..1 (default 1).
     pub speckle: f64,
-    /// Two-way element pattern: amplitude x cos(off-boresight)^exponent
-    /// (default 1).
-    pub element_exponent: f64,
+    /// Two-way element pattern in azimuth: amplitude x cos(az)^exponent
+    /// (default 0.8: -3 dB two-way at +-50 deg, a wide patch).
+    pub element_exponent_azimuth: f64,
+    /// Two-way element pattern in elevation: amplitude x cos(el)^exponent
+    /// (default 5.6: -3 dB two-way at +-20 deg; the board's series-fed
+    /// patches are narrow in elevation, which keeps the floor and ceiling
+    /// near nadir and zenith weak).
+    pub element_exponent_elevation: f64,
     /// Rays across sin(azimuth) (default 128: one per azimuth bin).
     pub rays_azimuth: usize,
     /// Rays across sin(elevation) (default 32: one per elevation bin).
@@ -116,7 +122,8 @@ impl Default for RadarModel {
             reflectivity_scale: 50.0,
             multipath_gain: 0.5,
             speckle: 1.0,
-            element_exponent: 1.0,
+            element_exponent_azimuth: 0.8,
+            element_exponent_elevation: 5.6,
             rays_azimuth: 128,
             rays_elevation: 32,
             max_subsamples: 12,
@@ -447,6 +454,18 @@ impl RadarSim {
             * per_axis
     }
 
+    /// Two-way amplitude pattern of the elements toward unit direction `u`
+    /// (radar frame).
+    pub fn element_pattern(&self, u: V3) -> f64 {
+        if u[0] <= 0.0 {
+            return 0.0;
+        }
+        let cos_el = (1.0 - u[2] * u[2]).max(0.0).sqrt();
+        let cos_az = (u[0] / cos_el.max(1e-12)).min(1.0);
+        let m = &self.model;
+        cos_az.powf(m.element_exponent_azimuth) * cos_el.powf(m.element_exponent_elevation)
+    }
+
     /// Farthest range that reaches the kept bins, m.
     pub fn max_range(&self) -> f64 {
         (self.n_range + 3) as f64 * self.range_bin
@@ -653,7 +672,7 @@ impl RadarSim {
             if lo > hi {
                 continue;
             }
-            let pat = (e.dir_tx[0].max(0.0) * e.dir_rx[0].max(0.0)).powf(m.element_exponent / 2.0);
+            let pat = (self.element_pattern(e.dir_tx) * self.element_pattern(e.dir_rx)).sqrt();
             if pat == 0.0 {
                 continue;
             }

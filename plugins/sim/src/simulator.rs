@@ -50,7 +50,8 @@ pub fn rig_calibration() -> Calibration {
         translation: [0.08, 0.0, -0.05],
         rotation: [0.0, 0.0, 0.0, 1.0],
     };
-    c.base_to_lidar = Transform::from_axis_angle([0.0, 0.0, 0.10], [0.0, 0.0, 1.0], 2f64.to_radians());
+    c.base_to_lidar =
+        Transform::from_axis_angle([0.0, 0.0, 0.10], [0.0, 0.0, 1.0], 2f64.to_radians());
     c
 }
 
@@ -81,7 +82,12 @@ impl Simulator {
     /// Builds scene `kind` from `seed` with `options`.
     pub fn new(kind: SceneKind, seed: u64, options: &SimOptions) -> Result<Simulator, String> {
         let scene = Scene::generate(kind, seed);
-        let trajectory = Trajectory::with(&scene, seed, options.trajectory.clone(), options.imu.clone());
+        let trajectory = Trajectory::with(
+            &scene,
+            seed,
+            options.trajectory.clone(),
+            options.imu.clone(),
+        );
         let calib = rig_calibration();
         let radar = RadarSim::new(&calib, options.radar.clone())?;
         Ok(Simulator {
@@ -122,7 +128,10 @@ impl Simulator {
 
     /// T_cascade<-lidar.
     pub fn cascade_from_lidar(&self) -> Transform {
-        self.calib.base_to_cascade.inverse().compose(&self.calib.base_to_lidar)
+        self.calib
+            .base_to_cascade
+            .inverse()
+            .compose(&self.calib.base_to_lidar)
     }
 
     /// Ground-truth velocity of the cascade's origin in the cascade frame at
@@ -141,7 +150,8 @@ impl Simulator {
         let t = Self::radar_time(k);
         let pose = self.cascade_pose(t);
         let v = self.cascade_velocity(t);
-        self.radar.frame(&self.scene, &pose, v, self.seed, k, elev, threads, out);
+        self.radar
+            .frame(&self.scene, &pose, v, self.seed, k, elev, threads, out);
     }
 
     /// LiDAR scan at time `t` in the LiDAR frame; `index` picks the noise

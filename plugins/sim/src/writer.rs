@@ -75,7 +75,8 @@ pub fn simulate(
                     }
                     let mut heat = vec![0f32; ne * na * nr * 2];
                     sim.radar_frame(k, 0..ne, 1, &mut heat);
-                    let scans = [2 * k, 2 * k + 1].map(|j| sim.lidar_scan(Simulator::lidar_time(j), j));
+                    let scans =
+                        [2 * k, 2 * k + 1].map(|j| sim.lidar_scan(Simulator::lidar_time(j), j));
                     if tx.send((k, heat, scans)).is_err() {
                         break;
                     }
@@ -110,12 +111,15 @@ pub fn simulate(
         result
     })?;
     // Ground truth and IMU at 100 Hz over the whole sequence.
-    let end = Simulator::radar_time(frames.max(1) - 1).max(Simulator::lidar_time(2 * frames.max(1) - 1)) + 0.1;
+    let end = Simulator::radar_time(frames.max(1) - 1)
+        .max(Simulator::lidar_time(2 * frames.max(1) - 1))
+        + 0.1;
     let poses = (end / IMU_PERIOD).ceil() as u64 + 1;
     for i in 0..poses {
         let t = i as f64 * IMU_PERIOD;
         let stamp = stamp_ns(t);
-        w.write_pose(stamp, &sim.trajectory.pose(t)).map_err(io(&seq_dir))?;
+        w.write_pose(stamp, &sim.trajectory.pose(t))
+            .map_err(io(&seq_dir))?;
         let (a, g) = sim.imu_sample(i);
         w.write_imu(stamp, a, g).map_err(io(&seq_dir))?;
     }
