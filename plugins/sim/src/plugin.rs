@@ -190,7 +190,7 @@ impl Plugin for SimSource {
             radar.tensor_mut::<f32>("heat")?.data_mut(),
         );
         for (name, values) in [
-            ("azimuth", &sim.radar.azimuth()[..]),
+            ("azimuth", sim.radar.azimuth()),
             ("elevation", &sim.radar.elevation()[self.elev.clone()]),
             ("range", sim.radar.ranges()),
         ] {

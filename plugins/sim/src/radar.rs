@@ -249,6 +249,9 @@ impl ResponseTable {
     }
 }
 
+/// Range bins rendered by one thread: (intensity, Doppler) per [bin][elev][azim].
+type Chunk = (Range<usize>, Vec<(f32, f32)>);
+
 /// The simulator of one cascade radar: geometry, waveform and model.
 pub struct RadarSim {
     /// The physical parameters.
@@ -795,7 +798,7 @@ impl RadarSim {
         bi: usize,
         elev: &Range<usize>,
         out: &mut Vec<Complex32>,
-        scratch: &mut Vec<Complex32>,
+        scratch: &mut [Complex32],
     ) {
         let nel = self.elements.len();
         let nd = self.n_chirps;
@@ -887,7 +890,7 @@ impl RadarSim {
             }
             res
         };
-        let results: Vec<(Range<usize>, Vec<(f32, f32)>)> = if parts.len() == 1 {
+        let results: Vec<Chunk> = if parts.len() == 1 {
             vec![(parts[0].clone(), work(parts[0].clone()))]
         } else {
             std::thread::scope(|s| {

@@ -636,6 +636,9 @@ fn hallway(r: &mut Rand, seed: u64) -> Scene {
     }
 }
 
+/// Floor points of a shelf's front and back edge at distance s along a wall.
+type AlongWall = dyn Fn(f64, f64) -> ([f64; 2], [f64; 2]);
+
 fn lab(r: &mut Rand, seed: u64) -> Scene {
     let (lx, ly) = (r.range(10.0, 14.0), r.range(7.0, 10.0));
     let h = r.range(3.0, 3.5);
@@ -692,7 +695,7 @@ fn lab(r: &mut Rand, seed: u64) -> Scene {
     b.wall([lx, 0.0], [lx, ly], wall_m, &[]);
     // Shelves along the walls, outside the route.
     for wall in 0..4 {
-        let (length, along): (f64, Box<dyn Fn(f64, f64) -> ([f64; 2], [f64; 2])>) = match wall {
+        let (length, along): (f64, Box<AlongWall>) = match wall {
             0 => (lx, Box::new(|s, d| ([s, 0.05], [s, 0.05 + d]))),
             1 => (
                 lx,

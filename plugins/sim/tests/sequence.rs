@@ -41,7 +41,7 @@ fn the_written_sequence_has_the_coloradar_layout_and_the_reader_reads_it() {
             .join(format!("lidar_pointcloud_{n}.bin"));
         let len = std::fs::metadata(&p).unwrap().len();
         assert!(
-            len > 16 * 10_000 && len % 16 == 0,
+            len > 16 * 10_000 && len.is_multiple_of(16),
             "{}: {len} bytes",
             p.display()
         );
