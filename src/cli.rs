@@ -107,6 +107,21 @@ pub enum Command {
         #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
         set: Vec<String>,
     },
+    /// Simulate a sequence in the ColoRadar layout (DIR/calib, DIR/<scene>_seed<S>).
+    Simulate {
+        /// Scene kind.
+        #[arg(long, value_parser = ["hallway", "lab", "office"])]
+        scene: String,
+        /// Seed of scene, motion and noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Radar frames (5 Hz).
+        #[arg(long, default_value_t = 100)]
+        frames: u64,
+        /// Output folder.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
 }
 
 /// The progress bar, when one is shown, so log lines can be printed above it.
@@ -227,6 +242,18 @@ pub fn main_with(cli: Cli) -> ExitCode {
                 ExitCode::from(radarflow_ipc::child::run_child(&g, node, run_id, report))
             }
             Err(code) => code,
+        },
+        Command::Simulate {
+            scene,
+            seed,
+            frames,
+            out,
+        } => match radarflow_plugin_sim::cli_simulate(scene, *seed, *frames, out, false) {
+            Ok(_) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(1)
+            }
         },
     }
 }
