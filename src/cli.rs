@@ -88,7 +88,7 @@ pub enum Command {
         #[arg(long, default_value_t = 0)]
         frames: usize,
     },
-    /// Internal: run one node of a processes-mode graph (started by `run`).
+    /// Internal: run one isolated node of a graph (started by `run`).
     #[command(name = "__node", hide = true)]
     Node {
         /// The graph file.
@@ -294,7 +294,10 @@ fn run(
     let stop = StopSignal::new();
     let presses = AtomicU32::new(0);
     let on_signal = stop.clone();
-    let processes = g.runtime.mode == graph::RuntimeMode::Processes;
+    // Processes mode, or threads mode with isolated nodes (mixed): the
+    // supervisor runs the children (and, mixed, the other nodes as threads).
+    let processes =
+        g.runtime.mode == graph::RuntimeMode::Processes || g.nodes.iter().any(|n| n.isolate);
     let abort = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let on_abort = abort.clone();
     let handler = ctrlc::set_handler(move || {
@@ -331,12 +334,6 @@ fn run(
                 ExitCode::from(2)
             }
         };
-    }
-    if g.nodes.iter().any(|n| n.isolate) {
-        eprintln!(
-            "error: `isolate = true` in threads mode (mixing threads and processes) is not implemented yet; set `[runtime] mode = \"processes\"` to run every node in its own process"
-        );
-        return ExitCode::from(2);
     }
     let running = match executor::start(&g, stop) {
         Ok(r) => r,

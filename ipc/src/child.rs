@@ -8,7 +8,7 @@ use crate::transport::{EdgeService, ServiceSpec, cleanup_dead_nodes, open_node};
 use radarflow_core::executor::{
     NodeFailure, NodeMetrics, SingleInput, StopSignal, run_single_node,
 };
-use radarflow_core::graph::{Graph, QueuePolicy, RestartPolicy, ShmMemory, shm_memory};
+use radarflow_core::graph::{Edge, Graph, QueuePolicy, RestartPolicy, ShmMemory, shm_memory};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::Arc;
@@ -36,6 +36,89 @@ pub fn spec_for(graph: &Graph, run_id: &str, m: &ShmMemory) -> ServiceSpec {
         loans: radarflow_core::graph::SHM_LOANS,
         safe_overflow: drop_oldest,
     }
+}
+
+/// A service and how many readers it waits for at start.
+pub type ReaderWait = (Arc<EdgeService>, usize);
+
+/// The shared-memory ports of node `index`, one per declared output (a port
+/// without a service publishes nowhere), and the services whose readers
+/// to wait for with their number. `open` gives the service of a producing
+/// port.
+pub fn output_ports(
+    graph: &Graph,
+    index: usize,
+    services: &[ShmMemory],
+    open: impl Fn(&ShmMemory) -> Result<Arc<EdgeService>, String>,
+) -> Result<(Vec<ShmOutPort>, Vec<ReaderWait>), String> {
+    let gnode = &graph.nodes[index];
+    let mut ports = Vec::new();
+    let mut waits = Vec::new();
+    for p in &gnode.factory.descriptor().outputs {
+        let schema = gnode
+            .output_schemas
+            .get(&p.name)
+            .cloned()
+            .unwrap_or_else(|| p.schema.clone());
+        let m = services
+            .iter()
+            .find(|m| m.from_node == index && m.from_port == p.name);
+        let (service, notify, restart) = match m {
+            Some(m) => {
+                let readers: Vec<_> = m
+                    .readers
+                    .iter()
+                    .map(|(n, port)| (&graph.nodes[*n], port))
+                    .collect();
+                let all_spin = readers
+                    .iter()
+                    .all(|(n, port)| n.inputs.iter().any(|e| &e.port == *port && e.queue.spin));
+                let restart = readers
+                    .iter()
+                    .any(|(n, _)| matches!(n.restart, RestartPolicy::OnFailure { .. }));
+                let s = open(m)?;
+                waits.push((s.clone(), m.readers.len()));
+                (Some(s), !all_spin, restart)
+            }
+            None => (None, false, false),
+        };
+        ports.push(ShmOutPort::new(&p.name, schema, service, notify, restart)?);
+    }
+    Ok((ports, waits))
+}
+
+/// Subscribes input `e` of node `index` to its producer's service and
+/// starts the receiving thread; `done` (or the node's end) stops it.
+pub fn input_bridge(
+    graph: &Graph,
+    index: usize,
+    e: &Edge,
+    services: &[ShmMemory],
+    open: impl Fn(&ShmMemory) -> Result<Arc<EdgeService>, String>,
+    done: Arc<AtomicBool>,
+) -> Result<(InputBridge, SingleInput), String> {
+    let m = services
+        .iter()
+        .find(|m| m.from_node == e.from_node && m.from_port == e.from_port)
+        .ok_or_else(|| format!("input `{}` has no shared-memory service", e.port))?;
+    let schema = graph.nodes[e.from_node]
+        .output_schemas
+        .get(&e.from_port)
+        .cloned()
+        .ok_or_else(|| format!("input `{}`: no schema for its producer", e.port))?;
+    let (bridge, receiver) = InputBridge::start(
+        open(m)?,
+        schema,
+        e.queue.depth,
+        e.queue.spin,
+        done,
+        format!("{}/{}", graph.nodes[index].id, e.port),
+    )?;
+    let input = SingleInput {
+        receiver,
+        stats: bridge.stats.clone(),
+    };
+    Ok((bridge, input))
 }
 
 /// Per output port, what the child saw.
@@ -115,71 +198,21 @@ fn run(graph: &Graph, index: usize, run_id: &str, stop: StopSignal) -> Result<Ch
     let gnode = &graph.nodes[index];
     let node = open_node(&format!("rf-{}", gnode.id))?;
     let services = shm_memory(graph);
-    let open = |m: &ShmMemory| -> Result<Arc<EdgeService>, String> {
+    let open = &|m: &ShmMemory| -> Result<Arc<EdgeService>, String> {
         EdgeService::open(&node, &spec_for(graph, run_id, m)).map(Arc::new)
     };
 
     // Publishers first, then inputs (each waits for its publisher), then
     // wait for our readers: no two children wait on each other.
     let desc = gnode.factory.descriptor();
-    let mut ports = Vec::new();
-    let mut waits = Vec::new();
-    for p in &desc.outputs {
-        let schema = gnode
-            .output_schemas
-            .get(&p.name)
-            .cloned()
-            .unwrap_or_else(|| p.schema.clone());
-        let m = services
-            .iter()
-            .find(|m| m.from_node == index && m.from_port == p.name);
-        let (service, notify, restart) = match m {
-            Some(m) => {
-                let readers: Vec<_> = m
-                    .readers
-                    .iter()
-                    .map(|(n, port)| (&graph.nodes[*n], port))
-                    .collect();
-                let all_spin = readers
-                    .iter()
-                    .all(|(n, port)| n.inputs.iter().any(|e| &e.port == *port && e.queue.spin));
-                let restart = readers
-                    .iter()
-                    .any(|(n, _)| matches!(n.restart, RestartPolicy::OnFailure { .. }));
-                let s = open(m)?;
-                waits.push((s.clone(), m.readers.len()));
-                (Some(s), !all_spin, restart)
-            }
-            None => (None, false, false),
-        };
-        ports.push(ShmOutPort::new(&p.name, schema, service, notify, restart)?);
-    }
+    let (ports, waits) = output_ports(graph, index, &services, open)?;
     let done = Arc::new(AtomicBool::new(false));
     let mut bridges = Vec::new();
     let mut inputs = Vec::new();
     for e in &gnode.inputs {
-        let m = services
-            .iter()
-            .find(|m| m.from_node == e.from_node && m.from_port == e.from_port)
-            .ok_or_else(|| format!("input `{}` has no shared-memory service", e.port))?;
-        let schema = graph.nodes[e.from_node]
-            .output_schemas
-            .get(&e.from_port)
-            .cloned()
-            .ok_or_else(|| format!("input `{}`: no schema for its producer", e.port))?;
-        let (bridge, receiver) = InputBridge::start(
-            open(m)?,
-            schema,
-            e.queue.depth,
-            e.queue.spin,
-            done.clone(),
-            format!("{}/{}", gnode.id, e.port),
-        )?;
-        inputs.push(SingleInput {
-            receiver,
-            stats: bridge.stats.clone(),
-        });
-        bridges.push((e.port.clone(), bridge));
+        let bridge = input_bridge(graph, index, e, &services, open, done.clone())?;
+        inputs.push(bridge.1);
+        bridges.push((e.port.clone(), bridge.0));
     }
 
     for (s, n) in &waits {

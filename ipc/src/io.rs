@@ -5,7 +5,7 @@
 
 use crate::transport::{EdgeService, Loan, Received, ShmPublisher, ShmSubscriber, fnv1a};
 use crossbeam_channel::{Receiver, bounded};
-use radarflow_core::executor::{EdgeStats, NodeOutputs};
+use radarflow_core::executor::{EdgeStats, ExternalOutputs, NodeOutputs};
 use radarflow_core::message::{
     BufferPool, ExternalStorage, Message, MessageHeader, MessageLayout, OutputMessage, PortSchema,
     Storage,
@@ -290,6 +290,16 @@ impl NodeOutputs for ShmOutputs {
     }
 }
 
+impl ExternalOutputs for ShmOutputs {
+    fn serves(&self, port: usize) -> bool {
+        self.ports.get(port).is_some_and(|p| p.service.is_some())
+    }
+
+    fn feeds_any(&self) -> bool {
+        self.ports.iter().any(|p| p.service.is_some())
+    }
+}
+
 /// What a receiving thread counted on one input.
 #[derive(Debug, Default)]
 pub struct InputCounters {
@@ -331,6 +341,8 @@ impl InputBridge {
         let (tx, rx) = bounded::<Message>(1);
         let counters = Arc::new(InputCounters::default());
         let c = counters.clone();
+        let stats = Arc::new(EdgeStats::live());
+        let consumer = stats.clone();
         let fixed = MessageLayout::for_schema(&schema).ok().map(Arc::new);
         let want_hash = fnv1a(&schema.to_string());
         let thread = std::thread::Builder::new()
@@ -345,7 +357,9 @@ impl InputBridge {
                 let r = subscriber.receive_loop(
                     || {
                         c.max_queued.fetch_max(burst.replace(0), Ordering::Relaxed);
-                        !done.load(Ordering::Acquire)
+                        // The node ended (or the run): drop the subscriber
+                        // so a blocking producer no longer waits for it.
+                        !done.load(Ordering::Acquire) && consumer.consumer_alive()
                     },
                     |sample| {
                         burst.set(burst.get() + 1);
@@ -426,7 +440,7 @@ impl InputBridge {
         Ok((
             InputBridge {
                 counters,
-                stats: Arc::new(EdgeStats::default()),
+                stats,
                 thread: Some(thread),
             },
             rx,

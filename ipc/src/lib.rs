@@ -10,6 +10,8 @@
 //! - [`io`]: a node's outputs and inputs over that transport, as the core
 //!   executor drives them.
 //! - [`child`]: the hidden `radarflow __node` side: one node in its process.
+//! - [`mixed`]: threads mode with `isolate = true` nodes: the parent's own
+//!   nodes as threads, their edges to children over the same transport.
 //! - [`supervisor`]: the parent: spawns, watches, restarts and reaps the
 //!   children, cleans shared memory, gathers one report.
 //!
@@ -20,5 +22,6 @@
 
 pub mod child;
 pub mod io;
+pub mod mixed;
 pub mod supervisor;
 pub mod transport;

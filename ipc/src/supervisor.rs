@@ -5,12 +5,12 @@
 //! dead nodes (its own run's and stale ones of earlier runs) and gathers the
 //! children's figures into one report.
 
-use crate::child::{ChildReport, spec_for};
+use crate::child::{ChildReport, InputReport, PortReport, spec_for};
 use crate::transport::{EdgeService, ShmPublisher, cleanup_dead_nodes, fnv1a, open_node};
 use radarflow_core::executor::{
     EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport, StopSignal,
 };
-use radarflow_core::graph::{Graph, RestartPolicy, shm_memory, shm_problems};
+use radarflow_core::graph::{Graph, RestartPolicy, crosses_processes, shm_memory, shm_problems};
 use std::ffi::OsString;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -179,9 +179,49 @@ fn supervise(
         Ok(child)
     };
 
+    let local_nodes = (0..graph.nodes.len()).any(|i| !graph.is_isolated(i));
+    let children_done = Arc::new(AtomicBool::new(false));
+    std::thread::scope(|scope| {
+        // A mixed run: the parent's own nodes are threads, started beside
+        // the children and supervised with them.
+        let local = local_nodes.then(|| {
+            let (stop, children_done) = (stop.clone(), children_done.clone());
+            let (memory, services) = (&memory, &services);
+            scope.spawn(move || {
+                crate::mixed::run_local(graph, memory, services, stop, children_done)
+            })
+        });
+        let procs = watch(graph, node, &services, run_dir, stop, abort, &spawn);
+        children_done.store(true, Ordering::Release);
+        let local = match local.map(|h| h.join()) {
+            None => None,
+            Some(Ok(r)) => Some(r),
+            Some(Err(_)) => Some(Err(
+                "the thread running the in-process nodes panicked".into()
+            )),
+        };
+        let procs = procs?;
+        let local = local.transpose()?;
+        Ok(merge(graph, &procs, local.as_ref(), stop))
+    })
+}
+
+type Spawn<'a> = dyn Fn(usize, u32) -> Result<Child, String> + 'a;
+
+/// Starts every isolated node and watches the children until all have
+/// ended for good.
+fn watch(
+    graph: &Graph,
+    node: &iceoryx2::node::Node<crate::transport::Svc>,
+    services: &[(usize, String, Arc<EdgeService>)],
+    run_dir: &Path,
+    stop: &StopSignal,
+    abort: &AtomicBool,
+    spawn: &Spawn<'_>,
+) -> Result<Vec<Proc>, String> {
     let mut procs: Vec<Proc> = Vec::new();
     let mut spawn_error = None;
-    for index in 0..graph.nodes.len() {
+    for index in (0..graph.nodes.len()).filter(|&i| graph.is_isolated(i)) {
         let state = match spawn(index, 0) {
             Ok(c) => State::Running(c),
             Err(e) => {
@@ -353,18 +393,46 @@ fn supervise(
         }
         std::thread::sleep(TICK);
     }
-    drop(services);
     if let Some(e) = spawn_error {
         return Err(e);
     }
-    Ok(merge(graph, &procs, stop))
+    Ok(procs)
 }
 
-fn merge(graph: &Graph, procs: &[Proc], stop: &StopSignal) -> RunReport {
+fn merge(
+    graph: &Graph,
+    procs: &[Proc],
+    local: Option<&crate::mixed::LocalRun>,
+    stop: &StopSignal,
+) -> RunReport {
     let mut nodes = Vec::new();
     let mut failures = Vec::new();
-    for p in procs {
-        let g = &graph.nodes[p.index];
+    let proc_of = |i: usize| procs.iter().find(|p| p.index == i);
+    for (i, g) in graph.nodes.iter().enumerate() {
+        let Some(p) = proc_of(i) else {
+            // One of the parent's threads.
+            let Some(local) = local else { continue };
+            let Some(m) = local.report.node(&g.id) else {
+                continue;
+            };
+            let mut m = m.clone();
+            m.sent += local
+                .outputs
+                .iter()
+                .filter(|(n, _)| *n == i)
+                .map(|(_, p)| p.sent)
+                .sum::<u64>();
+            failures.extend(
+                local
+                    .report
+                    .failures
+                    .iter()
+                    .filter(|f| f.node == g.id)
+                    .cloned(),
+            );
+            nodes.push(m);
+            continue;
+        };
         let plugin = g.factory.descriptor().name.clone();
         let mut m = p.reports.last().map_or_else(
             || NodeMetrics {
@@ -401,22 +469,58 @@ fn merge(graph: &Graph, procs: &[Proc], stop: &StopSignal) -> RunReport {
         nodes.push(m);
     }
     let mut edges = Vec::new();
+    let no_outputs = Vec::new();
+    let no_inputs = Vec::new();
     for (to, node) in graph.nodes.iter().enumerate() {
         for e in &node.inputs {
-            let producer = &procs[e.from_node];
-            let ports = producer
-                .reports
+            let from = format!("{}/{}", graph.nodes[e.from_node].id, e.from_port);
+            let to_name = format!("{}/{}", node.id, e.port);
+            if !crosses_processes(graph, e.from_node, &e.from_port) {
+                // Between two of the parent's threads: a channel.
+                if let Some(m) = local.and_then(|l| {
+                    l.report
+                        .edges
+                        .iter()
+                        .find(|m| m.from == from && m.to == to_name)
+                }) {
+                    edges.push(m.clone());
+                }
+                continue;
+            }
+            let (local_outputs, local_inputs) =
+                local.map_or((&no_outputs, &no_inputs), |l| (&l.outputs, &l.inputs));
+            let ports: Vec<&PortReport> = match proc_of(e.from_node) {
+                Some(p) => p
+                    .reports
+                    .iter()
+                    .flat_map(|r| r.outputs.iter())
+                    .filter(|p| p.port == e.from_port)
+                    .collect(),
+                None => local_outputs
+                    .iter()
+                    .filter(|(n, p)| *n == e.from_node && p.port == e.from_port)
+                    .map(|(_, p)| p)
+                    .collect(),
+            };
+            let (sent, blocked_ns) = ports
                 .iter()
-                .flat_map(|r| r.outputs.iter().filter(|p| p.port == e.from_port));
-            let (sent, blocked_ns) = ports.fold((0, 0), |(s, b), p| (s + p.sent, b + p.blocked_ns));
-            let ins: Vec<_> = procs[to]
-                .reports
-                .iter()
-                .flat_map(|r| r.inputs.iter().filter(|i| i.port == e.port))
-                .collect();
+                .fold((0, 0), |(s, b), p| (s + p.sent, b + p.blocked_ns));
+            let ins: Vec<&InputReport> = match proc_of(to) {
+                Some(p) => p
+                    .reports
+                    .iter()
+                    .flat_map(|r| r.inputs.iter())
+                    .filter(|i| i.port == e.port)
+                    .collect(),
+                None => local_inputs
+                    .iter()
+                    .filter(|(n, i)| *n == to && i.port == e.port)
+                    .map(|(_, i)| i)
+                    .collect(),
+            };
             edges.push(EdgeMetrics {
-                from: format!("{}/{}", graph.nodes[e.from_node].id, e.from_port),
-                to: format!("{}/{}", node.id, e.port),
+                from,
+                to: to_name,
                 sent,
                 dropped_full: ins.iter().map(|i| i.dropped_full).sum(),
                 dropped_unmatched: ins.iter().map(|i| i.dropped_unmatched).sum(),

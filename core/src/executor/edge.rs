@@ -24,6 +24,20 @@ pub struct EdgeStats {
 }
 
 impl EdgeStats {
+    /// Counters of an edge whose consumer is running (an edge fed by another
+    /// transport, whose receiving end watches [`EdgeStats::consumer_alive`]).
+    pub fn live() -> EdgeStats {
+        EdgeStats {
+            consumer_alive: AtomicBool::new(true),
+            ..EdgeStats::default()
+        }
+    }
+
+    /// Whether the consumer is still running.
+    pub fn consumer_alive(&self) -> bool {
+        self.consumer_alive.load(Ordering::Acquire)
+    }
+
     /// Marks the consumer gone: later sends are skipped instead of queued.
     pub fn consumer_gone(&self) {
         self.consumer_alive.store(false, Ordering::Release);
@@ -41,10 +55,7 @@ pub struct EdgeSender {
 /// Makes an edge: the producer end, the consumer's receiver and the counters.
 pub fn edge(queue: QueueConfig) -> (EdgeSender, Receiver<Message>, Arc<EdgeStats>) {
     let (tx, rx) = bounded(queue.depth.max(1));
-    let stats = Arc::new(EdgeStats {
-        consumer_alive: AtomicBool::new(true),
-        ..EdgeStats::default()
-    });
+    let stats = Arc::new(EdgeStats::live());
     let oldest = (queue.policy == QueuePolicy::DropOldest).then(|| rx.clone());
     (
         EdgeSender {

@@ -31,7 +31,7 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::thread::JoinHandle;
 use std::time::Instant;
-use thread_outputs::{OutputPort, ThreadOutputs};
+use thread_outputs::{OutputPort, RoutedOutputs, ThreadOutputs};
 
 /// The output side of a running node: a transport's [`OutputBackend`] that
 /// also knows when no consumer is left. Threads mode and the shared-memory
@@ -134,6 +134,14 @@ fn node_metrics(id: String, plugin: String, r: NodeResult, fired: u64, sent: u64
 pub enum RunError {
     /// The graph asks for a mode this executor does not run.
     UnsupportedMode(RuntimeMode),
+    /// An input of a local node of a mixed run is fed from another
+    /// process, and the boundary offered no transport for it.
+    NoTransport {
+        /// Node id.
+        node: String,
+        /// Input port.
+        input: String,
+    },
     /// A node thread could not be spawned.
     Spawn {
         /// Node id.
@@ -149,6 +157,10 @@ impl fmt::Display for RunError {
             RunError::UnsupportedMode(m) => write!(
                 f,
                 "[runtime] mode = {m:?} is not available in this build; use mode = \"threads\""
+            ),
+            RunError::NoTransport { node, input } => write!(
+                f,
+                "input `{node}/{input}` comes from another process but has no transport"
             ),
             RunError::Spawn { node, reason } => {
                 write!(f, "cannot start a thread for node `{node}`: {reason}")
@@ -195,6 +207,54 @@ pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> 
     if graph.runtime.mode != RuntimeMode::Threads {
         return Err(RunError::UnsupportedMode(graph.runtime.mode));
     }
+    start_nodes(graph, stop, None)
+}
+
+/// Output ports of an in-process node whose messages leave the process (a
+/// mixed run: they feed an isolated node). The ports it serves bypass the
+/// in-process channels.
+pub trait ExternalOutputs: NodeOutputs + Send {
+    /// Whether port `port` (index into the plugin's outputs) is served here.
+    fn serves(&self, port: usize) -> bool;
+    /// Whether some served port has a consumer.
+    fn feeds_any(&self) -> bool;
+}
+
+/// The other side of a mixed run, as the threads executor sees it: which
+/// nodes run here, and the inputs and outputs that cross to other
+/// processes.
+pub trait Boundary {
+    /// Whether node `node` runs as a thread of this process.
+    fn is_local(&self, node: usize) -> bool;
+    /// Input number `input` (in the node's input order) of local node
+    /// `node`, when it is fed by another transport; `None`: an in-process
+    /// channel from its (local) producer.
+    fn input(&mut self, node: usize, input: usize) -> Option<SingleInput>;
+    /// The ports of local node `node` that feed other processes, if any.
+    fn outputs(&mut self, node: usize) -> Option<Box<dyn ExternalOutputs>>;
+}
+
+/// Starts the local nodes of a mixed run on their own threads: edges
+/// between local nodes are in-process channels, the rest come from
+/// `boundary`. The report covers the local nodes and the in-process edges.
+/// Inputs are asked for first (all of them, before any thread starts), then
+/// outputs node by node.
+pub fn start_with(
+    graph: &Graph,
+    stop: StopSignal,
+    boundary: &mut dyn Boundary,
+) -> Result<RunningGraph, RunError> {
+    start_nodes(graph, stop, Some(boundary))
+}
+
+fn start_nodes(
+    graph: &Graph,
+    stop: StopSignal,
+    mut boundary: Option<&mut dyn Boundary>,
+) -> Result<RunningGraph, RunError> {
+    let local: Vec<bool> = (0..graph.nodes.len())
+        .map(|i| boundary.as_ref().is_none_or(|b| b.is_local(i)))
+        .collect();
     let n = graph.nodes.len();
     // Producer ends per (node, output port), consumer ends per node.
     let mut senders: Vec<BTreeMap<String, Vec<edge::EdgeSender>>> =
@@ -204,7 +264,22 @@ pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> 
     let mut edges = Vec::new();
     let mut pool_keep: Vec<BTreeMap<String, usize>> = vec![BTreeMap::new(); n];
     for (j, node) in graph.nodes.iter().enumerate() {
-        for e in &node.inputs {
+        if !local[j] {
+            continue;
+        }
+        for (k, e) in node.inputs.iter().enumerate() {
+            if let Some(input) = boundary.as_mut().and_then(|b| b.input(j, k)) {
+                receivers[j].push(input.receiver);
+                in_stats[j].push(input.stats);
+                continue;
+            }
+            if !local[e.from_node] {
+                stop.request();
+                return Err(RunError::NoTransport {
+                    node: node.id.clone(),
+                    input: e.port.clone(),
+                });
+            }
             let (tx, rx, stats) = edge::edge(e.queue);
             senders[e.from_node]
                 .entry(e.from_port.clone())
@@ -222,13 +297,12 @@ pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> 
             });
         }
     }
+    let local_nodes = || graph.nodes.iter().enumerate().filter(|(i, _)| local[*i]);
     let mut running = RunningGraph {
         name: graph.name.clone(),
-        ids: graph.nodes.iter().map(|n| n.id.clone()).collect(),
-        plugins: graph
-            .nodes
-            .iter()
-            .map(|n| n.factory.descriptor().name.clone())
+        ids: local_nodes().map(|(_, n)| n.id.clone()).collect(),
+        plugins: local_nodes()
+            .map(|(_, n)| n.factory.descriptor().name.clone())
             .collect(),
         threads: Vec::with_capacity(n),
         shared: Vec::with_capacity(n),
@@ -242,6 +316,11 @@ pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> 
     let mut receivers = receivers.into_iter();
     let mut in_stats = in_stats.into_iter();
     for (i, node) in graph.nodes.iter().enumerate() {
+        let node_receivers = receivers.next().unwrap_or_default();
+        let node_in_stats = in_stats.next().unwrap_or_default();
+        if !local[i] {
+            continue;
+        }
         let desc = node.factory.descriptor();
         let ports: Vec<OutputPort> = desc
             .outputs
@@ -261,13 +340,16 @@ pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> 
             .sent
             .push(ports.iter().map(|p| p.sent.clone()).collect());
         let shared = Arc::new(NodeShared::default());
+        let position = running.shared.len();
         running.shared.push(shared.clone());
         if node.inputs.is_empty() {
-            running.sources.push(i);
+            running.sources.push(position);
         }
         if desc.outputs.is_empty() {
-            running.sinks.push(i);
+            running.sinks.push(position);
         }
+        let threads = ThreadOutputs { ports };
+        let external = boundary.as_mut().and_then(|b| b.outputs(i));
         let task = NodeTask {
             node: node.clone(),
             ctx: NodeContext {
@@ -278,33 +360,20 @@ pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> 
             },
             input_names: node.inputs.iter().map(|e| e.port.clone()).collect(),
             output_names: desc.outputs.iter().map(|p| p.name.clone()).collect(),
-            receivers: receivers.next().unwrap_or_default(),
-            input_stats: in_stats.next().unwrap_or_default(),
+            receivers: node_receivers,
+            input_stats: node_in_stats,
             sync_windows: node.inputs.iter().map(|e| e.queue.depth).collect(),
-            outputs: ThreadOutputs { ports },
+            outputs: (),
             stop: stop.clone(),
             shared,
         };
-        let node_stop = stop.clone();
-        let (id, plugin) = (node.id.clone(), desc.name.clone());
-        let handle = std::thread::Builder::new()
-            .name(format!("rf-{}", node.id))
-            .spawn(move || {
-                // Plugin calls are guarded already; this catches a fault of the
-                // runtime itself, so the rest of the graph still shuts down.
-                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_node(task)))
-                    .unwrap_or_else(|payload| {
-                        node_stop.request();
-                        NodeResult::crashed(&id, &plugin, payload.as_ref())
-                    })
-            })
-            .map_err(|e| {
-                stop.request();
-                RunError::Spawn {
-                    node: node.id.clone(),
-                    reason: e.to_string(),
-                }
-            });
+        let handle = match external {
+            None => spawn_node(task.with_outputs(threads), &stop),
+            Some(external) => spawn_node(
+                task.with_outputs(RoutedOutputs { threads, external }),
+                &stop,
+            ),
+        };
         match handle {
             Ok(h) => running.threads.push(h),
             Err(e) => {
@@ -319,6 +388,36 @@ pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> 
         }
     }
     Ok(running)
+}
+
+fn spawn_node<O: NodeOutputs + Send + 'static>(
+    task: NodeTask<O>,
+    stop: &StopSignal,
+) -> Result<JoinHandle<NodeResult>, RunError> {
+    let node_stop = stop.clone();
+    let (id, plugin) = (
+        task.node.id.clone(),
+        task.node.factory.descriptor().name.clone(),
+    );
+    let node = id.clone();
+    std::thread::Builder::new()
+        .name(format!("rf-{id}"))
+        .spawn(move || {
+            // Plugin calls are guarded already; this catches a fault of the
+            // runtime itself, so the rest of the graph still shuts down.
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_node(task)))
+                .unwrap_or_else(|payload| {
+                    node_stop.request();
+                    NodeResult::crashed(&id, &plugin, payload.as_ref())
+                })
+        })
+        .map_err(|e| {
+            stop.request();
+            RunError::Spawn {
+                node,
+                reason: e.to_string(),
+            }
+        })
 }
 
 /// Runs `graph` to its end and reports.

@@ -89,6 +89,24 @@ pub struct NodeTask<O> {
     pub shared: Arc<NodeShared>,
 }
 
+impl<A> NodeTask<A> {
+    /// The same task with other outputs.
+    pub fn with_outputs<O>(self, outputs: O) -> NodeTask<O> {
+        NodeTask {
+            node: self.node,
+            ctx: self.ctx,
+            input_names: self.input_names,
+            output_names: self.output_names,
+            receivers: self.receivers,
+            input_stats: self.input_stats,
+            sync_windows: self.sync_windows,
+            outputs,
+            stop: self.stop,
+            shared: self.shared,
+        }
+    }
+}
+
 struct Recorder {
     samples: Vec<u64>,
     seen: u64,

@@ -1,6 +1,7 @@
 //! The output side of a node in threads mode: lends pooled buffers and fans
 //! sent messages out to every consumer without copying.
 
+use crate::executor::ExternalOutputs;
 use crate::executor::edge::EdgeSender;
 use crate::message::{
     BufferPool, Message, MessageHeader, MessageLayout, OutputMessage, PortSchema, Storage,
@@ -100,8 +101,72 @@ pub struct ThreadOutputs {
 
 impl crate::executor::NodeOutputs for ThreadOutputs {
     fn all_consumers_gone(&self) -> bool {
-        let mut senders = self.ports.iter().flat_map(|p| p.senders.iter()).peekable();
-        senders.peek().is_some() && senders.all(|s| !s.alive())
+        self.feeds_any()
+            && self
+                .ports
+                .iter()
+                .flat_map(|p| &p.senders)
+                .all(|s| !s.alive())
+    }
+}
+
+impl ThreadOutputs {
+    /// Whether some port feeds an in-process edge.
+    fn feeds_any(&self) -> bool {
+        self.ports.iter().any(|p| !p.senders.is_empty())
+    }
+}
+
+/// The outputs of a node in a mixed run: the ports that feed another
+/// process go to `external`, the others to the in-process channels.
+pub struct RoutedOutputs {
+    pub threads: ThreadOutputs,
+    pub external: Box<dyn ExternalOutputs>,
+}
+
+impl RoutedOutputs {
+    fn external(&self, port: usize) -> bool {
+        self.external.serves(port)
+    }
+}
+
+impl crate::executor::NodeOutputs for RoutedOutputs {
+    fn all_consumers_gone(&self) -> bool {
+        let (t, e) = (self.threads.feeds_any(), self.external.feeds_any());
+        (t || e)
+            && (!t || self.threads.all_consumers_gone())
+            && (!e || self.external.all_consumers_gone())
+    }
+}
+
+impl OutputBackend for RoutedOutputs {
+    fn lend(
+        &mut self,
+        port: usize,
+        shapes: Option<&[&[usize]]>,
+        header: MessageHeader,
+    ) -> Result<OutputMessage, PluginError> {
+        if self.external(port) {
+            self.external.lend(port, shapes, header)
+        } else {
+            self.threads.lend(port, shapes, header)
+        }
+    }
+
+    fn send(&mut self, port: usize, message: OutputMessage) -> Result<(), PluginError> {
+        if self.external(port) {
+            self.external.send(port, message)
+        } else {
+            self.threads.send(port, message)
+        }
+    }
+
+    fn forward(&mut self, port: usize, message: &Message) -> Result<(), PluginError> {
+        if self.external(port) {
+            self.external.forward(port, message)
+        } else {
+            self.threads.forward(port, message)
+        }
     }
 }
 

@@ -58,6 +58,6 @@ pub use load::{load_graph, load_graph_str};
 pub use model::*;
 pub use overrides::ParamOverride;
 pub use report::{
-    EdgeMemory, MessageSize, SHM_IN_FLIGHT, SHM_LOANS, ShmMemory, check_report, edge_memory,
-    shm_memory, shm_problems,
+    EdgeMemory, MessageSize, SHM_IN_FLIGHT, SHM_LOANS, ShmMemory, check_report, crosses_processes,
+    edge_memory, shm_memory, shm_problems,
 };

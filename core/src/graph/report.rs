@@ -114,12 +114,30 @@ pub struct ShmMemory {
     pub bytes: Option<usize>,
 }
 
+/// Whether the messages of port `port` of node `node` cross a process
+/// boundary: the node is isolated, or one of the port's consumers is.
+pub fn crosses_processes(graph: &Graph, node: usize, port: &str) -> bool {
+    graph.is_isolated(node)
+        || graph.nodes.iter().enumerate().any(|(i, n)| {
+            graph.is_isolated(i)
+                && n.inputs
+                    .iter()
+                    .any(|e| e.from_node == node && e.from_port == port)
+        })
+}
+
 /// The shared memory of every port that feeds another process (in
 /// processes mode: every connected port), producers in file order.
+///
+/// In a mixed run (threads mode with `isolate = true` nodes) only those
+/// ports have shared memory; edges between two in-process nodes of other
+/// ports are channels and take none. An in-process consumer of a port that
+/// does feed another process reads the same samples (no copy), so it is one
+/// of that segment's readers.
 pub fn shm_memory(graph: &Graph) -> Vec<ShmMemory> {
     let mut out: Vec<ShmMemory> = Vec::new();
     for e in edge_memory(graph) {
-        if !(graph.is_isolated(e.from_node) || graph.is_isolated(e.to_node)) {
+        if !crosses_processes(graph, e.from_node, &e.from_port) {
             continue;
         }
         let consumer = &graph.nodes[e.to_node];
@@ -349,9 +367,16 @@ pub fn check_report(graph: &Graph) -> String {
     if !graph.description.is_empty() {
         let _ = writeln!(s, "  {}", graph.description);
     }
+    let isolated = graph.nodes.iter().filter(|n| n.isolate).count();
     let mode = match graph.runtime.mode {
-        RuntimeMode::Threads => "threads",
-        RuntimeMode::Processes => "processes",
+        RuntimeMode::Threads if isolated > 0 => format!(
+            "threads, {isolated} node{} isolated in {} own process{} (mixed)",
+            if isolated == 1 { "" } else { "s" },
+            if isolated == 1 { "its" } else { "their" },
+            if isolated == 1 { "" } else { "es" },
+        ),
+        RuntimeMode::Threads => "threads".into(),
+        RuntimeMode::Processes => "processes".into(),
     };
     let _ = writeln!(
         s,
