@@ -1,5 +1,6 @@
 //! The parent of a processes-mode run: starts every node as a child process
-//! of the same binary, watches them (`waitpid`), restarts crashed ones under
+//! of the same binary (in a mixed run, threads mode with `isolate = true`
+//! nodes, only those; the others run as its threads, see [`crate::mixed`]), watches them (`waitpid`), restarts crashed ones under
 //! `restart = "on-failure"`, stops sources on Ctrl-C / SIGTERM so the rest
 //! drains, reaps every child on every path, removes the shared memory of
 //! dead nodes (its own run's and stale ones of earlier runs) and gathers the
@@ -94,8 +95,9 @@ fn send_signal(child: &Child, sig: i32) {
     }
 }
 
-/// Runs `graph` with every node in its own process; returns the merged
-/// report. `stop` (Ctrl-C, SIGTERM) stops the sources and lets the rest
+/// Runs `graph` with every node in its own process (in threads mode: every
+/// isolated node, the others as threads of this process); returns the
+/// merged report. `stop` (Ctrl-C, SIGTERM) stops the sources and lets the rest
 /// drain; `abort` (a second Ctrl-C) kills every child at once. Either way
 /// every child is reaped and the run's shared memory removed.
 pub fn run_processes(
