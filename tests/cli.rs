@@ -296,3 +296,41 @@ inputs = { tensor = "src/tensor" }
         "{err}"
     );
 }
+
+#[test]
+fn the_main_job_runs_end_to_end_on_a_few_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("pictures");
+    let stats = dir.path().join("stats.jsonl");
+    let o = radarflow()
+        .args([
+            "run",
+            "graphs/sim_radar.toml",
+            "--no-progress",
+            "--set",
+            "radar.frames=2",
+            "--set",
+            "render.every=1",
+        ])
+        .arg("--set")
+        .arg(format!("render.out_dir={}", out.display()))
+        .arg("--set")
+        .arg(format!("stats.output={}", stats.display()))
+        .output()
+        .unwrap();
+    let (_, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    for f in [
+        "native_000000.png",
+        "topdown_000001.png",
+        "depth_000001.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing: {err}");
+    }
+    let labels = std::fs::read_to_string(&stats).unwrap();
+    assert_eq!(labels.lines().count(), 2);
+    assert!(
+        labels.contains("\"depth\":{\"dtype\":\"f32\",\"shape\":[16, 128]"),
+        "{labels}"
+    );
+}
