@@ -2,68 +2,11 @@
 //! node as a child of the `radarflow` binary, edges over iceoryx2 shared
 //! memory. Every test ends by checking that no iceoryx2 file is left.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::process::Stdio;
+use std::time::Duration;
 
-/// iceoryx2's files are machine-wide: one test at a time, so that the
-/// leftover check of one never sees another's live files.
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|p| p.into_inner())
-}
-
-fn radarflow() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_radarflow"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env_remove("RUST_LOG")
-        .env_remove("RADARFLOW_PLUGIN_PATH");
-    c
-}
-
-fn text(o: &Output) -> (String, String) {
-    (
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
-
-/// Files (not folders) under `dir`, recursively.
-fn files_under(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return out;
-    };
-    for e in entries.flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            out.extend(files_under(&p));
-        } else {
-            out.push(p);
-        }
-    }
-    out
-}
-
-/// No `iox2_` file in /dev/shm and no file under the iceoryx2 root.
-fn assert_no_iceoryx_files() {
-    let shm: Vec<String> = std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with("iox2_"))
-                .collect()
-        })
-        .unwrap_or_default();
-    assert!(shm.is_empty(), "iceoryx2 files left in /dev/shm: {shm:?}");
-    let root = files_under(Path::new("/tmp/iceoryx2"));
-    assert!(
-        root.is_empty(),
-        "iceoryx2 files left in /tmp/iceoryx2: {root:?}"
-    );
-}
+mod support;
+use support::*;
 
 fn pipeline(mode: &str, frames: u64, rate: &str, gain_extra: &str) -> String {
     format!(
@@ -90,67 +33,6 @@ inputs = {{ tensor = "gain/out" }}
 params = {{ output = "stats.jsonl" }}
 "#
     )
-}
-
-/// The stats lines without their wall-clock stamps.
-fn without_stamps(text: &str) -> Vec<String> {
-    text.lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().remove("stamp_ns");
-            v.to_string()
-        })
-        .collect()
-}
-
-fn sequences(text: &str) -> Vec<u64> {
-    text.lines()
-        .map(|l| {
-            let v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v["sequence"].as_u64().unwrap()
-        })
-        .collect()
-}
-
-fn wait_timeout(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
-    let t0 = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        if t0.elapsed() > limit {
-            let _ = child.kill();
-            panic!("radarflow did not end within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn read_pid(dir: &Path, node: &str, limit: Duration) -> i32 {
-    let t0 = Instant::now();
-    loop {
-        if let Ok(s) = std::fs::read_to_string(dir.join(format!("{node}.pid")))
-            && let Ok(pid) = s.trim().parse()
-        {
-            return pid;
-        }
-        assert!(t0.elapsed() < limit, "no pid file for `{node}`");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
-fn alive(pid: i32) -> bool {
-    // A reaped child has no /proc entry (a zombie still has one: not reaped).
-    Path::new(&format!("/proc/{pid}")).exists()
-}
-
-fn signal(pid: i32, sig: &str) {
-    let ok = Command::new("kill")
-        .args([sig, &pid.to_string()])
-        .status()
-        .unwrap()
-        .success();
-    assert!(ok, "kill {sig} {pid}");
 }
 
 #[test]
