@@ -17,6 +17,7 @@
 //!   velocity of the cascade in its own frame, kind `velocity`, covariance
 //!   zero, quality Good: the reference for Doppler ego-motion (issue 7).
 
+use crate::radar::RadarModel;
 use crate::scene::SceneKind;
 use crate::simulator::{IMU_PERIOD, SimOptions, Simulator, stamp_ns};
 use radarflow_core::kinds::{PointCloud, Pose, RadarVolume, Velocity};
@@ -118,6 +119,60 @@ impl Plugin for SimSource {
             )
             .with_range(0.0, 256.0),
         )
+        .param(
+            ParamSpec::optional(
+                "noise_sigma",
+                ParamKind::Float,
+                ParamValue::Float(RadarModel::default().noise_sigma),
+                "thermal noise at the ADC, counts rms per I/Q component",
+            )
+            .with_range(0.0, 1e4),
+        )
+        .param(
+            ParamSpec::optional(
+                "reflectivity_scale",
+                ParamKind::Float,
+                ParamValue::Float(RadarModel::default().reflectivity_scale),
+                "echo amplitude (ADC counts) of 1 m^2 at 1 m on boresight",
+            )
+            .with_range(0.0, 1e6),
+        )
+        .param(
+            ParamSpec::optional(
+                "multipath_gain",
+                ParamKind::Float,
+                ParamValue::Float(RadarModel::default().multipath_gain),
+                "amplitude factor of multipath bounces (0: none)",
+            )
+            .with_range(0.0, 10.0),
+        )
+        .param(
+            ParamSpec::optional(
+                "speckle",
+                ParamKind::Float,
+                ParamValue::Float(RadarModel::default().speckle),
+                "fraction of each scatterer's power that is Rayleigh speckle",
+            )
+            .with_range(0.0, 1.0),
+        )
+        .param(
+            ParamSpec::optional(
+                "channel_phase_error_deg",
+                ParamKind::Float,
+                ParamValue::Float(RadarModel::default().channel_phase_error_deg),
+                "residual per-channel phase calibration error, deg rms",
+            )
+            .with_range(0.0, 180.0),
+        )
+        .param(
+            ParamSpec::optional(
+                "channel_gain_error_db",
+                ParamKind::Float,
+                ParamValue::Float(RadarModel::default().channel_gain_error_db),
+                "residual per-channel gain calibration error, dB rms",
+            )
+            .with_range(0.0, 20.0),
+        )
         .output(PortSpec::new(
             "radar",
             RadarVolume::schema(None, Some(128), Some(128)),
@@ -158,7 +213,14 @@ impl Plugin for SimSource {
     fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
         let kind: SceneKind = params.str("scene")?.parse()?;
         let seed = params.int("seed")? as u64;
-        let sim = Simulator::new(kind, seed, &SimOptions::default())?;
+        let mut options = SimOptions::default();
+        options.radar.noise_sigma = params.f64("noise_sigma")?;
+        options.radar.reflectivity_scale = params.f64("reflectivity_scale")?;
+        options.radar.multipath_gain = params.f64("multipath_gain")?;
+        options.radar.speckle = params.f64("speckle")?;
+        options.radar.channel_phase_error_deg = params.f64("channel_phase_error_deg")?;
+        options.radar.channel_gain_error_db = params.f64("channel_gain_error_db")?;
+        let sim = Simulator::new(kind, seed, &options)?;
         let threads = match params.usize("threads")? {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,

@@ -61,12 +61,24 @@
 //! **Intensity scale.** The intensity is the magnitude of the unnormalised
 //! FFT chain applied to ADC counts (range FFT gain 128 for Hann, Doppler 8,
 //! angle up to 134), times `intensity_scale` (default 1). With the default
-//! `noise_sigma = 8` the noise-only beam before the collapse is circular
-//! complex Gaussian with rms `sqrt(2 * 134) * 64 * 8 * 3/8 = 3143`
+//! `noise_sigma = 2` the noise-only beam before the collapse is circular
+//! complex Gaussian with rms `sqrt(2 * 134) * 64 * 2 * 3/8 = 786`
 //! ([`RadarSim::noise_rms`]); after the peak over Doppler the noise floor's
 //! mean is 1.73x that (measured; the max of 16 Hann-correlated Rayleigh values). A point echo of amplitude A counts peaks at
 //! `A * 128 * 8 * 134`. CFAR calibration against real numbers is issue 5:
 //! the physical knobs are in [`RadarModel`].
+//!
+//! **Calibration (issue 5).** The defaults of [`RadarModel`] were chosen so
+//! that 3D CA-CFAR (the `cfar` plugin's defaults) scores on generated
+//! hallway and lab sequences what it scores on real ColoRadar data in the
+//! thesis (AbsRel 0.30-0.45, RMSE 1.5-1.9 m, delta < 1.25 0.48-0.65): thermal
+//! noise 2 counts rms (strong walls 45-50 dB over the floor, the dynamic
+//! range of real cascade heat maps) and a residual calibration error of
+//! 15 deg / 1 dB rms per channel, which lifts the angular sidelobes to about
+//! -33 dB of the peak power (its mean over all directions), as an imperfectly calibrated cascade has them. The
+//! sweep and its table are in `docs/calibration/`. With ideal channels
+//! (`channel_phase_error_deg = 0`) CFAR scores far better than on real data:
+//! the simulator would be too easy.
 
 use crate::math::{Rand, Stream, V3, add as add3, dot, norm, rng_for, scale, sub};
 use crate::scene::Scene;
@@ -80,10 +92,10 @@ use std::sync::Arc;
 /// The physical parameters of the radar model, with documented defaults.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RadarModel {
-    /// Thermal noise at the ADC, counts rms per I/Q component (default 8).
+    /// Thermal noise at the ADC, counts rms per I/Q component (default 2).
     pub noise_sigma: f64,
     /// Beat-signal amplitude, ADC counts, of a 1 m^2 cross-section at 1 m
-    /// on boresight (default 50: a concrete wall at 4 m stands about 35-40 dB
+    /// on boresight (default 50: a concrete wall at 4 m stands about 47-52 dB
     /// over the noise floor at normal incidence).
     pub reflectivity_scale: f64,
     /// Extra amplitude factor of multipath bounces on top of the mirror's
@@ -113,12 +125,22 @@ pub struct RadarModel {
     pub min_echo_snr: f64,
     /// Multiplies the output intensity (default 1).
     pub intensity_scale: f64,
+    /// Residual phase error of each (tx, rx) channel after calibration, deg
+    /// rms (default 15). A fixed property of one board: drawn once from a
+    /// fixed seed, the same for every sequence. It raises the angular
+    /// sidelobe floor (about `sigma^2 / 134` of the peak power for
+    /// `sigma` in radians) as the imperfect phase/frequency calibration of a
+    /// real cascade does.
+    pub channel_phase_error_deg: f64,
+    /// Residual gain error of each (tx, rx) channel after calibration, dB rms
+    /// (default 1), drawn with the phase error.
+    pub channel_gain_error_db: f64,
 }
 
 impl Default for RadarModel {
     fn default() -> Self {
         RadarModel {
-            noise_sigma: 8.0,
+            noise_sigma: 2.0,
             reflectivity_scale: 50.0,
             multipath_gain: 0.5,
             speckle: 1.0,
@@ -130,6 +152,8 @@ impl Default for RadarModel {
             tdm_motion_phase: true,
             min_echo_snr: 0.01,
             intensity_scale: 1.0,
+            channel_phase_error_deg: 15.0,
+            channel_gain_error_db: 1.0,
         }
     }
 }
@@ -141,6 +165,8 @@ impl RadarModel {
             noise_sigma: 0.0,
             speckle: 0.0,
             multipath_gain: 0.0,
+            channel_phase_error_deg: 0.0,
+            channel_gain_error_db: 0.0,
             ..RadarModel::default()
         }
     }
@@ -269,6 +295,8 @@ pub struct RadarSim {
     tx: Vec<[f64; 2]>,
     rx: Vec<[f64; 2]>,
     elements: Vec<Element>,
+    /// Complex gain error of each (tx, rx) channel, `[tx * n_rx + rx]`.
+    channel_error: Vec<(f64, f64)>,
     row_positions: Vec<usize>,
     az_pretwiddle: Vec<Complex32>,
     /// [elevation bin][row]
@@ -364,6 +392,16 @@ impl RadarSim {
             .collect();
         let fft = FftPlanner::new().plan_fft_forward(n_az);
         let n_tx = a.tx.len();
+        // One board's residual calibration error, the same in every run.
+        let mut board = rng_for(0x00B0_A2D0, Stream::Radar, u64::MAX);
+        let channel_error = (0..n_tx * a.rx.len())
+            .map(|_| {
+                let (p, g) = board.normal_pair();
+                let phase = (p * model.channel_phase_error_deg).to_radians();
+                let gain = 10f64.powf(g * model.channel_gain_error_db / 20.0);
+                (gain * phase.cos(), gain * phase.sin())
+            })
+            .collect();
         let chirp_cycle = w.idle_time + w.ramp_end_time;
         let wavelength = w.wavelength();
         let v_res = wavelength / (2.0 * w.num_chirps_per_frame as f64 * n_tx as f64 * chirp_cycle);
@@ -382,6 +420,7 @@ impl RadarSim {
             tx: a.tx.clone(),
             rx: a.rx.clone(),
             elements,
+            channel_error,
             row_positions,
             az_pretwiddle,
             el_phasor,
@@ -656,7 +695,8 @@ impl RadarSim {
         let mut ere = vec![0f32; nel];
         let mut eim = vec![0f32; nel];
         let mut tx_ph = vec![(0.0f64, 0.0f64); self.tx.len()];
-        let mut rx_ph = vec![(0.0f64, 0.0f64); self.rx.len()];
+        let n_rx = self.rx.len();
+        let mut rx_ph = vec![(0.0f64, 0.0f64); n_rx];
         let mut coef: Vec<(f64, f64)> = Vec::new();
         let half_d = (nd / 2) as f64;
         for e in echoes {
@@ -707,8 +747,10 @@ impl RadarSim {
             for ((er, ei), el) in ere.iter_mut().zip(eim.iter_mut()).zip(&self.elements) {
                 let (s1, c1) = tx_ph[el.tx];
                 let (s2, c2) = rx_ph[el.rx];
-                *er = (c1 * c2 - s1 * s2) as f32;
-                *ei = (s1 * c2 + c1 * s2) as f32;
+                let (pr, pi) = (c1 * c2 - s1 * s2, s1 * c2 + c1 * s2);
+                let (gr, gi) = self.channel_error[el.tx * n_rx + el.rx];
+                *er = (pr * gr - pi * gi) as f32;
+                *ei = (pr * gi + pi * gr) as f32;
             }
             // Main lobe of the Doppler response (shifted index d: velocity (d - nd/2) v_res).
             let bd = vel / self.v_res;
@@ -990,6 +1032,46 @@ mod tests {
             s.pitch_factor()
         );
         assert!((s.velocity_resolution() - 0.2247).abs() < 1e-3);
+    }
+
+    /// Mean power over the range slice of a boresight point target, outside
+    /// its main lobe, relative to the peak power.
+    fn sidelobe_floor(model: RadarModel) -> f64 {
+        let s = sim(model);
+        let echo = Echo::point([3.0, 0.0, 0.0], 1.0, [0.0; 3]);
+        let mut vol = vec![0f32; 32 * 128 * 128 * 2];
+        s.render(&[echo], 0, 0, 0..32, 2, &mut vol);
+        let (pe, pa, pr) = peak(&vol);
+        let top = (at(&vol, pe, pa, pr, 0) as f64).powi(2);
+        let (mut sum, mut n) = (0.0, 0usize);
+        for e in 0..32 {
+            for a in 0..128usize {
+                if a.abs_diff(pa) > 8 {
+                    sum += (at(&vol, e, a, pr, 0) as f64).powi(2);
+                    n += 1;
+                }
+            }
+        }
+        sum / n as f64 / top
+    }
+
+    #[test]
+    fn channel_calibration_errors_lift_the_angular_sidelobes_as_predicted() {
+        let ideal = sidelobe_floor(RadarModel::noiseless());
+        let sigma_deg = 15.0;
+        let with_error = sidelobe_floor(RadarModel {
+            channel_phase_error_deg: sigma_deg,
+            ..RadarModel::noiseless()
+        });
+        // Random phase errors of rms sigma scatter about sigma^2 / N of the
+        // peak power evenly over all directions (N = 134 elements).
+        let predicted = (sigma_deg as f64).to_radians().powi(2) / 134.0;
+        assert!(with_error > ideal, "{with_error} vs ideal {ideal}");
+        let added = with_error - ideal;
+        assert!(
+            added > predicted / 3.0 && added < predicted * 3.0,
+            "added floor {added:.2e}, predicted {predicted:.2e}"
+        );
     }
 
     #[test]
