@@ -23,6 +23,7 @@ pub fn builtin_registry() -> PluginRegistry {
         .register::<radarflow_plugin_lidar_depth::LidarDepth>()
         .register::<radarflow_plugin_cascade_dsp::CascadeDsp>()
         .register::<radarflow_plugin_render::RenderSink>()
+        .register::<radarflow_plugin_render::DepthPictures>()
         .register::<radarflow_plugin_sim::SimSource>()
         .register::<radarflow_plugin_cfar::CfarNode>()
         .register::<radarflow_plugin_depth_eval::DepthEval>();

@@ -7,10 +7,15 @@
 //! - `depth_N.png`: the LiDAR depth image (elevation up, azimuth across,
 //!   near = bright; invalid pixels dark grey).
 //!
-//! The `render-sink` plugin draws them from a graph; [`render_sequence`]
+//! The `render-sink` plugin draws them from a graph ([`depth_pictures`] draws
+//! a depth estimate against its label); [`render_sequence`]
 //! draws them straight from a ColoRadar sequence folder (`radarflow render`).
 
 #![warn(missing_docs)]
+
+pub mod depth_pictures;
+
+pub use depth_pictures::DepthPictures;
 
 use radarflow_core::kinds::{DepthImage, PointCloud, RadarVolume};
 use radarflow_core::prelude::*;
