@@ -88,7 +88,7 @@ fn the_depth_stage_swaps_between_cfar_and_another_depth_image_producer() {
 }
 
 #[test]
-fn the_cfar_depth_graph_validates_and_runs() {
+fn the_main_job_cfar_depth_graph_runs_and_writes_its_table_and_pictures() {
     let dir = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -96,7 +96,7 @@ fn the_cfar_depth_graph_validates_and_runs() {
     ))
     .unwrap();
     // A shorter sequence for the test; outputs land in the temporary folder.
-    let text = text.replace("frames = 10", "frames = 3");
+    let text = text.replace("frames = 20", "frames = 3");
     assert!(text.contains("frames = 3"));
     std::fs::create_dir_all(dir.path().join("graphs")).unwrap();
     run(&text, &dir.path().join("graphs/cfar_depth.toml"));
@@ -105,5 +105,23 @@ fn the_cfar_depth_graph_validates_and_runs() {
     assert_eq!(rows[0]["frames"], 3);
     assert_eq!(rows[0]["per_frame"].as_array().unwrap().len(), 3);
     let table = std::fs::read_to_string(dir.path().join("out/cfar_depth/eval.md")).unwrap();
-    println!("{table}");
+    assert!(table.contains("| CA-CFAR |"), "{table}");
+    // Pictures of frame 0: the strip, the cloud (estimate over the LiDAR
+    // scan) and the heat from above.
+    let out = dir.path().join("out/cfar_depth");
+    let strip = std::fs::read(out.join("strip_000000.png")).unwrap();
+    assert_eq!(&strip[1..4], b"PNG");
+    let ply = std::fs::read_to_string(out.join("cloud_000000.ply")).unwrap();
+    let vertices: usize = ply
+        .lines()
+        .find_map(|l| l.strip_prefix("element vertex "))
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    let body = ply.split_once("end_header\n").unwrap().1;
+    assert_eq!(body.lines().count(), vertices);
+    assert!(
+        vertices > 1000,
+        "a LiDAR scan and the CFAR points: {vertices}"
+    );
+    assert!(out.join("topdown_000000.png").exists());
 }

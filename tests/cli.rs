@@ -298,7 +298,7 @@ inputs = { tensor = "src/tensor" }
 }
 
 #[test]
-fn the_main_job_runs_end_to_end_on_a_few_frames() {
+fn the_sim_radar_data_graph_runs_end_to_end_on_a_few_frames() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("pictures");
     let stats = dir.path().join("stats.jsonl");

@@ -1065,7 +1065,7 @@ mod tests {
         });
         // Random phase errors of rms sigma scatter about sigma^2 / N of the
         // peak power evenly over all directions (N = 134 elements).
-        let predicted = (sigma_deg as f64).to_radians().powi(2) / 134.0;
+        let predicted = sigma_deg.to_radians().powi(2) / 134.0;
         assert!(with_error > ideal, "{with_error} vs ideal {ideal}");
         let added = with_error - ideal;
         assert!(
