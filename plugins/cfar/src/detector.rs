@@ -345,9 +345,24 @@ impl Cfar {
                     if n == 0 {
                         continue;
                     }
-                    let k = self.rank[n];
-                    let (_, kth, _) = buf.select_nth_unstable_by(k - 1, |p, q| p.total_cmp(q));
-                    if f64::from(at(r)) > self.alpha[n] * f64::from(*kth) {
+                    // The k-th smallest lies between the extremes: most noise
+                    // cells are decided without ordering the window.
+                    let (lo, hi) = buf
+                        .iter()
+                        .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &v| {
+                            (l.min(v), h.max(v))
+                        });
+                    let (cell, alpha) = (f64::from(at(r)), self.alpha[n]);
+                    let detected = if cell <= alpha * f64::from(lo) {
+                        false
+                    } else if cell > alpha * f64::from(hi) {
+                        true
+                    } else {
+                        let k = self.rank[n];
+                        let (_, kth, _) = buf.select_nth_unstable_by(k - 1, |p, q| p.total_cmp(q));
+                        cell > alpha * f64::from(*kth)
+                    };
+                    if detected {
                         hits.push(beam + r);
                     }
                 }
@@ -457,6 +472,48 @@ mod tests {
                 "pfa {pfa}: measured {rate}"
             );
         }
+    }
+
+    #[test]
+    fn os_cfar_equals_a_sort_per_cell_reference() {
+        let dims = (3, 8, 64);
+        let mut x = noise(dims, 11);
+        // Some strong and some marginal cells, so every branch is taken.
+        for (i, v) in x.iter_mut().enumerate() {
+            if i % 37 == 0 {
+                *v *= 40.0;
+            } else if i % 23 == 0 {
+                *v *= 6.0;
+            }
+        }
+        let config = CfarConfig {
+            guard: [0, 0, 1],
+            train: [0, 0, 5],
+            pfa: 1e-2,
+            min_range_bin: 3,
+            mode: Mode::Os { rank: 0.7 },
+        };
+        let mut cfar = Cfar::new(config.clone()).unwrap();
+        let mut hits = Vec::new();
+        cfar.detect(&x, 1, dims, 2, &mut hits);
+        let (g, t) = (1usize, 5usize);
+        let mut want = Vec::new();
+        for beam in 0..dims.0 * dims.1 {
+            for r in 3..dims.2 {
+                let mut w: Vec<f32> = (r.saturating_sub(g + t)..r.saturating_sub(g))
+                    .chain((r + g + 1).min(dims.2)..(r + g + t + 1).min(dims.2))
+                    .map(|q| x[beam * dims.2 + q])
+                    .collect();
+                w.sort_by(|p, q| p.total_cmp(q));
+                let n = w.len();
+                let k = ((0.7 * n as f64).ceil() as usize).max(1);
+                if f64::from(x[beam * dims.2 + r]) > os_alpha(n, k, 1e-2) * f64::from(w[k - 1]) {
+                    want.push(beam * dims.2 + r);
+                }
+            }
+        }
+        assert!(!want.is_empty());
+        assert_eq!(hits, want);
     }
 
     #[test]
