@@ -1,0 +1,286 @@
+//! The `occupancy-mapper` plugin: depth images + poses in, an OctoMap map
+//! out.
+//!
+//! Each frame's valid depth pixels become sensor-frame points (x = r cos(el)
+//! cos(az), y = r cos(el) sin(az), z = r sin(el)), go to the world through
+//! `T_world<-cascade` (the `pose` input) times the `extrinsics` param
+//! (`T_cascade<-sensor`), and are inserted as one scan from the sensor
+//! origin with OctoMap's semantics and the `max_range` truncation. Invalid
+//! pixels are skipped, or with `clear_invalid` cleared as max-range rays
+//! (free space only). Each frame sends a small statistics tensor; at end of
+//! stream the map is written to `out_dir` as `<name>.bt`, `<name>.ply`
+//! (occupied voxel centres) and `<name>_topdown.png` (ceiling above
+//! `ceiling` m removed, colour by height).
+
+use crate::bt::save_bt;
+use crate::export::{top_down, write_ply, write_png};
+use crate::map::OccupancyMap;
+use crate::scan::ScanIntegrator;
+use crate::sensor_model::SensorModel;
+use crate::transform::Rigid;
+use radarflow_core::kinds::{DepthImage, Pose};
+use radarflow_core::prelude::*;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// The fields of the `stats` tensor, in order.
+pub const STATS_FIELDS: [&str; 9] = [
+    "frame",
+    "points",
+    "free_updates",
+    "occupied_updates",
+    "known_voxels",
+    "occupied_voxels",
+    "blocks",
+    "memory_bytes",
+    "insert_ms",
+];
+
+/// The `occupancy-mapper` plugin.
+pub struct OccupancyMapper {
+    map: OccupancyMap,
+    integrator: ScanIntegrator,
+    extrinsics: Rigid,
+    max_range: Option<f64>,
+    clear_invalid: bool,
+    out_dir: Option<PathBuf>,
+    name: String,
+    ceiling: f64,
+    points: Vec<[f32; 3]>,
+    frames: u64,
+}
+
+fn stats_schema() -> PortSchema {
+    PortSchema::tensors(vec![TensorSchema::new(
+        "stats",
+        DType::F64,
+        Shape::fixed(&[STATS_FIELDS.len()]),
+    )])
+}
+
+fn prob(name: &str, default: f64, doc: &str) -> ParamSpec {
+    ParamSpec::optional(name, ParamKind::Float, ParamValue::Float(default), doc)
+        .with_range(0.0, 1.0)
+}
+
+impl OccupancyMapper {
+    /// The map built so far.
+    pub fn map(&self) -> &OccupancyMap {
+        &self.map
+    }
+
+    /// Writes the `.bt`, PLY and top-down PNG into `dir`; returns the paths.
+    pub fn write_outputs(&self, dir: &std::path::Path) -> Result<Vec<PathBuf>, PluginError> {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| PluginError::new(format!("cannot create {}: {e}", dir.display())))?;
+        let bt = dir.join(format!("{}.bt", self.name));
+        save_bt(&self.map, &bt).map_err(|e| PluginError::new(format!("{}: {e}", bt.display())))?;
+        let ply = dir.join(format!("{}.ply", self.name));
+        let f = std::fs::File::create(&ply)
+            .map_err(|e| PluginError::new(format!("{}: {e}", ply.display())))?;
+        write_ply(&self.map, std::io::BufWriter::new(f))
+            .map_err(|e| PluginError::new(format!("{}: {e}", ply.display())))?;
+        let mut written = vec![bt, ply];
+        match top_down(&self.map, self.ceiling) {
+            Ok(img) => {
+                let png = dir.join(format!("{}_topdown.png", self.name));
+                write_png(&img, &png)
+                    .map_err(|e| PluginError::new(format!("{}: {e}", png.display())))?;
+                written.push(png);
+            }
+            // An empty map has no picture; the .bt and PLY still say so.
+            Err(crate::export::ExportError::NothingToDraw) => {}
+            Err(e) => return Err(PluginError::new(e.to_string())),
+        }
+        Ok(written)
+    }
+}
+
+impl Plugin for OccupancyMapper {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new(
+            "occupancy-mapper",
+            "Depth images + poses -> OctoMap-compatible occupancy map (.bt, PLY, top-down PNG).",
+        )
+        .version(env!("CARGO_PKG_VERSION"))
+        .doc(
+            "Integrates each depth image (valid pixels) as one scan with OctoMap's insertPointCloud \
+             semantics (free rays, occupied endpoints, occupied wins, once per voxel per scan, \
+             max-range truncation) into hashed 8x8x8 leaf blocks, rays cast on `threads` threads. \
+             `pose` is T_world<-cascade, `extrinsics` T_cascade<-sensor. Output `stats`: f64 \
+             [frame, points, free_updates, occupied_updates, known_voxels, occupied_voxels, blocks, \
+             memory_bytes, insert_ms]. At end of stream, with `out_dir` set: <name>.bt (opens in \
+             octovis), <name>.ply, <name>_topdown.png.",
+        )
+        .param(
+            ParamSpec::optional("resolution", ParamKind::Float, ParamValue::Float(0.1), "voxel edge, m")
+                .with_range(1e-4, 100.0),
+        )
+        .param(ParamSpec::optional(
+            "max_range",
+            ParamKind::Float,
+            ParamValue::Float(7.59),
+            "rays longer than this are truncated and clear free space only, m (<= 0: no limit)",
+        ))
+        .param(prob("prob_hit", 0.7, "probability of a hit (OctoMap default 0.7)"))
+        .param(prob("prob_miss", 0.4, "probability of a miss (OctoMap default 0.4)"))
+        .param(prob("clamp_min", 0.1192, "lower clamping probability (OctoMap default)"))
+        .param(prob("clamp_max", 0.971, "upper clamping probability (OctoMap default)"))
+        .param(prob("occupancy_threshold", 0.5, "occupied at or above this probability"))
+        .param(ParamSpec::optional(
+            "extrinsics",
+            ParamKind::FloatList,
+            ParamValue::List(
+                [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+                    .into_iter()
+                    .map(ParamValue::Float)
+                    .collect(),
+            ),
+            "T_cascade<-sensor as [x, y, z, qx, qy, qz, qw]",
+        ))
+        .param(ParamSpec::optional(
+            "clear_invalid",
+            ParamKind::Bool,
+            ParamValue::Bool(false),
+            "insert invalid pixels as max-range rays (free space only)",
+        ))
+        .param(
+            ParamSpec::optional("threads", ParamKind::Int, ParamValue::Int(2), "ray-casting threads")
+                .with_range(1.0, 64.0),
+        )
+        .param(ParamSpec::optional(
+            "out_dir",
+            ParamKind::String,
+            ParamValue::String(String::new()),
+            "folder for the end-of-stream files (relative to the graph); empty: none",
+        ))
+        .param(ParamSpec::optional(
+            "name",
+            ParamKind::String,
+            ParamValue::String("map".into()),
+            "file stem of the end-of-stream files",
+        ))
+        .param(ParamSpec::optional(
+            "ceiling",
+            ParamKind::Float,
+            ParamValue::Float(0.8),
+            "top-down PNG: voxels above this world z are removed, m",
+        ))
+        .input(PortSpec::new(
+            "depth",
+            DepthImage::schema(None, None),
+            "depth image with validity mask (lidar-depth, cfar, learned)",
+        ))
+        .input(PortSpec::new("pose", Pose::schema(), "T_world<-cascade at the frame's stamp"))
+        .output(PortSpec::new("stats", stats_schema(), "map statistics per frame"))
+    }
+
+    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let model = SensorModel::from_probabilities(
+            params.f64("prob_hit")?,
+            params.f64("prob_miss")?,
+            params.f64("clamp_min")?,
+            params.f64("clamp_max")?,
+            params.f64("occupancy_threshold")?,
+        )
+        .map_err(|e| PluginError::new(e.to_string()))?;
+        let map = OccupancyMap::new(params.f64("resolution")?, model)
+            .map_err(|e| PluginError::new(e.to_string()))?;
+        let e = params.f64_list("extrinsics")?;
+        let extrinsics = <[f64; 7]>::try_from(e.as_slice())
+            .ok()
+            .and_then(Rigid::from_array)
+            .ok_or_else(|| {
+                PluginError::new(format!(
+                    "param `extrinsics` must be 7 finite numbers [x, y, z, qx, qy, qz, qw] with a \
+                     non-zero quaternion, found {e:?}"
+                ))
+            })?;
+        let r = params.f64("max_range")?;
+        let out = params.str("out_dir")?;
+        let name = params.str("name")?.to_string();
+        if name.is_empty() || name.contains(['/', '\\']) {
+            return Err(PluginError::new(format!(
+                "param `name` must be a plain file stem, found {name:?}"
+            )));
+        }
+        Ok(OccupancyMapper {
+            map,
+            integrator: ScanIntegrator::new(params.usize("threads")?),
+            extrinsics,
+            max_range: (r > 0.0).then_some(r),
+            clear_invalid: params.bool("clear_invalid")?,
+            out_dir: (!out.is_empty()).then(|| ctx.resolve_path(out)),
+            name,
+            ceiling: params.f64("ceiling")?,
+            points: Vec::new(),
+            frames: 0,
+        })
+    }
+
+    fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        let depth = DepthImage::view(inputs.require("depth")?)?;
+        let pose = Pose::read(inputs.require("pose")?)?;
+        let world = Rigid::from_array(pose.to_array())
+            .ok_or_else(|| PluginError::new(format!("pose {pose:?} is not a rigid transform")))?;
+        let sensor = world.compose(&self.extrinsics);
+        let start = Instant::now();
+        let (ne, na) = depth.dims();
+        let far = self.max_range.map(|r| r + 1.0);
+        self.points.clear();
+        for e in 0..ne {
+            let el = f64::from(depth.elevation()[e]);
+            for a in 0..na {
+                let i = e * na + a;
+                let r = f64::from(depth.depth()[i]);
+                let r = if depth.valid()[i] != 0 && r.is_finite() && r > 0.0 {
+                    r
+                } else if self.clear_invalid
+                    && let Some(far) = far
+                {
+                    far
+                } else {
+                    continue;
+                };
+                let az = f64::from(depth.azimuth()[a]);
+                let p = [
+                    r * el.cos() * az.cos(),
+                    r * el.cos() * az.sin(),
+                    r * el.sin(),
+                ];
+                self.points.push(sensor.apply(p).map(|x| x as f32));
+            }
+        }
+        let origin = sensor.translation.map(|x| x as f32);
+        let s = self
+            .integrator
+            .insert(&mut self.map, origin, &self.points, self.max_range);
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        let m = self.map.stats();
+        let mut out = outputs.lend("stats")?;
+        out.tensor_mut::<f64>("stats")?
+            .data_mut()
+            .copy_from_slice(&[
+                self.frames as f64,
+                s.points as f64,
+                s.free_updates as f64,
+                s.occupied_updates as f64,
+                m.known_voxels as f64,
+                m.occupied_voxels as f64,
+                m.blocks as f64,
+                m.memory_bytes as f64,
+                ms,
+            ]);
+        outputs.send("stats", out)?;
+        self.frames += 1;
+        Ok(Flow::Continue)
+    }
+
+    fn stop(&mut self) -> Result<(), PluginError> {
+        if let Some(dir) = self.out_dir.clone() {
+            self.map.prune();
+            self.write_outputs(&dir)?;
+        }
+        Ok(())
+    }
+}
