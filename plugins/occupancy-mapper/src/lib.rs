@@ -15,6 +15,7 @@
 //! - [`compare`]: voxel precision / recall / F-score and Chamfer distance
 //!   between two maps;
 //! - [`synthetic`]: a synthetic hallway scanner for tests and benchmarks;
+//! - [`octomap_reference`]: the real OctoMap, built and run for comparisons;
 //! - [`transform`]: rigid transforms (pose, extrinsics).
 //!
 //! The [`OccupancyMapper`] plugin (`occupancy-mapper`) integrates depth
@@ -28,6 +29,7 @@ pub mod compare;
 pub mod export;
 pub mod key;
 pub mod map;
+pub mod octomap_reference;
 pub mod plugin;
 pub mod query;
 pub mod ray;

@@ -1,0 +1,145 @@
+//! Compatibility with the real OctoMap (Debian liboctomap-dev 1.9.7): a C++
+//! program built against it (a) reads our `.bt` and must see exactly the
+//! leaves of our tree, and (b) inserts the same synthetic scans with
+//! `insertPointCloud`, whose occupancy must agree with ours voxel by voxel
+//! (at least 99.9 %). Skipped, saying so, only where liboctomap is absent.
+
+use radarflow_plugin_occupancy_mapper::bt::{save_bt, written_leaves};
+use radarflow_plugin_occupancy_mapper::octomap_reference::{
+    OctomapReference, ReferenceError, ReferenceLeaf, write_scans,
+};
+use radarflow_plugin_occupancy_mapper::synthetic::{RayPattern, hallway_sequence};
+use radarflow_plugin_occupancy_mapper::{OccupancyMap, ScanIntegrator, SensorModel, VoxelKey};
+use std::collections::HashMap;
+use std::path::Path;
+
+fn reference(dir: &Path) -> Option<OctomapReference> {
+    match OctomapReference::build(dir) {
+        Ok(r) => Some(r),
+        Err(ReferenceError::Unavailable(why)) => {
+            eprintln!("SKIPPED: OctoMap compatibility test needs liboctomap-dev and g++: {why}");
+            None
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// Voxel -> (occupied, log-odds) of a set of leaves, expanded.
+fn expand(leaves: &[ReferenceLeaf]) -> HashMap<VoxelKey, (bool, f32)> {
+    let mut out = HashMap::new();
+    for l in leaves {
+        let e = 1u16 << (16 - l.depth);
+        for z in 0..e {
+            for y in 0..e {
+                for x in 0..e {
+                    let k = VoxelKey([l.key.0[0] + x, l.key.0[1] + y, l.key.0[2] + z]);
+                    out.insert(k, (l.occupied, l.log_odds));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Inserts the scans into a fresh map of ours (2 threads) and into OctoMap;
+/// returns (agreement, exact log-odds matches, voxels compared).
+fn compare_insertion(
+    octomap: &OctomapReference,
+    dir: &Path,
+    pattern: &RayPattern,
+    frames: usize,
+    max_range: Option<f64>,
+) -> (f64, f64, usize) {
+    let scans = hallway_sequence(pattern, frames);
+    let file = dir.join("scans.bin");
+    write_scans(&file, &scans).unwrap();
+    let mut ours = OccupancyMap::new(0.1, SensorModel::default()).unwrap();
+    let mut integrator = ScanIntegrator::new(2);
+    for s in &scans {
+        integrator.insert(&mut ours, s.origin, &s.points, max_range);
+    }
+    let theirs = expand(&octomap.insert_leaves(&file, max_range, dir).unwrap());
+    let mut agree = 0usize;
+    let mut exact = 0usize;
+    let mut union = theirs.len();
+    for (k, (occ, l)) in &theirs {
+        if let Some(v) = ours.value(*k) {
+            agree += usize::from(ours.is_occupied_value(v) == *occ);
+            exact += usize::from(v == *l);
+        }
+    }
+    for leaf in ours.leaves() {
+        union += usize::from(!theirs.contains_key(&leaf.key));
+    }
+    (
+        agree as f64 / union as f64,
+        exact as f64 / union as f64,
+        union,
+    )
+}
+
+#[test]
+fn octomap_reads_our_bt_and_sees_exactly_our_leaves() {
+    let dir = tempfile::tempdir().unwrap();
+    // One build folder per test: they run in parallel.
+    let Some(octomap) = reference(&Path::new(env!("CARGO_TARGET_TMPDIR")).join("compat_bt")) else {
+        return;
+    };
+    let mut map = OccupancyMap::new(0.1, SensorModel::default()).unwrap();
+    for s in hallway_sequence(&RayPattern::radar(), 12) {
+        map.insert_point_cloud(s.origin, &s.points, Some(7.59));
+    }
+    map.prune();
+    let bt = dir.path().join("ours.bt");
+    save_bt(&map, &bt).unwrap();
+    let mut theirs: Vec<(u32, VoxelKey, bool)> = octomap
+        .read_bt_leaves(&bt, dir.path())
+        .unwrap()
+        .iter()
+        .map(|l| (l.depth, l.key, l.occupied))
+        .collect();
+    let mut ours = written_leaves(&map);
+    theirs.sort_unstable_by_key(|l| (l.1, l.0));
+    ours.sort_unstable_by_key(|l| (l.1, l.0));
+    assert!(ours.len() > 1000, "a real map: {} leaves", ours.len());
+    assert_eq!(theirs.len(), ours.len());
+    assert_eq!(theirs, ours, "OctoMap sees other leaves than we wrote");
+    // And every voxel under those leaves has that occupancy in our map.
+    let leaves: Vec<ReferenceLeaf> = ours
+        .iter()
+        .map(|&(depth, key, occupied)| ReferenceLeaf {
+            depth,
+            key,
+            occupied,
+            log_odds: 0.0,
+        })
+        .collect();
+    let voxels = expand(&leaves);
+    assert_eq!(voxels.len() as u64, map.stats().known_voxels);
+    for (key, (occ, _)) in voxels {
+        assert_eq!(map.occupied(key), Some(occ));
+    }
+}
+
+#[test]
+fn octomap_insert_point_cloud_agrees_voxel_by_voxel() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(octomap) = reference(&Path::new(env!("CARGO_TARGET_TMPDIR")).join("compat_insert"))
+    else {
+        return;
+    };
+    // Radar-like scans with the radar's max range (truncated rays), then
+    // LiDAR-like scans without a limit.
+    for (name, pattern, frames, range) in [
+        ("radar 16x128", RayPattern::radar(), 12, Some(7.59)),
+        ("lidar 64x1024", RayPattern::lidar(), 2, None),
+    ] {
+        let (agree, exact, n) = compare_insertion(&octomap, dir.path(), &pattern, frames, range);
+        eprintln!(
+            "{name}: {n} voxels, occupancy agreement {:.6}, identical log-odds {:.6}",
+            agree, exact
+        );
+        assert!(n > 10_000, "{name}: a real map");
+        assert!(agree >= 0.999, "{name}: agreement {agree} below 99.9 %");
+    }
+}
