@@ -78,6 +78,10 @@ pub struct ReferenceBench {
     pub nodes: u64,
     /// OctoMap's `memoryUsage()`, bytes.
     pub memory_bytes: u64,
+    /// Known voxels at the finest depth (leaves expanded).
+    pub known_voxels: u64,
+    /// Of those, occupied.
+    pub occupied_voxels: u64,
 }
 
 impl OctomapReference {
@@ -177,6 +181,8 @@ impl OctomapReference {
             leaves: field("leaves")? as u64,
             nodes: field("nodes")? as u64,
             memory_bytes: field("memory")? as u64,
+            known_voxels: field("known")? as u64,
+            occupied_voxels: field("occupied")? as u64,
         })
     }
 }

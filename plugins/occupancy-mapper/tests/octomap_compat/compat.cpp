@@ -3,7 +3,7 @@
 //
 //   compat dump-bt MAP.bt OUT.txt          leaves of a .bt read by OctoMap
 //   compat insert SCANS.bin MAXRANGE OUT.txt   insertPointCloud every scan, dump leaves
-//   compat bench SCANS.bin MAXRANGE REPEAT     time insertPointCloud, one line of figures
+//   compat bench SCANS.bin MAXRANGE REPEAT     time insertPointCloud (best of REPEAT), one line of figures
 //
 // SCANS.bin (little endian): u32 scans; per scan f32 origin[3], u32 n, f32 xyz[n][3].
 // Leaf lines: "depth kx ky kz occupied logodds", kx..kz the lowest voxel key of the leaf.
@@ -85,7 +85,7 @@ int main(int argc, char** argv) {
     }
     const int repeat = std::atoi(argv[4]);
     double best = 1e300;
-    size_t points = 0, leaves = 0, memory = 0, nodes = 0;
+    size_t points = 0, leaves = 0, memory = 0, nodes = 0, known = 0, occupied = 0;
     for (int r = 0; r < repeat; ++r) {
       octomap::OcTree tree(0.1);
       points = 0;
@@ -100,9 +100,15 @@ int main(int argc, char** argv) {
       leaves = tree.getNumLeafNodes();
       memory = tree.memoryUsage();
       nodes = tree.size();
+      known = occupied = 0;
+      for (auto it = tree.begin_leafs(), end = tree.end_leafs(); it != end; ++it) {
+        const size_t n = size_t(1) << (3 * (16 - it.getDepth()));
+        known += n;
+        if (tree.isNodeOccupied(*it)) occupied += n;
+      }
     }
-    std::printf("seconds %.6f frames %zu points %zu leaves %zu nodes %zu memory %zu\n", best,
-                scans.size(), points, leaves, nodes, memory);
+    std::printf("seconds %.6f frames %zu points %zu leaves %zu nodes %zu memory %zu known %zu occupied %zu\n",
+                best, scans.size(), points, leaves, nodes, memory, known, occupied);
     return 0;
   }
   std::fprintf(stderr, "bad arguments for mode %s\n", mode.c_str());
