@@ -92,7 +92,8 @@ fn ramp(t: f64) -> [u8; 3] {
     [0, 1, 2].map(|c| (a[c] + f * (b[c] - a[c])).round() as u8)
 }
 
-/// A top-down RGB picture: one pixel per voxel column (x right, y up),
+/// A top-down RGB picture: `scale` x `scale` pixels per voxel column (x
+/// right, y up),
 /// the highest occupied voxel at or below `ceiling` coloured by its height,
 /// white where there is none.
 #[derive(Clone, Debug, PartialEq)]
@@ -109,8 +110,10 @@ pub struct TopDown {
     pub z_range: [f64; 2],
 }
 
-/// Renders the top-down view with the ceiling removed above `ceiling` m.
-pub fn top_down(map: &OccupancyMap, ceiling: f64) -> Result<TopDown, ExportError> {
+/// Renders the top-down view with the ceiling removed above `ceiling` m,
+/// each voxel column drawn as `scale` x `scale` pixels (at least 1).
+pub fn top_down(map: &OccupancyMap, ceiling: f64, scale: u32) -> Result<TopDown, ExportError> {
+    let scale = scale.max(1);
     let pts: Vec<[f64; 3]> = occupied_centres(map)
         .into_iter()
         .filter(|p| p[2] <= ceiling)
@@ -134,19 +137,23 @@ pub fn top_down(map: &OccupancyMap, ceiling: f64) -> Result<TopDown, ExportError
         *t = t.max(p[2]);
     }
     let span = (z1 - z0).max(res);
-    let rgb = top
-        .iter()
-        .flat_map(|&z| {
-            if z.is_finite() {
-                ramp((z - z0) / span)
-            } else {
-                [255, 255, 255]
-            }
-        })
-        .collect();
+    let colour = |z: f64| {
+        if z.is_finite() {
+            ramp((z - z0) / span)
+        } else {
+            [255, 255, 255]
+        }
+    };
+    let (w, h) = (width * scale, height * scale);
+    let mut rgb = Vec::with_capacity((w * h * 3) as usize);
+    for r in 0..h {
+        for c in 0..w {
+            rgb.extend_from_slice(&colour(top[((r / scale) * width + c / scale) as usize]));
+        }
+    }
     Ok(TopDown {
-        width,
-        height,
+        width: w,
+        height: h,
         rgb,
         origin: [x0 - 0.5 * res, y0 - 0.5 * res],
         z_range: [z0, z1],
@@ -186,8 +193,9 @@ mod tests {
         let text = String::from_utf8(ply).unwrap();
         assert!(text.contains("element vertex 3\n"));
         assert!(text.contains("0.1500 0.0500 1.0500"));
-        let img = top_down(&m, 0.8).unwrap();
+        let img = top_down(&m, 0.8, 1).unwrap();
         assert_eq!((img.width, img.height), (2, 1));
+        assert_eq!(top_down(&m, 0.8, 3).unwrap().width, 6);
         assert!(
             (img.z_range[1] - 0.35).abs() < 1e-9,
             "ceiling voxel removed"
@@ -203,7 +211,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         write_png(&img, &dir.path().join("t.png")).unwrap();
         assert!(matches!(
-            top_down(&m, -5.0),
+            top_down(&m, -5.0, 1),
             Err(ExportError::NothingToDraw)
         ));
     }

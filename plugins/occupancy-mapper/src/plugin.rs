@@ -46,6 +46,7 @@ pub struct OccupancyMapper {
     out_dir: Option<PathBuf>,
     name: String,
     ceiling: f64,
+    scale: u32,
     points: Vec<[f32; 3]>,
     frames: u64,
 }
@@ -61,6 +62,54 @@ fn stats_schema() -> PortSchema {
 fn prob(name: &str, default: f64, doc: &str) -> ParamSpec {
     ParamSpec::optional(name, ParamKind::Float, ParamValue::Float(default), doc)
         .with_range(0.0, 1.0)
+}
+
+/// A depth image as plain slices, row-major `[elevation][azimuth]`.
+#[derive(Clone, Copy, Debug)]
+pub struct DepthPixels<'a> {
+    /// Range per pixel, metres.
+    pub depth: &'a [f32],
+    /// Non-zero where the range is a measurement.
+    pub valid: &'a [u8],
+    /// Azimuth per column, radians.
+    pub azimuth: &'a [f32],
+    /// Elevation per row, radians.
+    pub elevation: &'a [f32],
+}
+
+/// Puts the valid pixels (finite, positive range) into `out` as world
+/// points through `sensor` = T_world<-sensor; invalid pixels become points
+/// at `invalid_range` along their ray when it is given (so that they clear
+/// free space as max-range rays), and are skipped otherwise.
+pub fn pixels_to_world(
+    px: DepthPixels<'_>,
+    sensor: &Rigid,
+    invalid_range: Option<f64>,
+    out: &mut Vec<[f32; 3]>,
+) {
+    out.clear();
+    let na = px.azimuth.len();
+    for (e, &el) in px.elevation.iter().enumerate() {
+        let el = f64::from(el);
+        for (a, &az) in px.azimuth.iter().enumerate() {
+            let i = e * na + a;
+            let r = f64::from(px.depth[i]);
+            let r = if px.valid[i] != 0 && r.is_finite() && r > 0.0 {
+                r
+            } else if let Some(far) = invalid_range {
+                far
+            } else {
+                continue;
+            };
+            let az = f64::from(az);
+            let p = [
+                r * el.cos() * az.cos(),
+                r * el.cos() * az.sin(),
+                r * el.sin(),
+            ];
+            out.push(sensor.apply(p).map(|x| x as f32));
+        }
+    }
 }
 
 impl OccupancyMapper {
@@ -81,7 +130,7 @@ impl OccupancyMapper {
         write_ply(&self.map, std::io::BufWriter::new(f))
             .map_err(|e| PluginError::new(format!("{}: {e}", ply.display())))?;
         let mut written = vec![bt, ply];
-        match top_down(&self.map, self.ceiling) {
+        match top_down(&self.map, self.ceiling, self.scale) {
             Ok(img) => {
                 let png = dir.join(format!("{}_topdown.png", self.name));
                 write_png(&img, &png)
@@ -142,7 +191,7 @@ impl Plugin for OccupancyMapper {
             "clear_invalid",
             ParamKind::Bool,
             ParamValue::Bool(false),
-            "insert invalid pixels as max-range rays (free space only)",
+            "insert invalid pixels as max-range rays (free space only; needs max_range > 0)",
         ))
         .param(
             ParamSpec::optional("threads", ParamKind::Int, ParamValue::Int(2), "ray-casting threads")
@@ -166,6 +215,15 @@ impl Plugin for OccupancyMapper {
             ParamValue::Float(0.8),
             "top-down PNG: voxels above this world z are removed, m",
         ))
+        .param(
+            ParamSpec::optional(
+                "pixels_per_voxel",
+                ParamKind::Int,
+                ParamValue::Int(4),
+                "top-down PNG: pixels per voxel edge",
+            )
+            .with_range(1.0, 64.0),
+        )
         .input(PortSpec::new(
             "depth",
             DepthImage::schema(None, None),
@@ -213,6 +271,7 @@ impl Plugin for OccupancyMapper {
             out_dir: (!out.is_empty()).then(|| ctx.resolve_path(out)),
             name,
             ceiling: params.f64("ceiling")?,
+            scale: params.usize("pixels_per_voxel")? as u32,
             points: Vec::new(),
             frames: 0,
         })
@@ -225,32 +284,21 @@ impl Plugin for OccupancyMapper {
             .ok_or_else(|| PluginError::new(format!("pose {pose:?} is not a rigid transform")))?;
         let sensor = world.compose(&self.extrinsics);
         let start = Instant::now();
-        let (ne, na) = depth.dims();
-        let far = self.max_range.map(|r| r + 1.0);
-        self.points.clear();
-        for e in 0..ne {
-            let el = f64::from(depth.elevation()[e]);
-            for a in 0..na {
-                let i = e * na + a;
-                let r = f64::from(depth.depth()[i]);
-                let r = if depth.valid()[i] != 0 && r.is_finite() && r > 0.0 {
-                    r
-                } else if self.clear_invalid
-                    && let Some(far) = far
-                {
-                    far
-                } else {
-                    continue;
-                };
-                let az = f64::from(depth.azimuth()[a]);
-                let p = [
-                    r * el.cos() * az.cos(),
-                    r * el.cos() * az.sin(),
-                    r * el.sin(),
-                ];
-                self.points.push(sensor.apply(p).map(|x| x as f32));
-            }
-        }
+        let far = match (self.clear_invalid, self.max_range) {
+            (true, Some(r)) => Some(r + 1.0),
+            _ => None,
+        };
+        pixels_to_world(
+            DepthPixels {
+                depth: depth.depth(),
+                valid: depth.valid(),
+                azimuth: depth.azimuth(),
+                elevation: depth.elevation(),
+            },
+            &sensor,
+            far,
+            &mut self.points,
+        );
         let origin = sensor.translation.map(|x| x as f32);
         let s = self
             .integrator
@@ -282,5 +330,44 @@ impl Plugin for OccupancyMapper {
             self.write_outputs(&dir)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f32::consts::FRAC_PI_2;
+
+    #[test]
+    fn valid_pixels_go_to_the_world_through_pose_and_extrinsics() {
+        // Two columns (az 0 and +90 deg), one row at elevation 0.
+        let px = DepthPixels {
+            depth: &[2.0, 3.0],
+            valid: &[1, 0],
+            azimuth: &[0.0, FRAC_PI_2],
+            elevation: &[0.0],
+        };
+        let s = std::f64::consts::FRAC_1_SQRT_2;
+        // Pose: at (1, 2, 1.5), yawed 90 deg left; sensor 0.1 m ahead of it.
+        let pose = Rigid::from_array([1.0, 2.0, 1.5, 0.0, 0.0, s, s]).unwrap();
+        let ext = Rigid::from_array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).unwrap();
+        let sensor = pose.compose(&ext);
+        let mut out = Vec::new();
+        pixels_to_world(px, &sensor, None, &mut out);
+        assert_eq!(out.len(), 1, "the invalid pixel is skipped");
+        // Forward 2.1 m from the pose, rotated onto +y.
+        let want = [1.0, 2.0 + 2.1, 1.5];
+        assert!(
+            (0..3).all(|i| (f64::from(out[0][i]) - want[i]).abs() < 1e-5),
+            "{out:?}"
+        );
+        pixels_to_world(px, &sensor, Some(8.59), &mut out);
+        assert_eq!(out.len(), 2, "cleared as a max-range ray");
+        // +90 deg azimuth after the yaw points along -x.
+        let far = [1.0 - 8.59, 2.0 + 0.1, 1.5];
+        assert!(
+            (0..3).all(|i| (f64::from(out[1][i]) - far[i]).abs() < 1e-4),
+            "{out:?}"
+        );
     }
 }

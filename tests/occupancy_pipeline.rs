@@ -1,0 +1,49 @@
+//! Occupancy mapping end to end: the shipped `graphs/occupancy_map.toml`
+//! (sim -> lidar-depth -> occupancy-mapper with the sim's poses), shortened,
+//! writes a `.bt` that reads back, a PLY, a top-down PNG and per-frame map
+//! statistics.
+
+use radarflow_core::executor::{self, NodeOutcome, StopSignal};
+use radarflow_core::graph::load_graph_str;
+use radarflow_plugin_occupancy_mapper::SensorModel;
+use radarflow_plugin_occupancy_mapper::bt::load_bt;
+
+#[test]
+fn the_occupancy_graph_writes_a_map_that_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/occupancy_map.toml"),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let text = text
+        .replace("frames = 40", "frames = 3")
+        .replace("../out/occupancy_map", out.to_str().unwrap());
+    assert!(text.contains("frames = 3"), "the graph's frame count moved");
+    let path = dir.path().join("occupancy_map.toml");
+    let mut registry = radarflow::builtin_registry();
+    let g = load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let report = executor::run(&g, StopSignal::new()).unwrap();
+    assert!(report.succeeded(), "{report}");
+    for n in &report.nodes {
+        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
+    }
+    let map = load_bt(&out.join("lidar.bt"), SensorModel::default()).unwrap();
+    let stats = map.stats();
+    assert!(stats.occupied_voxels > 100, "{stats:?}");
+    assert!(stats.known_voxels > stats.occupied_voxels, "{stats:?}");
+    let ply = std::fs::read_to_string(out.join("lidar.ply")).unwrap();
+    assert!(ply.starts_with("ply\nformat ascii 1.0\n"));
+    let png = std::fs::read(out.join("lidar_topdown.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    // One statistics line per frame, with the 9 fields.
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(out.join("map_stats.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    for l in &lines {
+        assert_eq!(l["tensors"]["stats"]["count"], 9, "{l}");
+    }
+}
