@@ -37,31 +37,13 @@ pub fn for_each_ray_key(
         return Ok(());
     }
     visit(key_origin);
-    let d = [end[0] - origin[0], end[1] - origin[1], end[2] - origin[2]];
-    // OctoMap: the squared norm in f32, its square root in f64, cast to f32.
-    let length = f64::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() as f32;
-    let dir = [d[0] / length, d[1] / length, d[2] / length];
-    let res = conv.resolution();
-    let mut step = [0i32; 3];
-    let mut t_max = [f64::MAX; 3];
-    let mut t_delta = [f64::MAX; 3];
+    let RayWalk {
+        step,
+        mut t_max,
+        t_delta,
+        length,
+    } = RayWalk::new(conv, origin, end, key_origin);
     let mut current = key_origin.0;
-    for i in 0..3 {
-        step[i] = if dir[i] > 0.0 {
-            1
-        } else if dir[i] < 0.0 {
-            -1
-        } else {
-            0
-        };
-        if step[i] != 0 {
-            let half = (f64::from(step[i]) * res * 0.5) as f32;
-            let border = conv.axis_coord(current[i]) + f64::from(half);
-            t_max[i] = (border - f64::from(origin[i])) / f64::from(dir[i]);
-            t_delta[i] = res / f64::from(dir[i].abs());
-        }
-    }
-    let length = f64::from(length);
     loop {
         let dim = if t_max[0] < t_max[1] {
             if t_max[0] < t_max[2] { 0 } else { 2 }
@@ -83,6 +65,56 @@ pub fn for_each_ray_key(
             return Ok(());
         }
         visit(VoxelKey(current));
+    }
+}
+
+/// The set-up of one DDA walk: step direction, parameter of the next
+/// border and border spacing per axis, and the ray length (all as OctoMap
+/// computes them: f32 direction, f64 parameters).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct RayWalk {
+    pub(crate) step: [i32; 3],
+    pub(crate) t_max: [f64; 3],
+    pub(crate) t_delta: [f64; 3],
+    pub(crate) length: f64,
+}
+
+impl RayWalk {
+    /// The walk from `origin` (in voxel `start`) towards `end`.
+    #[inline]
+    pub(crate) fn new(
+        conv: &KeyConverter,
+        origin: [f32; 3],
+        end: [f32; 3],
+        start: VoxelKey,
+    ) -> RayWalk {
+        let d = [end[0] - origin[0], end[1] - origin[1], end[2] - origin[2]];
+        // OctoMap: the squared norm in f32, its square root in f64, cast to f32.
+        let length = f64::from(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() as f32;
+        let dir = [d[0] / length, d[1] / length, d[2] / length];
+        let res = conv.resolution();
+        let mut w = RayWalk {
+            step: [0; 3],
+            t_max: [f64::MAX; 3],
+            t_delta: [f64::MAX; 3],
+            length: f64::from(length),
+        };
+        for i in 0..3 {
+            w.step[i] = if dir[i] > 0.0 {
+                1
+            } else if dir[i] < 0.0 {
+                -1
+            } else {
+                0
+            };
+            if w.step[i] != 0 {
+                let half = (f64::from(w.step[i]) * res * 0.5) as f32;
+                let border = conv.axis_coord(start.0[i]) + f64::from(half);
+                w.t_max[i] = (border - f64::from(origin[i])) / f64::from(dir[i]);
+                w.t_delta[i] = res / f64::from(dir[i].abs());
+            }
+        }
+        w
     }
 }
 

@@ -13,10 +13,10 @@
 //! or-ed together (order-independent, so the result is deterministic) and
 //! applied block by block.
 
-use crate::block::{BlockKey, BuildKeyHasher, block_key, voxel_index};
+use crate::block::{BLOCK_EDGE, BlockKey, BuildKeyHasher, block_key, voxel_index};
 use crate::key::{KeyConverter, VoxelKey};
 use crate::map::OccupancyMap;
-use crate::ray::for_each_ray_key;
+use crate::ray::{RayError, RayWalk};
 use std::collections::HashMap;
 
 /// The free and occupied voxels of one scan within one block.
@@ -49,8 +49,9 @@ impl ScanKeySets {
         self.out_of_bounds = 0;
     }
 
+    /// The index of block `bk`'s masks, added empty if new.
     #[inline]
-    fn entry(&mut self, bk: BlockKey) -> &mut BlockMasks {
+    fn entry_index(&mut self, bk: BlockKey) -> usize {
         let i = match self.last {
             Some((k, i)) if k == bk => i,
             _ => {
@@ -67,7 +68,75 @@ impl ScanKeySets {
                 i
             }
         };
-        &mut self.entries[i as usize]
+        i as usize
+    }
+
+    #[inline]
+    fn entry(&mut self, bk: BlockKey) -> &mut BlockMasks {
+        let i = self.entry_index(bk);
+        &mut self.entries[i]
+    }
+
+    /// Marks the voxels of the ray from `origin` to `end` (endpoint
+    /// excluded) free: the same walk as [`for_each_ray_key`], with the
+    /// block found again only when the walk crosses into another block and
+    /// the bit index stepped in place otherwise.
+    #[inline]
+    pub fn mark_ray_free(
+        &mut self,
+        conv: &KeyConverter,
+        origin: [f32; 3],
+        end: [f32; 3],
+    ) -> Result<(), RayError> {
+        let (Some(key_origin), Some(key_end)) = (conv.key(origin), conv.key(end)) else {
+            return Err(RayError::OutOfBounds);
+        };
+        if key_origin == key_end {
+            return Ok(());
+        }
+        let walk = RayWalk::new(conv, origin, end, key_origin);
+        let mut current = key_origin.0;
+        let mut block = self.entry_index(block_key(key_origin));
+        let mut bit = voxel_index(key_origin);
+        self.entries[block].free[bit >> 6] |= 1 << (bit & 63);
+        let RayWalk {
+            step,
+            mut t_max,
+            t_delta,
+            length,
+        } = walk;
+        // Index strides of one voxel step per axis within a block.
+        const STRIDE: [isize; 3] = [1, BLOCK_EDGE as isize, (BLOCK_EDGE * BLOCK_EDGE) as isize];
+        let edge_mask = (BLOCK_EDGE - 1) as u16;
+        loop {
+            // OctoMap's choice (x if tx < ty, else y; that one if below tz,
+            // else z) as selects, not branches: the axis order of a ray is
+            // unpredictable, and mispredictions dominated the walk.
+            let first = usize::from(t_max[0] >= t_max[1]);
+            let dim = if t_max[first] < t_max[2] { first } else { 2 };
+            current[dim] = (i32::from(current[dim]) + step[dim]) as u16;
+            t_max[dim] += t_delta[dim];
+            if current == key_end.0 {
+                return Ok(());
+            }
+            if t_max[0].min(t_max[1]).min(t_max[2]) > length {
+                return Ok(());
+            }
+            let low = current[dim] & edge_mask;
+            let crossed = if step[dim] > 0 {
+                low == 0
+            } else {
+                low == edge_mask
+            };
+            if crossed {
+                let key = VoxelKey(current);
+                block = self.entry_index(block_key(key));
+                bit = voxel_index(key);
+            } else {
+                bit = (bit as isize + step[dim] as isize * STRIDE[dim]) as usize;
+            }
+            self.entries[block].free[bit >> 6] |= 1 << (bit & 63);
+        }
     }
 
     /// Adds a voxel to the free set.
@@ -111,12 +180,12 @@ impl ScanKeySets {
                     origin[1] + d[1] / len * r,
                     origin[2] + d[2] / len * r,
                 ];
-                if for_each_ray_key(conv, origin, end, |k| self.mark_free(k)).is_err() {
+                if self.mark_ray_free(conv, origin, end).is_err() {
                     self.out_of_bounds += 1;
                 }
             }
             _ => {
-                let ray_ok = for_each_ray_key(conv, origin, point, |k| self.mark_free(k)).is_ok();
+                let ray_ok = self.mark_ray_free(conv, origin, point).is_ok();
                 let end = conv.key(point);
                 if let Some(k) = end {
                     self.mark_occupied(k);
@@ -305,6 +374,37 @@ mod tests {
         }
         assert_eq!(m.value(VoxelKey([32773, 32768, 32768])), None);
         assert_eq!(m.value(VoxelKey([32788, 32768, 32768])), None);
+    }
+
+    #[test]
+    fn the_block_stepping_walk_marks_exactly_the_reference_walk() {
+        let conv = KeyConverter::new(0.1);
+        // Deterministic pseudo-random rays, many crossing block borders in
+        // both directions, some starting on voxel boundaries.
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 40) as f32 / (1u64 << 24) as f32 * 8.0 - 4.0
+        };
+        for i in 0..2000 {
+            let o = if i % 5 == 0 {
+                [0.8, -0.4, 0.0]
+            } else {
+                [next(), next(), next()]
+            };
+            let e = [next(), next(), next()];
+            let mut fast = ScanKeySets::default();
+            let mut slow = ScanKeySets::default();
+            fast.mark_ray_free(&conv, o, e).unwrap();
+            crate::ray::for_each_ray_key(&conv, o, e, |k| slow.mark_free(k)).unwrap();
+            let mut a = fast.blocks().to_vec();
+            let mut b = slow.blocks().to_vec();
+            a.sort_unstable_by_key(|m| m.block);
+            b.sort_unstable_by_key(|m| m.block);
+            assert_eq!(a, b, "ray {o:?} -> {e:?}");
+        }
     }
 
     #[test]
