@@ -272,8 +272,19 @@ impl OccupancyMap {
 
     /// Collapses every fully known block whose voxels are bit-identical into
     /// a coarse leaf, then every 8 sibling coarse leaves of one value into
-    /// their parent, as OctoMap's `prune`. Values of all voxels are kept.
+    /// their parent, as OctoMap's `prune`, and returns spare capacity to the
+    /// allocator. Values of all voxels are kept.
     pub fn prune(&mut self) {
+        self.collapse();
+        self.blocks.shrink_to_fit();
+        self.block_keys.shrink_to_fit();
+        self.index.shrink_to_fit();
+        for m in &mut self.coarse {
+            m.shrink_to_fit();
+        }
+    }
+
+    fn collapse(&mut self) {
         let mut i = 0;
         while i < self.blocks.len() {
             if let Some(v) = self.blocks[i].uniform_value() {
