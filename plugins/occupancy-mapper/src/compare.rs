@@ -174,13 +174,14 @@ pub fn compare_maps(
 /// A Markdown table with one row per named comparison.
 pub fn markdown_table(rows: &[(String, MapComparison)]) -> String {
     let mut s = String::from(
-        "| map | occupied voxels | precision | recall | F-score | Chamfer (m) | cand->ref (m) | ref->cand (m) |\n\
+        "| map | occupied voxels (map / reference) | precision | recall | F-score | Chamfer (m) | map->ref (m) | ref->map (m) |\n\
          |---|---|---|---|---|---|---|---|\n",
     );
     for (name, m) in rows {
         s.push_str(&format!(
-            "| {name} | {} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} | {:.3} |\n",
+            "| {name} | {} / {} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} | {:.3} |\n",
             m.candidate_occupied,
+            m.reference_occupied,
             m.precision,
             m.recall,
             m.f_score,
@@ -233,7 +234,7 @@ mod tests {
         assert!((m.reference_to_candidate_m - r2c).abs() < 1e-9);
         let same = compare_maps(&reference, &reference).unwrap();
         assert_eq!((same.f_score, same.chamfer_m), (1.0, 0.0));
-        assert!(markdown_table(&[("x".into(), m)]).contains("| x | 4 | 0.5000 |"));
+        assert!(markdown_table(&[("x".into(), m)]).contains("| x | 4 / 4 | 0.5000 |"));
         let other = OccupancyMap::new(0.2, SensorModel::default()).unwrap();
         assert!(compare_maps(&reference, &other).is_err());
     }
