@@ -50,8 +50,10 @@ fn ours(
 }
 
 fn main() {
-    // `cargo test --benches` runs this with `--bench`-less args: stay quick.
-    if std::env::args().any(|a| a == "--test" || a == "--list") {
+    // `cargo bench` passes `--bench`; `cargo test --benches` does not: there
+    // the bench only has to build, so it returns at once.
+    if !std::env::args().any(|a| a == "--bench") {
+        eprintln!("insert bench: run it with `cargo bench` (skipped)");
         return;
     }
     let repeat = env_usize("INSERT_BENCH_REPEAT", 5);
