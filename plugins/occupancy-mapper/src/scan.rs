@@ -293,6 +293,9 @@ impl ScanIntegrator {
             cast(&mut self.parts[0], points);
         } else {
             let (first, rest) = self.parts.split_at_mut(1);
+            let rest = &mut rest[..threads - 1];
+            // Parts that get no chunk must not merge a previous scan's sets.
+            rest.iter_mut().for_each(ScanKeySets::clear);
             let mut chunks = points.chunks(chunk);
             let head = chunks.next().unwrap_or(&[]);
             std::thread::scope(|s| {
@@ -301,7 +304,7 @@ impl ScanIntegrator {
                 }
                 cast(&mut first[0], head);
             });
-            for other in &rest[..threads - 1] {
+            for other in rest.iter() {
                 first[0].merge(other);
             }
         }
@@ -415,17 +418,26 @@ mod tests {
                 [3.0 * a.cos(), 3.0 * a.sin(), 0.3 * (i % 7) as f32 - 1.0]
             })
             .collect();
-        let mut one = map();
-        let mut two = map();
         let o = [0.01, -0.02, 0.3];
-        let s1 = ScanIntegrator::new(1).insert(&mut one, o, &pts, Some(2.5));
-        let s2 = ScanIntegrator::new(2).insert(&mut two, o, &pts, Some(2.5));
-        assert_eq!(s1, s2);
-        let mut a: Vec<_> = one.leaves().map(|l| (l.key, l.value.to_bits())).collect();
-        let mut b: Vec<_> = two.leaves().map(|l| (l.key, l.value.to_bits())).collect();
-        a.sort_unstable();
-        b.sort_unstable();
-        assert_eq!(a, b);
+        let leaves = |m: &OccupancyMap| {
+            let mut v: Vec<_> = m.leaves().map(|l| (l.key, l.value.to_bits())).collect();
+            v.sort_unstable();
+            v
+        };
+        let mut one = map();
+        let mut single = ScanIntegrator::new(1);
+        let s1 = single.insert(&mut one, o, &pts, Some(2.5));
+        single.insert(&mut one, o, &pts[..700], Some(2.5));
+        let a = leaves(&one);
         assert!(a.len() > 1000);
+        for threads in [2, 3, 7] {
+            // Two scans: the second, smaller one uses fewer threads, and the
+            // idle parts must not replay the first scan's sets.
+            let mut m = map();
+            let mut integrator = ScanIntegrator::new(threads);
+            assert_eq!(integrator.insert(&mut m, o, &pts, Some(2.5)), s1);
+            integrator.insert(&mut m, o, &pts[..700], Some(2.5));
+            assert_eq!(leaves(&m), a, "{threads} threads");
+        }
     }
 }
