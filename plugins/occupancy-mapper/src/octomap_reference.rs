@@ -137,7 +137,8 @@ impl OctomapReference {
     }
 
     /// The leaves after OctoMap inserts every scan with `insertPointCloud`
-    /// (`max_range` `None`: -1, unlimited).
+    /// (`max_range` `None`: -1, unlimited); OctoMap also writes that map
+    /// with `writeBinary` to `scratch/insert_leaves.txt.bt`.
     pub fn insert_leaves(
         &self,
         scans: &Path,

@@ -2,9 +2,12 @@
 //! program built against it (a) reads our `.bt` and must see exactly the
 //! leaves of our tree, and (b) inserts the same synthetic scans with
 //! `insertPointCloud`, whose occupancy must agree with ours voxel by voxel
-//! (at least 99.9 %). Skipped, saying so, only where liboctomap is absent.
+//! (at least 99.9 %), and (c) the `.bt` OctoMap writes of that map reads
+//! back in our reader with every voxel's state, and is byte for byte the
+//! file we write of our map of the same scans. Skipped, saying so, only
+//! where liboctomap is absent.
 
-use radarflow_plugin_occupancy_mapper::bt::{save_bt, written_leaves};
+use radarflow_plugin_occupancy_mapper::bt::{load_bt, save_bt, write_bt, written_leaves};
 use radarflow_plugin_occupancy_mapper::octomap_reference::{
     OctomapReference, ReferenceError, ReferenceLeaf, write_scans,
 };
@@ -59,6 +62,28 @@ fn compare_insertion(
         integrator.insert(&mut ours, s.origin, &s.points, max_range);
     }
     let theirs = expand(&octomap.insert_leaves(&file, max_range, dir).unwrap());
+    // (c) OctoMap's own .bt of its map, read by us: the same states.
+    let read = load_bt(&dir.join("insert_leaves.txt.bt"), SensorModel::default()).unwrap();
+    assert_eq!(read.stats().known_voxels, theirs.len() as u64);
+    for (k, (occ, _)) in &theirs {
+        assert_eq!(
+            read.occupied(*k),
+            Some(*occ),
+            "OctoMap's .bt read back at {k:?}"
+        );
+    }
+    // Our writer, given what OctoMap wrote, writes the same bytes; and our
+    // own map of the same scans too.
+    let octomap_bytes = std::fs::read(dir.join("insert_leaves.txt.bt")).unwrap();
+    let mut again = Vec::new();
+    write_bt(&read, &mut again).unwrap();
+    assert!(again == octomap_bytes, "re-written OctoMap file differs");
+    let mut own = Vec::new();
+    write_bt(&ours, &mut own).unwrap();
+    assert!(
+        own == octomap_bytes,
+        "our .bt of the same scans differs from OctoMap's"
+    );
     let mut agree = 0usize;
     let mut exact = 0usize;
     let mut union = theirs.len();

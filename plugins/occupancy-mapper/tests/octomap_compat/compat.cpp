@@ -2,7 +2,8 @@
 // OctoMap (Debian liboctomap-dev 1.9.7), driven from Rust through files.
 //
 //   compat dump-bt MAP.bt OUT.txt          leaves of a .bt read by OctoMap
-//   compat insert SCANS.bin MAXRANGE OUT.txt   insertPointCloud every scan, dump leaves
+//   compat insert SCANS.bin MAXRANGE OUT.txt   insertPointCloud every scan, dump leaves,
+//                                              and write the map as OUT.txt.bt (writeBinary)
 //   compat bench SCANS.bin MAXRANGE REPEAT     time insertPointCloud (best of REPEAT), one line of figures
 //
 // SCANS.bin (little endian): u32 scans; per scan f32 origin[3], u32 n, f32 xyz[n][3].
@@ -81,7 +82,9 @@ int main(int argc, char** argv) {
     if (mode == "insert") {
       octomap::OcTree tree(0.1);
       for (const auto& s : scans) tree.insertPointCloud(s.cloud, s.origin, maxrange);
-      return dump_leaves(tree, argv[4]) ? 0 : 1;
+      if (!dump_leaves(tree, argv[4])) return 1;
+      // writeBinary converts to maximum likelihood and prunes: dump first.
+      return tree.writeBinary(std::string(argv[4]) + ".bt") ? 0 : 1;
     }
     const int repeat = std::atoi(argv[4]);
     double best = 1e300;
