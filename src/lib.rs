@@ -26,6 +26,7 @@ pub fn builtin_registry() -> PluginRegistry {
         .register::<radarflow_plugin_render::DepthPictures>()
         .register::<radarflow_plugin_sim::SimSource>()
         .register::<radarflow_plugin_cfar::CfarNode>()
-        .register::<radarflow_plugin_depth_eval::DepthEval>();
+        .register::<radarflow_plugin_depth_eval::DepthEval>()
+        .register::<radarflow_plugin_occupancy_mapper::OccupancyMapper>();
     r
 }
