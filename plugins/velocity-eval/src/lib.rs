@@ -1,0 +1,17 @@
+//! radarflow-plugin-velocity-eval: scores velocity estimates against ground
+//! truth: RMSE per axis in the shape of the thesis' Table 6.1 (JSON and
+//! Markdown) and a PNG plot of estimated vs true velocity over time.
+//!
+//! Frames whose estimate is flagged `TooFewPoints` or `Degenerate` carry a
+//! placeholder zero, not a velocity: the headline RMSE excludes them (and
+//! says how many there were); `rmse_all` counts them as zero.
+
+#![warn(missing_docs)]
+
+pub mod plot;
+pub mod plugin;
+pub mod report;
+pub mod rmse;
+
+pub use plugin::VelocityEval;
+pub use rmse::{FrameRecord, Rmse, rmse};

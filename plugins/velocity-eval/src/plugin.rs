@@ -1,0 +1,114 @@
+//! The `velocity-eval` sink plugin.
+
+use crate::plot::{scale_of, write_plot};
+use crate::report::{markdown_table, merge_rows, row_json};
+use crate::rmse::FrameRecord;
+use radarflow_core::kinds::Velocity;
+use radarflow_core::prelude::*;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+
+/// The plugin: collects (estimate, truth) pairs, writes the report on stop.
+pub struct VelocityEval {
+    output: PathBuf,
+    table: Option<PathBuf>,
+    plot: Option<PathBuf>,
+    method: String,
+    sequence: String,
+    first_stamp: Option<u64>,
+    frames: Vec<FrameRecord>,
+}
+
+fn optional_path(
+    params: &Params,
+    name: &str,
+    ctx: &NodeContext,
+) -> Result<Option<PathBuf>, PluginError> {
+    let p = params.str(name)?;
+    Ok((!p.is_empty()).then(|| ctx.resolve_path(p)))
+}
+
+fn prepare(path: &Path) -> Result<(), PluginError> {
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => std::fs::create_dir_all(dir)
+            .map_err(|e| PluginError::new(format!("{}: {e}", dir.display()))),
+        _ => Ok(()),
+    }
+}
+
+impl VelocityEval {
+    /// The frames collected so far.
+    pub fn frames(&self) -> &[FrameRecord] {
+        &self.frames
+    }
+}
+
+impl Plugin for VelocityEval {
+    fn descriptor() -> PluginDescriptor {
+        let s = |x: &str| ParamValue::String(x.into());
+        PluginDescriptor::new("velocity-eval", "RMSE per axis of a velocity estimate against ground truth, and a plot.")
+            .version(env!("CARGO_PKG_VERSION"))
+            .doc(
+                "Pairs `estimate` with `truth` (same sequence), both `velocity` messages in the same frame. On stop \
+                 writes `output` (JSON: RMSE of vx, vy, vz and the mean error norm over usable frames, the same \
+                 over all frames with flagged estimates as zero, frame counts; rows of other method/sequence \
+                 pairs already in the file are kept), `table` (Markdown in the shape of the thesis' Table 6.1) \
+                 and `plot` (PNG: three panels vx, vy, vz over time, truth black, estimate red, flagged frames \
+                 blue at the bottom). Empty `table` or `plot`: not written.",
+            )
+            .param(ParamSpec::required("output", ParamKind::String, "JSON file"))
+            .param(ParamSpec::optional("table", ParamKind::String, s(""), "Markdown file"))
+            .param(ParamSpec::optional("plot", ParamKind::String, s(""), "PNG file"))
+            .param(ParamSpec::optional("method", ParamKind::String, s("estimate"), "row label: method"))
+            .param(ParamSpec::optional("sequence", ParamKind::String, s("sequence"), "row label: sequence"))
+            .input(PortSpec::new("estimate", Velocity::schema(), "estimated velocity"))
+            .input(PortSpec::new("truth", Velocity::schema(), "ground-truth velocity, same frame"))
+    }
+
+    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        Ok(VelocityEval {
+            output: ctx.resolve_path(params.str("output")?),
+            table: optional_path(params, "table", ctx)?,
+            plot: optional_path(params, "plot", ctx)?,
+            method: params.str("method")?.to_string(),
+            sequence: params.str("sequence")?.to_string(),
+            first_stamp: None,
+            frames: Vec::new(),
+        })
+    }
+
+    fn process(&mut self, inputs: &Inputs, _outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        let est_msg = inputs.require("estimate")?;
+        let estimate = Velocity::read(est_msg)?;
+        let truth = Velocity::read(inputs.require("truth")?)?;
+        let stamp = est_msg.header().stamp_ns;
+        let t0 = *self.first_stamp.get_or_insert(stamp);
+        let time = stamp.saturating_sub(t0) as f64 * 1e-9;
+        self.frames.push(FrameRecord::new(time, &estimate, &truth));
+        Ok(Flow::Continue)
+    }
+
+    fn stop(&mut self) -> Result<(), PluginError> {
+        let scale = scale_of(&self.frames);
+        let row = row_json(&self.method, &self.sequence, &self.frames, scale);
+        let existing: Option<Value> = std::fs::read_to_string(&self.output)
+            .ok()
+            .and_then(|s| serde_json::from_str(&s).ok());
+        let rows = merge_rows(existing, row);
+        prepare(&self.output)?;
+        let doc = serde_json::to_string_pretty(&json!({ "rows": rows }))
+            .map_err(|e| PluginError::new(e.to_string()))?;
+        std::fs::write(&self.output, doc)
+            .map_err(|e| PluginError::new(format!("{}: {e}", self.output.display())))?;
+        if let Some(t) = &self.table {
+            prepare(t)?;
+            std::fs::write(t, markdown_table(&rows))
+                .map_err(|e| PluginError::new(format!("{}: {e}", t.display())))?;
+        }
+        if let Some(p) = &self.plot {
+            prepare(p)?;
+            write_plot(&self.frames, p).map_err(PluginError::new)?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,105 @@
+//! The evaluation's JSON rows and their Markdown table (thesis Table 6.1:
+//! RMSE of vx, vy, vz per sequence, here one row per method and sequence).
+
+use crate::rmse::{FrameRecord, Rmse, rmse};
+use serde_json::{Value, json};
+
+fn axes_json(r: Option<Rmse>) -> Value {
+    match r {
+        Some(r) => json!({
+            "vx": r.axes[0], "vy": r.axes[1], "vz": r.axes[2],
+            "mean_error_norm": r.mean_error_norm, "frames": r.frames,
+        }),
+        None => Value::Null,
+    }
+}
+
+/// The row of one run: RMSE over the usable frames (`rmse`) and over all
+/// frames with flagged estimates taken as the zero they carry (`rmse_all`).
+pub fn row_json(method: &str, sequence: &str, frames: &[FrameRecord], plot_scale: f64) -> Value {
+    let flagged = frames.iter().filter(|f| !f.usable()).count();
+    json!({
+        "method": method,
+        "sequence": sequence,
+        "frames": frames.len(),
+        "flagged": flagged,
+        "rmse": axes_json(rmse(frames, FrameRecord::usable)),
+        "rmse_all": axes_json(rmse(frames, |_| true)),
+        "plot_scale_mps": plot_scale,
+    })
+}
+
+/// Merges `row` into the `rows` of an earlier output (`existing`),
+/// replacing the row of the same method and sequence.
+pub fn merge_rows(existing: Option<Value>, row: Value) -> Vec<Value> {
+    let key = |r: &Value| (r["method"].clone(), r["sequence"].clone());
+    let mut rows: Vec<Value> = existing
+        .and_then(|v| v.get("rows").and_then(Value::as_array).cloned())
+        .unwrap_or_default();
+    match rows.iter_mut().find(|r| key(r) == key(&row)) {
+        Some(r) => *r = row,
+        None => rows.push(row),
+    }
+    rows
+}
+
+fn cell(v: &Value) -> String {
+    v.as_f64()
+        .map_or_else(|| "-".to_string(), |x| format!("{x:.4}"))
+}
+
+/// Markdown table of rows as [`row_json`] writes them.
+pub fn markdown_table(rows: &[Value]) -> String {
+    let mut s = String::from(
+        "| method | sequence | frames | flagged | RMSE v_x (m/s) | RMSE v_y | RMSE v_z | mean error norm |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let q = &r["rmse"];
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            r["method"].as_str().unwrap_or("?"),
+            r["sequence"].as_str().unwrap_or("?"),
+            r["frames"],
+            r["flagged"],
+            cell(&q["vx"]),
+            cell(&q["vy"]),
+            cell(&q["vz"]),
+            cell(&q["mean_error_norm"]),
+        ));
+    }
+    s.push_str(
+        "\nRMSE over frames with an estimate (flagged frames excluded; `rmse_all` in the JSON counts them \
+         as the zero velocity they carry).\n",
+    );
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use radarflow_core::kinds::VelocityQuality;
+
+    #[test]
+    fn rows_merge_by_method_and_sequence_and_render() {
+        let f = [FrameRecord {
+            time: 0.0,
+            estimate: [0.1, 1.0, 0.0],
+            truth: [0.0, 1.2, 0.0],
+            quality: VelocityQuality::Good,
+        }];
+        let a = row_json("lsq", "hallway", &f, 1.5);
+        let b = row_json("robust", "hallway", &f, 1.5);
+        let rows = merge_rows(None, a.clone());
+        let rows = merge_rows(Some(json!({ "rows": rows })), b);
+        let rows = merge_rows(Some(json!({ "rows": rows })), a);
+        assert_eq!(rows.len(), 2);
+        assert!((rows[0]["rmse"]["vy"].as_f64().unwrap() - 0.2).abs() < 1e-12);
+        let t = markdown_table(&rows);
+        assert!(
+            t.contains("| lsq | hallway | 1 | 0 | 0.1000 | 0.2000 | 0.0000 |"),
+            "{t}"
+        );
+        assert!(t.contains("| robust |"));
+    }
+}
