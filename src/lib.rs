@@ -25,6 +25,9 @@ pub fn builtin_registry() -> PluginRegistry {
         .register::<radarflow_plugin_render::RenderSink>()
         .register::<radarflow_plugin_sim::SimSource>()
         .register::<radarflow_plugin_cfar::CfarNode>()
-        .register::<radarflow_plugin_depth_eval::DepthEval>();
+        .register::<radarflow_plugin_depth_eval::DepthEval>()
+        .register::<radarflow_plugin_doppler_velocity::DopplerVelocity>()
+        .register::<radarflow_plugin_doppler_velocity::DopplerVelocityImu>()
+        .register::<radarflow_plugin_velocity_eval::VelocityEval>();
     r
 }

@@ -1,0 +1,95 @@
+//! Doppler ego-velocity end to end on the simulator: `sim` -> `lidar-depth`
+//! (oracle depth) -> `doppler-velocity` -> `velocity-eval`, scored against
+//! the simulator's ground truth. Checks the Doppler sign convention: the
+//! default (`doppler_sign = +1`, range rate negative approaching) recovers
+//! the true velocity; the opposite sign recovers its negative.
+
+use radarflow_core::executor::{self, NodeOutcome, StopSignal};
+use radarflow_core::graph::load_graph_str;
+use serde_json::Value;
+
+const GRAPH: &str = r#"
+[graph]
+name = "doppler-e2e"
+
+[[node]]
+id = "radar"
+plugin = "sim"
+params = { scene = "hallway", seed = 3, frames = 4 SIM_EXTRA }
+
+[[node]]
+id = "depth"
+plugin = "lidar-depth"
+inputs = { lidar = "radar/lidar", radar = "radar/radar" }
+
+[[node]]
+id = "vel"
+plugin = "doppler-velocity-imu"
+inputs = { radar = "radar/radar", depth = "depth/depth", imu = "radar/imu" }
+params = { mode = "MODE", doppler_sign = SIGN, extrinsics = [0.08, 0.0, -0.05, 0.0, 0.0, 0.0, 1.0] }
+
+[[node]]
+id = "eval"
+plugin = "velocity-eval"
+inputs = { estimate = "vel/velocity", truth = "radar/gt_velocity" }
+params = { output = "eval.json", table = "eval.md", plot = "plot.png", method = "MODE SIGN", sequence = "hallway 3" }
+"#;
+
+fn run(dir: &std::path::Path, mode: &str, sign: &str, sim_extra: &str) -> Value {
+    let text = GRAPH
+        .replace("MODE", mode)
+        .replace("SIGN", sign)
+        .replace("SIM_EXTRA", sim_extra);
+    let path = dir.join("g.toml");
+    let mut registry = radarflow::builtin_registry();
+    let g = load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let report = executor::run(&g, StopSignal::new()).unwrap();
+    assert!(report.succeeded(), "{report}");
+    for n in &report.nodes {
+        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
+    }
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap();
+    let want = format!("{mode} {sign}");
+    v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["method"] == want.as_str())
+        .unwrap()
+        .clone()
+}
+
+fn axes(v: &Value) -> [f64; 3] {
+    ["vx", "vy", "vz"].map(|k| v[k].as_f64().unwrap())
+}
+
+#[test]
+fn the_default_sign_recovers_the_simulated_velocity_and_the_opposite_sign_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut robust_error = 0.0;
+    for mode in ["lsq", "robust"] {
+        let row = run(dir.path(), mode, "1.0", "");
+        assert_eq!(row["frames"], 4);
+        assert_eq!(row["flagged"], 0, "{row}");
+        let rmse = axes(&row["rmse"]);
+        eprintln!("{mode}: RMSE {rmse:?}");
+        assert!(rmse.iter().all(|&e| e < 0.15), "{mode}: {row}");
+        robust_error = row["rmse"]["mean_error_norm"].as_f64().unwrap();
+    }
+    // The opposite convention estimates -v: the error is 2|v|. The rig is
+    // still speeding up over these first frames (0.1-0.7 s of a 2 s ramp,
+    // about 0.1-0.5 m/s), so compare with the right sign's error.
+    let row = run(dir.path(), "robust", "-1.0", "");
+    let flipped = row["rmse_all"]["mean_error_norm"].as_f64().unwrap();
+    assert!(
+        flipped > 0.2 && flipped > 3.0 * robust_error,
+        "flipped {flipped}, right sign {robust_error}: {row}"
+    );
+    assert!(dir.path().join("plot.png").exists());
+    assert!(
+        std::fs::read_to_string(dir.path().join("eval.md"))
+            .unwrap()
+            .contains("| robust 1.0 | hallway 3 | 4 | 0 |")
+    );
+}
