@@ -153,9 +153,15 @@ pub fn extract(
     let ranges = volume.range();
     let heat = volume.heat();
     let (d, valid) = (depth.depth(), depth.valid());
+    // One sin_cos per column, not per pixel.
+    let azimuth: Vec<(f64, f64)> = depth
+        .azimuth()
+        .iter()
+        .map(|&az| f64::from(az).sin_cos())
+        .collect();
     for (e, &el) in depth.elevation().iter().enumerate() {
         let (se, ce) = f64::from(el).sin_cos();
-        for (a, &az) in depth.azimuth().iter().enumerate() {
+        for (a, &(sa, ca)) in azimuth.iter().enumerate() {
             let i = e * na + a;
             if valid[i] == 0 {
                 continue;
@@ -167,7 +173,6 @@ pub fn extract(
             if !stored.is_finite() {
                 continue;
             }
-            let (sa, ca) = f64::from(az).sin_cos();
             out.push(Measurement {
                 direction: [ce * ca, ce * sa, se],
                 range_rate: convention.range_rate(stored),
