@@ -237,7 +237,7 @@ impl VelocityEstimator {
         let Some(all) = least_squares::fit(measurements, None) else {
             return flagged(VelocityQuality::Degenerate, n);
         };
-        if !(all.condition < c.max_condition) {
+        if all.condition.is_nan() || all.condition >= c.max_condition {
             return flagged(VelocityQuality::Degenerate, n);
         }
         let out = match c.mode {
@@ -296,7 +296,7 @@ impl VelocityEstimator {
         let Some(refit) = least_squares::fit(m, Some(&self.best)) else {
             return flagged(VelocityQuality::Degenerate, k);
         };
-        if !(refit.condition < c.max_condition) {
+        if refit.condition.is_nan() || refit.condition >= c.max_condition {
             return flagged(VelocityQuality::Degenerate, k);
         }
         let ee: f64 = self

@@ -161,8 +161,8 @@ fn robust_covariance_matches_the_spread_under_gaussian_noise() {
             .collect();
         let v = est.estimate(&m, t);
         assert_eq!(v.quality, VelocityQuality::Good);
-        for i in 0..3 {
-            mean_pred[i][i] += v.covariance[i][i] / trials as f64;
+        for (i, row) in mean_pred.iter_mut().enumerate() {
+            row[i] += v.covariance[i][i] / trials as f64;
         }
         estimates.push(v.velocity);
     }
