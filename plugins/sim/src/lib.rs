@@ -7,6 +7,7 @@
 mod cli;
 pub mod lidar;
 pub mod math;
+pub mod movers;
 pub mod plugin;
 pub mod radar;
 pub mod scene;

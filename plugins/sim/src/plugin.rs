@@ -118,6 +118,15 @@ impl Plugin for SimSource {
             )
             .with_range(0.0, 256.0),
         )
+        .param(
+            ParamSpec::optional(
+                "movers",
+                ParamKind::Int,
+                ParamValue::Int(0),
+                "moving objects (people walking, doors swinging), see the movers module",
+            )
+            .with_range(0.0, 64.0),
+        )
         .output(PortSpec::new(
             "radar",
             RadarVolume::schema(None, Some(128), Some(128)),
@@ -158,7 +167,11 @@ impl Plugin for SimSource {
     fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
         let kind: SceneKind = params.str("scene")?.parse()?;
         let seed = params.int("seed")? as u64;
-        let sim = Simulator::new(kind, seed, &SimOptions::default())?;
+        let options = SimOptions {
+            movers: params.usize("movers")?,
+            ..SimOptions::default()
+        };
+        let sim = Simulator::new(kind, seed, &options)?;
         let threads = match params.usize("threads")? {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,

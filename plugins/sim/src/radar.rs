@@ -478,6 +478,21 @@ impl RadarSim {
     /// returns their echoes (direct and multipath); `v` is the radar's
     /// velocity in its own frame.
     pub fn echoes(&self, scene: &Scene, pose: &Transform, v: V3, rng: &mut Rand) -> Vec<Echo> {
+        self.echoes_with_motion(scene, pose, v, rng, &|_, _| [0.0; 3])
+    }
+
+    /// [`RadarSim::echoes`] of a scene with moving patches: `target_velocity(patch, point)`
+    /// is the world-frame velocity of a surface point, and its echoes get the
+    /// range rate `-u . (v - v_target)` (multipath copies use the same
+    /// relative velocity; see [`crate::movers`]).
+    pub fn echoes_with_motion(
+        &self,
+        scene: &Scene,
+        pose: &Transform,
+        v_sensor: V3,
+        rng: &mut Rand,
+        target_velocity: &dyn Fn(usize, V3) -> V3,
+    ) -> Vec<Echo> {
         let m = &self.model;
         let inv = pose.inverse();
         let o = pose.translation;
@@ -573,6 +588,7 @@ impl RadarSim {
                             }
                         }
                     }
+                    let v = sub(v_sensor, inv.rotate(target_velocity(hit.patch, hit.point)));
                     let vel = -dot(u_r, v);
                     let taps: Vec<Tap> = pts
                         .iter()
@@ -937,8 +953,28 @@ impl RadarSim {
         threads: usize,
         out: &mut [f32],
     ) {
+        self.frame_with_motion(scene, pose, v, seed, frame, elev, threads, out, &|_, _| {
+            [0.0; 3]
+        });
+    }
+
+    /// [`RadarSim::frame`] of a scene with moving patches (see
+    /// [`RadarSim::echoes_with_motion`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn frame_with_motion(
+        &self,
+        scene: &Scene,
+        pose: &Transform,
+        v: V3,
+        seed: u64,
+        frame: u64,
+        elev: Range<usize>,
+        threads: usize,
+        out: &mut [f32],
+        target_velocity: &dyn Fn(usize, V3) -> V3,
+    ) {
         let mut rng = rng_for(seed, Stream::Radar, frame << 20);
-        let echoes = self.echoes(scene, pose, v, &mut rng);
+        let echoes = self.echoes_with_motion(scene, pose, v, &mut rng, target_velocity);
         self.render(&echoes, seed, frame, elev, threads, out);
     }
 }

@@ -13,6 +13,7 @@
 
 use crate::lidar::LidarModel;
 use crate::math::{Stream, V3, rng_for, scale, sub};
+use crate::movers::Movers;
 use crate::radar::{RadarModel, RadarSim};
 use crate::scene::{Scene, SceneKind};
 use crate::trajectory::{ImuModel, Trajectory, TrajectoryParams};
@@ -41,6 +42,8 @@ pub struct SimOptions {
     pub imu: ImuModel,
     /// Worker threads (0: all cores).
     pub threads: usize,
+    /// Moving objects (people, doors; default 0), see [`crate::movers`].
+    pub movers: usize,
 }
 
 /// The calibration of the simulated rig (see the module docs).
@@ -76,6 +79,8 @@ pub struct Simulator {
     pub radar: RadarSim,
     /// The LiDAR.
     pub lidar: LidarModel,
+    /// Moving objects (none by default).
+    pub movers: Movers,
 }
 
 impl Simulator {
@@ -90,6 +95,7 @@ impl Simulator {
         );
         let calib = rig_calibration();
         let radar = RadarSim::new(&calib, options.radar.clone())?;
+        let movers = Movers::new(trajectory.route(), options.movers);
         Ok(Simulator {
             kind,
             seed,
@@ -98,6 +104,7 @@ impl Simulator {
             calib,
             radar,
             lidar: options.lidar.clone(),
+            movers,
         })
     }
 
@@ -150,15 +157,35 @@ impl Simulator {
         let t = Self::radar_time(k);
         let pose = self.cascade_pose(t);
         let v = self.cascade_velocity(t);
-        self.radar
-            .frame(&self.scene, &pose, v, self.seed, k, elev, threads, out);
+        if self.movers.is_empty() {
+            self.radar
+                .frame(&self.scene, &pose, v, self.seed, k, elev, threads, out);
+        } else {
+            let ms = self.movers.scene_at(&self.scene, t);
+            self.radar.frame_with_motion(
+                &ms.scene,
+                &pose,
+                v,
+                self.seed,
+                k,
+                elev,
+                threads,
+                out,
+                &|patch, p| ms.velocity_at(patch, p),
+            );
+        }
     }
 
     /// LiDAR scan at time `t` in the LiDAR frame; `index` picks the noise
     /// stream.
     pub fn lidar_scan(&self, t: f64, index: u64) -> Vec<[f32; 4]> {
         let mut rng = rng_for(self.seed, Stream::Lidar, index);
-        self.lidar.scan(&self.scene, &self.lidar_pose(t), &mut rng)
+        if self.movers.is_empty() {
+            self.lidar.scan(&self.scene, &self.lidar_pose(t), &mut rng)
+        } else {
+            let ms = self.movers.scene_at(&self.scene, t);
+            self.lidar.scan(&ms.scene, &self.lidar_pose(t), &mut rng)
+        }
     }
 
     /// IMU sample `i` (at `i * IMU_PERIOD`): specific force and angular rate
