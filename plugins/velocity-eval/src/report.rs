@@ -15,7 +15,8 @@ fn axes_json(r: Option<Rmse>) -> Value {
 }
 
 /// The row of one run: RMSE over the usable frames (`rmse`) and over all
-/// frames with flagged estimates taken as the zero they carry (`rmse_all`).
+/// frames with flagged estimates taken as the zero they carry (`rmse_all`),
+/// and every frame's estimate, truth and quality flag (`per_frame`).
 pub fn row_json(method: &str, sequence: &str, frames: &[FrameRecord], plot_scale: f64) -> Value {
     let flagged = frames.iter().filter(|f| !f.usable()).count();
     json!({
@@ -26,6 +27,12 @@ pub fn row_json(method: &str, sequence: &str, frames: &[FrameRecord], plot_scale
         "rmse": axes_json(rmse(frames, FrameRecord::usable)),
         "rmse_all": axes_json(rmse(frames, |_| true)),
         "plot_scale_mps": plot_scale,
+        "per_frame": frames.iter().map(|f| json!({
+            "time": f.time,
+            "estimate": f.estimate,
+            "truth": f.truth,
+            "quality": format!("{:?}", f.quality),
+        })).collect::<Vec<_>>(),
     })
 }
 
@@ -95,6 +102,7 @@ mod tests {
         let rows = merge_rows(Some(json!({ "rows": rows })), a);
         assert_eq!(rows.len(), 2);
         assert!((rows[0]["rmse"]["vy"].as_f64().unwrap() - 0.2).abs() < 1e-12);
+        assert_eq!(rows[0]["per_frame"][0]["quality"], "Good");
         let t = markdown_table(&rows);
         assert!(
             t.contains("| lsq | hallway | 1 | 0 | 0.1000 | 0.2000 | 0.0000 |"),
