@@ -15,7 +15,7 @@ name = "doppler-e2e"
 [[node]]
 id = "radar"
 plugin = "sim"
-params = { scene = "hallway", seed = 3, frames = 4 SIM_EXTRA }
+params = { scene = "hallway", seed = 3 SIM_EXTRA }
 
 [[node]]
 id = "depth"
@@ -69,7 +69,7 @@ fn the_default_sign_recovers_the_simulated_velocity_and_the_opposite_sign_does_n
     let dir = tempfile::tempdir().unwrap();
     let mut robust_error = 0.0;
     for mode in ["lsq", "robust"] {
-        let row = run(dir.path(), mode, "1.0", "");
+        let row = run(dir.path(), mode, "1.0", ", frames = 4");
         assert_eq!(row["frames"], 4);
         assert_eq!(row["flagged"], 0, "{row}");
         let rmse = axes(&row["rmse"]);
@@ -80,7 +80,7 @@ fn the_default_sign_recovers_the_simulated_velocity_and_the_opposite_sign_does_n
     // The opposite convention estimates -v: the error is 2|v|. The rig is
     // still speeding up over these first frames (0.1-0.7 s of a 2 s ramp,
     // about 0.1-0.5 m/s), so compare with the right sign's error.
-    let row = run(dir.path(), "robust", "-1.0", "");
+    let row = run(dir.path(), "robust", "-1.0", ", frames = 4");
     let flipped = row["rmse_all"]["mean_error_norm"].as_f64().unwrap();
     assert!(
         flipped > 0.2 && flipped > 3.0 * robust_error,
@@ -92,4 +92,19 @@ fn the_default_sign_recovers_the_simulated_velocity_and_the_opposite_sign_does_n
             .unwrap()
             .contains("| robust 1.0 | hallway 3 | 4 | 0 |")
     );
+}
+
+#[test]
+fn with_people_in_view_ransac_beats_least_squares_on_the_oracle_depth() {
+    // Two people walking ahead and a door (movers = 3), frames 0-5. Plain
+    // least squares also suffers from oracle pixels whose radar return is
+    // weak (their Doppler is noise); RANSAC drops both kinds of outlier.
+    let dir = tempfile::tempdir().unwrap();
+    let err = |mode: &str| {
+        let row = run(dir.path(), mode, "1.0", ", movers = 3, frames = 6");
+        eprintln!("{mode}: {}", row["rmse"]);
+        row["rmse"]["mean_error_norm"].as_f64().unwrap()
+    };
+    let (lsq, robust) = (err("lsq"), err("robust"));
+    assert!(robust < 0.6 * lsq, "robust {robust} vs lsq {lsq}");
 }

@@ -16,6 +16,10 @@
 //! - `gt_velocity` (not on the `coloradar` source): the ground-truth
 //!   velocity of the cascade in its own frame, kind `velocity`, covariance
 //!   zero, quality Good: the reference for Doppler ego-motion (issue 7).
+//!
+//! Param `movers` (default 0) adds people walking and doors swinging
+//! ([`crate::movers`]): they appear in the radar volume (with their own
+//! Doppler) and in the LiDAR scan; the ground truth is the rig's, as before.
 
 use crate::scene::SceneKind;
 use crate::simulator::{IMU_PERIOD, SimOptions, Simulator, stamp_ns};
