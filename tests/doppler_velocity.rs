@@ -108,3 +108,52 @@ fn with_people_in_view_ransac_beats_least_squares_on_the_oracle_depth() {
     let (lsq, robust) = (err("lsq"), err("robust"));
     assert!(robust < 0.6 * lsq, "robust {robust} vs lsq {lsq}");
 }
+
+#[test]
+fn the_body_frame_velocity_with_the_gyro_is_the_simulated_base_velocity() {
+    use radarflow_core::kinds::{Velocity, VelocityQuality};
+    use radarflow_plugin_doppler_velocity::Extrinsics;
+    use radarflow_plugin_sim::{SceneKind, SimOptions, Simulator};
+    // The exact cascade velocity (what a perfect Doppler fit returns), the
+    // rig's extrinsics and its noise-free gyro give the base's velocity in
+    // its own frame; without the gyro the lever arm is missing in turns.
+    let sim = Simulator::new(SceneKind::Hallway, 4, &SimOptions::default()).unwrap();
+    let b = sim.calib.base_to_cascade;
+    let ext = Extrinsics::from_values(&[
+        b.translation[0],
+        b.translation[1],
+        b.translation[2],
+        b.rotation[0],
+        b.rotation[1],
+        b.rotation[2],
+        b.rotation[3],
+    ])
+    .unwrap();
+    let (mut worst_with, mut worst_without) = (0.0f64, 0.0f64);
+    for k in 0..600 {
+        let t = 0.1 * k as f64;
+        let radar = Velocity {
+            velocity: sim.cascade_velocity(t),
+            covariance: [[0.0; 3]; 3],
+            inliers: 100,
+            quality: VelocityQuality::Good,
+        };
+        let (_, gyro) = sim.trajectory.imu_ideal(t);
+        let truth = sim
+            .trajectory
+            .pose(t)
+            .inverse()
+            .rotate(sim.trajectory.velocity(t));
+        let dist = |v: [f64; 3]| {
+            ((v[0] - truth[0]).powi(2) + (v[1] - truth[1]).powi(2) + (v[2] - truth[2]).powi(2))
+                .sqrt()
+        };
+        worst_with = worst_with.max(dist(ext.to_body(&radar, gyro).velocity));
+        worst_without = worst_without.max(dist(ext.to_body(&radar, [0.0; 3]).velocity));
+    }
+    assert!(worst_with < 1e-3, "with the gyro: {worst_with}");
+    assert!(
+        worst_without > 0.02,
+        "the lever arm matters in turns: {worst_without}"
+    );
+}
