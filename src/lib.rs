@@ -28,6 +28,7 @@ pub fn builtin_registry() -> PluginRegistry {
         .register::<radarflow_plugin_depth_eval::DepthEval>()
         .register::<radarflow_plugin_doppler_velocity::DopplerVelocity>()
         .register::<radarflow_plugin_doppler_velocity::DopplerVelocityImu>()
-        .register::<radarflow_plugin_velocity_eval::VelocityEval>();
+        .register::<radarflow_plugin_velocity_eval::VelocityEval>()
+        .register::<radarflow_plugin_velocity_eval::PoseVelocity>();
     r
 }

@@ -157,3 +157,43 @@ fn the_body_frame_velocity_with_the_gyro_is_the_simulated_base_velocity() {
         "the lever arm matters in turns: {worst_without}"
     );
 }
+
+#[test]
+fn velocity_from_the_simulated_poses_matches_the_ground_truth_velocity() {
+    // What a ColoRadar evaluation uses for its truth (poses only), checked
+    // against the simulator's exact velocity.
+    let dir = tempfile::tempdir().unwrap();
+    let text = r#"
+[graph]
+name = "pose-velocity"
+
+[[node]]
+id = "radar"
+plugin = "sim"
+params = { scene = "office", seed = 2, frames = 5 }
+
+[[node]]
+id = "from_poses"
+plugin = "pose-velocity"
+inputs = { pose = "radar/pose" }
+
+[[node]]
+id = "eval"
+plugin = "velocity-eval"
+inputs = { estimate = "from_poses/velocity", truth = "radar/gt_velocity" }
+params = { output = "eval.json", method = "pose differences", sequence = "office 2" }
+"#;
+    let mut registry = radarflow::builtin_registry();
+    let g = load_graph_str(text, &dir.path().join("g.toml"), &mut registry, &[])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let report = executor::run(&g, StopSignal::new()).unwrap();
+    assert!(report.succeeded(), "{report}");
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("eval.json")).unwrap())
+            .unwrap();
+    let row = &v["rows"][0];
+    // The last pose has no successor: 4 velocities for 5 poses.
+    assert_eq!(row["frames"], 4, "{row}");
+    let rmse = axes(&row["rmse"]);
+    assert!(rmse.iter().all(|&e| e < 0.03), "{row}");
+}

@@ -1,6 +1,8 @@
 //! radarflow-plugin-velocity-eval: scores velocity estimates against ground
 //! truth: RMSE per axis in the shape of the thesis' Table 6.1 (JSON and
-//! Markdown) and a PNG plot of estimated vs true velocity over time.
+//! Markdown) and a PNG plot of estimated vs true velocity over time; and
+//! `pose-velocity`, the ground-truth velocity from a pose stream for
+//! sources without one (ColoRadar).
 //!
 //! Frames whose estimate is flagged `TooFewPoints` or `Degenerate` carry a
 //! placeholder zero, not a velocity: the headline RMSE excludes them (and
@@ -10,8 +12,10 @@
 
 pub mod plot;
 pub mod plugin;
+pub mod pose_velocity;
 pub mod report;
 pub mod rmse;
 
 pub use plugin::VelocityEval;
+pub use pose_velocity::PoseVelocity;
 pub use rmse::{FrameRecord, Rmse, rmse};
