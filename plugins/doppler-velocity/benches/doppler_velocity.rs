@@ -2,8 +2,7 @@
 //! radar volume (synthetic: a static scene at 1-7 m seen from a sensor at
 //! (0.2, 1.2, 0.05) m/s, Doppler quantised to the 0.2247 m/s bins, 20% of
 //! the pixels on movers): measurement extraction, then the `lsq` and
-//! `robust` fits (count and coverage scores), and a whole frame
-//! (extraction + fit) for each.
+//! `robust` fits, and a whole frame (extraction + fit) for each mode.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use radarflow_core::kinds::{DepthImage, RadarVolume};
@@ -12,7 +11,7 @@ use radarflow_core::message::{
 };
 use radarflow_plugin_doppler_velocity::measurement::extract;
 use radarflow_plugin_doppler_velocity::{
-    ConsensusScore, DopplerConvention, EstimatorConfig, Mode, VelocityEstimator,
+    DopplerConvention, EstimatorConfig, Mode, VelocityEstimator,
 };
 use std::hint::black_box;
 use std::sync::Arc;
@@ -108,14 +107,9 @@ fn bench(c: &mut Criterion) {
     g.bench_function("extract", |b| {
         b.iter(|| extract(&vol, &depth, conv, &mut meas).unwrap())
     });
-    for (name, mode, consensus) in [
-        ("lsq", Mode::LeastSquares, ConsensusScore::Count),
-        ("robust", Mode::Robust, ConsensusScore::Count),
-        ("robust_coverage", Mode::Robust, ConsensusScore::Coverage),
-    ] {
+    for (name, mode) in [("lsq", Mode::LeastSquares), ("robust", Mode::Robust)] {
         let mut est = VelocityEstimator::new(EstimatorConfig {
             mode,
-            consensus,
             ..EstimatorConfig::default()
         })
         .unwrap();

@@ -15,9 +15,7 @@
 //!   velocity 0, flag `ZeroVelocity`), then 3-point RANSAC with inliers
 //!   `|residual| < inlier_threshold`, a least-squares refit on the inliers,
 //!   and covariance `(e^T e) (H^T H)^-1 / (n - 3)` from the inliers'
-//!   residuals `e`. Hypotheses are ranked by inlier count (`consensus =
-//!   count`, reve) or by azimuth coverage (`coverage`, see
-//!   [`ConsensusScore`]).
+//!   residuals `e`.
 //!
 //! Both modes refuse fewer than `min_points` measurements (flag
 //! `TooFewPoints`) and geometry with `cond(H^T H) >= max_condition` (flag
@@ -80,28 +78,6 @@ impl FromStr for LsqCovariance {
     }
 }
 
-/// How RANSAC ranks its hypotheses (`robust` mode).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ConsensusScore {
-    /// Most inliers (classic RANSAC, reve).
-    Count,
-    /// Most azimuth sectors (64 over +-90 deg) holding an inlier, then most
-    /// inliers: prefers the static world, which surrounds the sensor, over
-    /// movers that fill part of the view (see [`crate::ransac::Score`]).
-    Coverage,
-}
-
-impl FromStr for ConsensusScore {
-    type Err = ConfigError;
-    fn from_str(s: &str) -> Result<ConsensusScore, ConfigError> {
-        match s {
-            "count" => Ok(ConsensusScore::Count),
-            "coverage" => Ok(ConsensusScore::Coverage),
-            _ => Err(ConfigError::UnknownScore(s.to_string())),
-        }
-    }
-}
-
 /// Why a configuration was refused.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ConfigError {
@@ -120,8 +96,6 @@ pub enum ConfigError {
     UnknownMode(String),
     /// Covariance name not `quantisation` or `thesis`.
     UnknownCovariance(String),
-    /// Consensus score name not `count` or `coverage`.
-    UnknownScore(String),
 }
 
 impl fmt::Display for ConfigError {
@@ -137,9 +111,6 @@ impl fmt::Display for ConfigError {
             ConfigError::UnknownMode(m) => write!(f, "unknown mode `{m}` (lsq, robust)"),
             ConfigError::UnknownCovariance(c) => {
                 write!(f, "unknown lsq covariance `{c}` (quantisation, thesis)")
-            }
-            ConfigError::UnknownScore(c) => {
-                write!(f, "unknown consensus score `{c}` (count, coverage)")
             }
         }
     }
@@ -160,8 +131,6 @@ pub struct EstimatorConfig {
     pub inlier_threshold: f64,
     /// RANSAC hypotheses (default 37).
     pub iterations: usize,
-    /// How RANSAC ranks hypotheses (default count).
-    pub consensus: ConsensusScore,
     /// Zero-velocity test threshold on the 75th percentile of `|range
     /// rate|`, m/s (default 0.05).
     pub zero_velocity_threshold: f64,
@@ -179,7 +148,6 @@ impl Default for EstimatorConfig {
             lsq_covariance: LsqCovariance::Quantisation,
             inlier_threshold: 0.15,
             iterations: 37,
-            consensus: ConsensusScore::Count,
             zero_velocity_threshold: 0.05,
             max_condition: 1e3,
             min_points: 10,
@@ -216,7 +184,6 @@ impl EstimatorConfig {
 pub struct VelocityEstimator {
     config: EstimatorConfig,
     magnitudes: Vec<f64>,
-    sectors: Vec<u8>,
     best: Vec<usize>,
     scratch: Vec<usize>,
 }
@@ -249,7 +216,6 @@ impl VelocityEstimator {
         Ok(VelocityEstimator {
             config,
             magnitudes: Vec::new(),
-            sectors: Vec::new(),
             best: Vec::new(),
             scratch: Vec::new(),
         })
@@ -315,21 +281,11 @@ impl VelocityEstimator {
             };
         }
         let mut rng = SplitMix64::new(seed);
-        let score = match c.consensus {
-            ConsensusScore::Count => ransac::Score::Count,
-            ConsensusScore::Coverage => {
-                self.sectors.clear();
-                self.sectors
-                    .extend(m.iter().map(|x| ransac::sector_of(x.direction)));
-                ransac::Score::Coverage(&self.sectors)
-            }
-        };
         ransac::consensus(
             m,
             c.inlier_threshold,
             c.iterations,
             &mut rng,
-            score,
             &mut self.best,
             &mut self.scratch,
         );

@@ -28,6 +28,6 @@ pub mod sampling;
 
 pub use body_frame::Extrinsics;
 pub use convention::DopplerConvention;
-pub use estimator::{ConsensusScore, EstimatorConfig, LsqCovariance, Mode, VelocityEstimator};
+pub use estimator::{EstimatorConfig, LsqCovariance, Mode, VelocityEstimator};
 pub use measurement::Measurement;
 pub use plugin::{DopplerVelocity, DopplerVelocityImu};

@@ -67,7 +67,6 @@ fn config_from(params: &Params) -> Result<EstimatorConfig, PluginError> {
         lsq_covariance: params.str("lsq_covariance")?.parse().map_err(err)?,
         inlier_threshold: params.f64("inlier_threshold")?,
         iterations: params.usize("iterations")?,
-        consensus: params.str("consensus")?.parse().map_err(err)?,
         zero_velocity_threshold: params.f64("zero_velocity_threshold")?,
         max_condition: params.f64("max_condition")?,
         min_points: params.usize("min_points")?,
@@ -114,15 +113,6 @@ impl<const IMU: bool> Plugin for DopplerVelocityNode<IMU> {
         )
         .param(ParamSpec::optional("inlier_threshold", ParamKind::Float, f(d.inlier_threshold), "RANSAC inlier |residual|, m/s"))
         .param(ParamSpec::optional("iterations", ParamKind::Int, ParamValue::Int(d.iterations as i64), "RANSAC hypotheses").with_range(1.0, 1e6))
-        .param(
-            ParamSpec::optional(
-                "consensus",
-                ParamKind::String,
-                ParamValue::String("count".into()),
-                "RANSAC ranking: most inliers, or most azimuth sectors covered (prefers the static world over movers)",
-            )
-            .with_choices(&["count", "coverage"]),
-        )
         .param(ParamSpec::optional("seed", ParamKind::Int, ParamValue::Int(0), "RANSAC seed (mixed with the frame sequence)").with_range(0.0, 9e15))
         .param(ParamSpec::optional("zero_velocity_threshold", ParamKind::Float, f(d.zero_velocity_threshold), "75th percentile |Doppler| below which the sensor stands still, m/s"))
         .param(ParamSpec::optional("max_condition", ParamKind::Float, f(d.max_condition), "largest cond(H^T H)"))
