@@ -197,3 +197,67 @@ params = { output = "eval.json", method = "pose differences", sequence = "office
     let rmse = axes(&row["rmse"]);
     assert!(rmse.iter().all(|&e| e < 0.03), "{row}");
 }
+
+#[test]
+fn a_written_and_replayed_sequence_keeps_the_doppler_convention() {
+    // `radarflow simulate` writes the ColoRadar layout; the `coloradar`
+    // source replays it and `pose-velocity` derives the truth from the
+    // interpolated poses, as for a real recording.
+    use radarflow_plugin_sim::{SceneKind, SimOptions, simulate};
+    let dir = tempfile::tempdir().unwrap();
+    let seq = simulate(
+        SceneKind::Hallway,
+        5,
+        8,
+        dir.path(),
+        &SimOptions::default(),
+        &|_| {},
+    )
+    .unwrap()
+    .sequence_dir;
+    let text = format!(
+        r#"
+[graph]
+name = "replayed"
+
+[[node]]
+id = "replay"
+plugin = "coloradar"
+params = {{ sequence = "{}", rate = "fast" }}
+
+[[node]]
+id = "depth"
+plugin = "lidar-depth"
+inputs = {{ lidar = "replay/lidar", radar = "replay/radar" }}
+
+[[node]]
+id = "velocity"
+plugin = "doppler-velocity"
+inputs = {{ radar = "replay/radar", depth = "depth/depth" }}
+
+[[node]]
+id = "truth"
+plugin = "pose-velocity"
+inputs = {{ pose = "replay/pose" }}
+
+[[node]]
+id = "eval"
+plugin = "velocity-eval"
+inputs = {{ estimate = "velocity/velocity", truth = "truth/velocity" }}
+params = {{ output = "eval.json", method = "robust", sequence = "replayed" }}
+"#,
+        seq.display()
+    );
+    let mut registry = radarflow::builtin_registry();
+    let g = load_graph_str(&text, &dir.path().join("g.toml"), &mut registry, &[])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let report = executor::run(&g, StopSignal::new()).unwrap();
+    assert!(report.succeeded(), "{report}");
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("eval.json")).unwrap())
+            .unwrap();
+    let row = &v["rows"][0];
+    assert_eq!(row["frames"], 7, "{row}");
+    let rmse = axes(&row["rmse"]);
+    assert!(rmse.iter().all(|&e| e < 0.15), "{row}");
+}
