@@ -24,8 +24,10 @@ pub struct Measurement {
 }
 
 impl Measurement {
-    /// The measurement of a static target in direction `direction` (made
-    /// unit) seen from a sensor moving at `velocity`: range rate `-u . v`.
+    /// The measurement of a static target in direction `direction` (non-zero,
+    /// made unit) seen from a sensor moving at `velocity`: range rate
+    /// `-u . v`. For synthetic data and tests; a zero direction gives NaN,
+    /// which the estimator then flags or drops.
     pub fn of_static_target(direction: Vec3, velocity: Vec3) -> Measurement {
         let n = crate::linalg::dot(direction, direction).sqrt();
         let u = direction.map(|x| x / n);
