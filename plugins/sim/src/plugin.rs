@@ -16,6 +16,10 @@
 //! - `gt_velocity` (not on the `coloradar` source): the ground-truth
 //!   velocity of the cascade in its own frame, kind `velocity`, covariance
 //!   zero, quality Good: the reference for Doppler ego-motion (issue 7).
+//!
+//! Param `movers` (default 0) adds people walking and doors swinging
+//! ([`crate::movers`]): they appear in the radar volume (with their own
+//! Doppler) and in the LiDAR scan; the ground truth is the rig's, as before.
 
 use crate::radar::RadarModel;
 use crate::scene::SceneKind;
@@ -173,6 +177,15 @@ impl Plugin for SimSource {
             )
             .with_range(0.0, 20.0),
         )
+        .param(
+            ParamSpec::optional(
+                "movers",
+                ParamKind::Int,
+                ParamValue::Int(0),
+                "moving objects (people walking, doors swinging), see the movers module",
+            )
+            .with_range(0.0, 64.0),
+        )
         .output(PortSpec::new(
             "radar",
             RadarVolume::schema(None, Some(128), Some(128)),
@@ -220,6 +233,7 @@ impl Plugin for SimSource {
         options.radar.speckle = params.f64("speckle")?;
         options.radar.channel_phase_error_deg = params.f64("channel_phase_error_deg")?;
         options.radar.channel_gain_error_db = params.f64("channel_gain_error_db")?;
+        options.movers = params.usize("movers")?;
         let sim = Simulator::new(kind, seed, &options)?;
         let threads = match params.usize("threads")? {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
