@@ -28,6 +28,7 @@ pub fn builtin_registry() -> PluginRegistry {
         .register::<radarflow_plugin_cfar::CfarNode>()
         .register::<radarflow_plugin_depth_eval::DepthEval>()
         .register::<radarflow_plugin_occupancy_mapper::OccupancyMapper>()
+        .register::<radarflow_plugin_occupancy_mapper::MapEval>()
         .register::<radarflow_plugin_doppler_velocity::DopplerVelocity>()
         .register::<radarflow_plugin_doppler_velocity::DopplerVelocityImu>()
         .register::<radarflow_plugin_velocity_eval::VelocityEval>()

@@ -47,3 +47,58 @@ fn the_occupancy_graph_writes_a_map_that_reads_back() {
         assert_eq!(l["tensors"]["stats"]["count"], 9, "{l}");
     }
 }
+
+/// `map-eval` with CFAR as the estimate and, as a check of the comparison,
+/// the LiDAR labels scored against themselves (a perfect map).
+#[test]
+fn map_eval_scores_a_radar_map_against_the_lidar_map_of_the_same_poses() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = |estimate: &str, method: &str| {
+        format!(
+            r#"
+[graph]
+name = "map-eval"
+[[node]]
+id = "radar"
+plugin = "sim"
+params = {{ scene = "hallway", seed = 7, frames = 3 }}
+[[node]]
+id = "label"
+plugin = "lidar-depth"
+inputs = {{ lidar = "radar/lidar", radar = "radar/radar" }}
+[[node]]
+id = "cfar"
+plugin = "cfar"
+inputs = {{ radar = "radar/radar" }}
+[[node]]
+id = "eval"
+plugin = "map-eval"
+inputs = {{ estimate = "{estimate}", reference = "label/depth", pose = "radar/pose" }}
+params = {{ out_dir = "out", name = "{method}", method = "{method}", sequence = "hallway 7" }}
+"#
+        )
+    };
+    let path = dir.path().join("map_eval.toml");
+    for (estimate, method) in [("cfar/depth", "cfar"), ("label/depth", "oracle")] {
+        let mut registry = radarflow::builtin_registry();
+        let g = load_graph_str(&graph(estimate, method), &path, &mut registry, &[])
+            .unwrap_or_else(|e| panic!("{e}"));
+        let report = executor::run(&g, StopSignal::new()).unwrap();
+        assert!(report.succeeded(), "{report}");
+    }
+    let read = |name: &str| -> serde_json::Value {
+        let p = dir.path().join("out").join(name);
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let oracle = read("oracle_eval.json");
+    assert_eq!(oracle["f_score"], 1.0, "{oracle}");
+    assert_eq!(oracle["chamfer_m"], 0.0, "{oracle}");
+    let cfar = read("cfar_eval.json");
+    assert_eq!(cfar["frames"], 3);
+    assert_eq!(cfar["reference_occupied"], oracle["reference_occupied"]);
+    let f = cfar["f_score"].as_f64().unwrap();
+    assert!(f > 0.0 && f < 1.0, "{cfar}");
+    let table = std::fs::read_to_string(dir.path().join("out/cfar_eval.md")).unwrap();
+    assert!(table.contains("| cfar (hallway 7) |"), "{table}");
+    assert!(dir.path().join("out/cfar.bt").is_file());
+}

@@ -29,6 +29,7 @@ pub mod compare;
 pub mod export;
 pub mod key;
 pub mod map;
+pub mod map_eval;
 pub mod octomap_reference;
 pub mod plugin;
 pub mod query;
@@ -40,6 +41,7 @@ pub mod transform;
 
 pub use key::{KeyConverter, VoxelKey};
 pub use map::{Leaf, MapError, MapStats, OccupancyMap};
+pub use map_eval::MapEval;
 pub use plugin::OccupancyMapper;
 pub use scan::{ScanIntegrator, ScanStats};
 pub use sensor_model::SensorModel;

@@ -7,8 +7,9 @@
 //!   grey), and the absolute error where both are valid (black = 0, bright =
 //!   `max_error` or more; dark grey where either is invalid).
 //! - `cloud_N.ply`: ASCII PLY in the sensor frame (x forward, y left, z up):
-//!   the estimate's valid pixels unprojected, orange, over the LiDAR points
-//!   (the raw scan when `lidar` is connected, else the label's pixels), grey.
+//!   the estimate's valid pixels unprojected, orange, over the LiDAR scan,
+//!   grey (under `latest` synchronisation, before the first scan arrives, the
+//!   label's pixels stand for it).
 //!   Opens in MeshLab, CloudCompare or Open3D.
 //!
 //! The `depth-pictures` sink draws them every `every` frames.
@@ -105,8 +106,7 @@ impl Plugin for DepthPictures {
             "Every `every` frames writes `strip_N.png` (label depth, estimated depth, absolute error \
              up to `max_error` m, as the thesis' Fig. 5.1) and `cloud_N.ply` (the estimate unprojected, \
              orange, over the LiDAR points, grey) into `out_dir` (relative to the graph file; created). \
-             N is the message sequence. `lidar` is optional: without it the label's pixels stand for \
-             the scan.",
+             N is the message sequence.",
         )
         .param(ParamSpec::optional(
             "out_dir",
@@ -140,7 +140,7 @@ impl Plugin for DepthPictures {
         .input(PortSpec::new(
             "lidar",
             PointCloud::schema(None),
-            "LiDAR scan in the radar frame (optional)",
+            "LiDAR scan in the radar frame",
         ))
     }
 

@@ -1,0 +1,303 @@
+//! The `map-eval` plugin: the map of an estimated depth against the map of a
+//! reference depth (the LiDAR labels), both built from the same poses in one
+//! node, compared at end of stream (thesis section 6.1).
+//!
+//! Two `occupancy-mapper`s and the `map-compare` tool do the same through
+//! files; this node is for a pipeline that should print its own score. Both
+//! maps use OctoMap's default sensor model and the same `resolution`,
+//! `max_range` and `extrinsics`. At end of stream it writes the comparison
+//! (voxel precision, recall, F-score, Chamfer distance; see
+//! [`crate::compare`]) as a Markdown table and JSON, the estimate's map as
+//! `<name>.bt` and `<name>_topdown.png`, and logs the scores.
+
+use crate::bt::save_bt;
+use crate::compare::{MapComparison, compare_maps, markdown_table};
+use crate::export::{ExportError, top_down, write_png};
+use crate::map::OccupancyMap;
+use crate::plugin::{DepthPixels, pixels_to_world};
+use crate::scan::ScanIntegrator;
+use crate::sensor_model::SensorModel;
+use crate::transform::Rigid;
+use radarflow_core::kinds::{DepthImage, Pose};
+use radarflow_core::prelude::*;
+use std::path::PathBuf;
+
+/// The `map-eval` plugin.
+pub struct MapEval {
+    id: String,
+    estimate: OccupancyMap,
+    reference: OccupancyMap,
+    integrator: ScanIntegrator,
+    extrinsics: Rigid,
+    max_range: Option<f64>,
+    out_dir: PathBuf,
+    name: String,
+    method: String,
+    sequence: String,
+    ceiling: f64,
+    points: Vec<[f32; 3]>,
+    frames: u64,
+}
+
+impl MapEval {
+    /// Inserts one depth image into `map` from `sensor` = T_world<-sensor.
+    fn integrate(&mut self, which: Which, depth: &DepthImage<'_>, sensor: &Rigid) {
+        pixels_to_world(
+            DepthPixels {
+                depth: depth.depth(),
+                valid: depth.valid(),
+                azimuth: depth.azimuth(),
+                elevation: depth.elevation(),
+            },
+            sensor,
+            None,
+            &mut self.points,
+        );
+        let origin = sensor.translation.map(|x| x as f32);
+        let map = match which {
+            Which::Estimate => &mut self.estimate,
+            Which::Reference => &mut self.reference,
+        };
+        self.integrator
+            .insert(map, origin, &self.points, self.max_range);
+    }
+
+    /// The comparison of the maps built so far.
+    pub fn comparison(&self) -> MapComparison {
+        compare_maps(&self.reference, &self.estimate)
+            .expect("both maps are built with the same resolution")
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Which {
+    Estimate,
+    Reference,
+}
+
+/// The comparison as a JSON object (NaN and infinities as null).
+fn comparison_json(method: &str, sequence: &str, frames: u64, m: &MapComparison) -> String {
+    let f = |x: f64| x.is_finite().then_some(x);
+    let doc = serde_json::json!({
+        "method": method,
+        "sequence": sequence,
+        "frames": frames,
+        "reference_occupied": m.reference_occupied,
+        "candidate_occupied": m.candidate_occupied,
+        "true_positives": m.true_positives,
+        "precision": f(m.precision),
+        "recall": f(m.recall),
+        "f_score": f(m.f_score),
+        "chamfer_m": f(m.chamfer_m),
+        "candidate_to_reference_m": f(m.candidate_to_reference_m),
+        "reference_to_candidate_m": f(m.reference_to_candidate_m),
+    });
+    serde_json::to_string_pretty(&doc).expect("JSON of plain values") + "\n"
+}
+
+impl Plugin for MapEval {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new(
+            "map-eval",
+            "Occupancy map of an estimated depth vs the map of the LiDAR depth, same poses: voxel F-score, Chamfer.",
+        )
+        .version(env!("CARGO_PKG_VERSION"))
+        .doc(
+            "Builds two OctoMap-compatible maps from the same poses (`pose` = T_world<-cascade, \
+             `extrinsics` = T_cascade<-sensor), one from `estimate`, one from `reference`, with \
+             OctoMap's default sensor model. At end of stream writes <out_dir>/<name>_eval.md and \
+             <name>_eval.json (voxel precision, recall, F-score of the occupied voxels, Chamfer \
+             distance), <name>.bt and <name>_topdown.png of the estimate's map, and logs the scores.",
+        )
+        .param(
+            ParamSpec::optional("resolution", ParamKind::Float, ParamValue::Float(0.1), "voxel edge, m")
+                .with_range(1e-3, 100.0),
+        )
+        .param(ParamSpec::optional(
+            "max_range",
+            ParamKind::Float,
+            ParamValue::Float(7.59),
+            "rays longer than this are truncated and clear free space only, m (<= 0: no limit)",
+        ))
+        .param(ParamSpec::optional(
+            "extrinsics",
+            ParamKind::FloatList,
+            ParamValue::List(
+                [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+                    .into_iter()
+                    .map(ParamValue::Float)
+                    .collect(),
+            ),
+            "T_cascade<-sensor as [x, y, z, qx, qy, qz, qw]",
+        ))
+        .param(
+            ParamSpec::optional("threads", ParamKind::Int, ParamValue::Int(2), "ray-casting threads")
+                .with_range(1.0, 64.0),
+        )
+        .param(ParamSpec::optional(
+            "out_dir",
+            ParamKind::String,
+            ParamValue::String("map_eval".into()),
+            "output folder (relative to the graph file; created)",
+        ))
+        .param(ParamSpec::optional(
+            "name",
+            ParamKind::String,
+            ParamValue::String("map".into()),
+            "file stem of the outputs",
+        ))
+        .param(ParamSpec::optional(
+            "method",
+            ParamKind::String,
+            ParamValue::String("estimate".into()),
+            "method name of the table row",
+        ))
+        .param(ParamSpec::optional(
+            "sequence",
+            ParamKind::String,
+            ParamValue::String("sequence".into()),
+            "sequence name of the table row",
+        ))
+        .param(ParamSpec::optional(
+            "ceiling",
+            ParamKind::Float,
+            ParamValue::Float(2.0),
+            "top-down PNG: voxels above this world z are removed, m",
+        ))
+        .input(PortSpec::new(
+            "estimate",
+            DepthImage::schema(None, None),
+            "estimated depth (cfar, learned)",
+        ))
+        .input(PortSpec::new(
+            "reference",
+            DepthImage::schema(None, None),
+            "reference depth (lidar-depth)",
+        ))
+        .input(PortSpec::new(
+            "pose",
+            Pose::schema(),
+            "T_world<-cascade at the frame's stamp",
+        ))
+    }
+
+    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let res = params.f64("resolution")?;
+        let map = || {
+            OccupancyMap::new(res, SensorModel::default())
+                .map_err(|e| PluginError::new(e.to_string()))
+        };
+        let e = params.f64_list("extrinsics")?;
+        let extrinsics = <[f64; 7]>::try_from(e.as_slice())
+            .ok()
+            .and_then(Rigid::from_array)
+            .ok_or_else(|| {
+                PluginError::new(format!(
+                    "param `extrinsics` must be 7 finite numbers [x, y, z, qx, qy, qz, qw] with a \
+                     non-zero quaternion, found {e:?}"
+                ))
+            })?;
+        let name = params.str("name")?.to_string();
+        if name.is_empty() || name.contains(['/', '\\']) {
+            return Err(PluginError::new(format!(
+                "param `name` must be a plain file stem, found {name:?}"
+            )));
+        }
+        let r = params.f64("max_range")?;
+        Ok(MapEval {
+            id: ctx.node_id.clone(),
+            estimate: map()?,
+            reference: map()?,
+            integrator: ScanIntegrator::new(params.usize("threads")?),
+            extrinsics,
+            max_range: (r > 0.0).then_some(r),
+            out_dir: ctx.resolve_path(params.str("out_dir")?),
+            name,
+            method: params.str("method")?.to_string(),
+            sequence: params.str("sequence")?.to_string(),
+            ceiling: params.f64("ceiling")?,
+            points: Vec::new(),
+            frames: 0,
+        })
+    }
+
+    fn process(&mut self, inputs: &Inputs, _outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        let estimate = DepthImage::view(inputs.require("estimate")?)?;
+        let reference = DepthImage::view(inputs.require("reference")?)?;
+        let pose = Pose::read(inputs.require("pose")?)?;
+        let world = Rigid::from_array(pose.to_array())
+            .ok_or_else(|| PluginError::new(format!("pose {pose:?} is not a rigid transform")))?;
+        let sensor = world.compose(&self.extrinsics);
+        self.integrate(Which::Estimate, &estimate, &sensor);
+        self.integrate(Which::Reference, &reference, &sensor);
+        self.frames += 1;
+        Ok(Flow::Continue)
+    }
+
+    fn stop(&mut self) -> Result<(), PluginError> {
+        let dir = &self.out_dir;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| PluginError::new(format!("cannot create {}: {e}", dir.display())))?;
+        let write = |file: String, text: &str| -> Result<(), PluginError> {
+            let p = dir.join(file);
+            std::fs::write(&p, text)
+                .map_err(|e| PluginError::new(format!("cannot write {}: {e}", p.display())))
+        };
+        self.estimate.prune();
+        self.reference.prune();
+        let m = self.comparison();
+        let row = format!("{} ({})", self.method, self.sequence);
+        write(
+            format!("{}_eval.md", self.name),
+            &markdown_table(&[(row, m)]),
+        )?;
+        write(
+            format!("{}_eval.json", self.name),
+            &comparison_json(&self.method, &self.sequence, self.frames, &m),
+        )?;
+        let bt = dir.join(format!("{}.bt", self.name));
+        save_bt(&self.estimate, &bt)
+            .map_err(|e| PluginError::new(format!("{}: {e}", bt.display())))?;
+        match top_down(&self.estimate, self.ceiling, 4) {
+            Ok(img) => {
+                let png = dir.join(format!("{}_topdown.png", self.name));
+                write_png(&img, &png)
+                    .map_err(|e| PluginError::new(format!("{}: {e}", png.display())))?;
+            }
+            Err(ExportError::NothingToDraw) => {}
+            Err(e) => return Err(PluginError::new(e.to_string())),
+        }
+        tracing::info!(node = %self.id, frames = self.frames,
+            "map-eval: {} vs reference map: precision {:.3}, recall {:.3}, F-score {:.3}, Chamfer {:.3} m ({} / {} occupied voxels), in {}",
+            self.method, m.precision, m.recall, m.f_score, m.chamfer_m, m.candidate_occupied, m.reference_occupied, dir.display());
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_json_row_names_its_fields_and_writes_nan_as_null() {
+        let m = MapComparison {
+            reference_occupied: 10,
+            candidate_occupied: 0,
+            true_positives: 0,
+            precision: f64::NAN,
+            recall: 0.0,
+            f_score: 0.0,
+            candidate_to_reference_m: f64::NAN,
+            reference_to_candidate_m: f64::INFINITY,
+            chamfer_m: f64::NAN,
+        };
+        let j: serde_json::Value =
+            serde_json::from_str(&comparison_json("CFAR", "hallway \"7\"", 3, &m)).unwrap();
+        assert_eq!(j["method"], "CFAR");
+        assert_eq!(j["sequence"], "hallway \"7\"");
+        assert_eq!(j["frames"], 3);
+        assert!(j["precision"].is_null() && j["reference_to_candidate_m"].is_null());
+        assert_eq!(j["recall"], 0.0);
+        assert_eq!(j["reference_occupied"], 10);
+    }
+}
