@@ -1,0 +1,577 @@
+//! The factors of plane SLAM with their residuals and analytic Jacobians
+//! (tangent spaces: [`crate::lie`] for poses, [`crate::plane`] for planes).
+//!
+//! - [`FactorKind::PosePrior`]: fixes the gauge, `r = [R0^T (t - t0); Log(R0^T R)]`.
+//! - [`FactorKind::Odometry`]: between-factor on consecutive poses,
+//!   `r = [Rz^T (Ri^T (tj - ti) - tz); Log(Rz^T Ri^T Rj)]`.
+//! - [`FactorKind::PlaneObservation`]: the relative plane factor (eq.
+//!   6.10-6.11): the plane is stored in its base pose `b`; seen from pose
+//!   `c` it predicts `pi_c = (T_b^-1 T_c)^T pi_b` (eq. 6.9 with
+//!   `T_cb^-T = T_bc^T`) and `r = Log(q(pi_c)^-1 q(measured))` on S^3.
+//! - [`FactorKind::Perpendicular`] / [`FactorKind::Parallel`]: structural
+//!   constraints (eq. 6.12-6.13) on the normals of two planes in their base
+//!   poses, `m = R1^T R2 n2`: `r = n1 . m` or `r = n1 x m`.
+
+use crate::lie::{right_jacobian_inverse, skew, so3_log};
+use crate::plane::{Plane, right_matrix, s3_log_with_jacobian};
+use crate::robust_kernel::RobustKernel;
+use nalgebra::{
+    DMatrix, DVector, Isometry3, Matrix3, Matrix3x4, Matrix4, Matrix4x3, SMatrix, Vector3, Vector4,
+};
+use serde::{Deserialize, Serialize};
+
+/// A variable of the graph.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum VarKey {
+    /// Pose number `i` (6 tangent dimensions).
+    Pose(usize),
+    /// Plane number `j` (3 tangent dimensions).
+    Plane(usize),
+}
+
+impl VarKey {
+    /// Tangent dimension.
+    pub fn dim(&self) -> usize {
+        match self {
+            VarKey::Pose(_) => 6,
+            VarKey::Plane(_) => 3,
+        }
+    }
+}
+
+/// The current estimate of every variable.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Values {
+    /// Poses T_world<-keyframe.
+    pub poses: Vec<Isometry3<f64>>,
+    /// Planes, each in its base pose's frame.
+    pub planes: Vec<Plane>,
+}
+
+/// What a factor measures.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FactorKind {
+    /// A prior on one pose.
+    PosePrior {
+        /// The pose.
+        pose: usize,
+        /// Its prior value.
+        prior: Isometry3<f64>,
+    },
+    /// Relative motion from `from` to `to`, T_from<-to.
+    Odometry {
+        /// Earlier pose.
+        from: usize,
+        /// Later pose.
+        to: usize,
+        /// Measured T_from<-to.
+        measured: Isometry3<f64>,
+    },
+    /// Plane `plane` (stored in pose `base`) measured from pose `pose`.
+    PlaneObservation {
+        /// The plane's base pose.
+        base: usize,
+        /// The observing pose (may equal `base`).
+        pose: usize,
+        /// The plane.
+        plane: usize,
+        /// The measurement, in the observing pose's frame.
+        measured: Plane,
+    },
+    /// The normals of two planes are perpendicular.
+    Perpendicular {
+        /// First plane and its base pose.
+        a: (usize, usize),
+        /// Second plane and its base pose.
+        b: (usize, usize),
+    },
+    /// The normals of two planes are parallel (or anti-parallel).
+    Parallel {
+        /// First plane and its base pose.
+        a: (usize, usize),
+        /// Second plane and its base pose.
+        b: (usize, usize),
+    },
+}
+
+/// A factor: measurement, per-component standard deviations, robust kernel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Factor {
+    /// What it measures.
+    pub kind: FactorKind,
+    /// Standard deviation of each residual component.
+    pub sigmas: Vec<f64>,
+    /// Robust kernel on the whitened residual norm.
+    pub kernel: RobustKernel,
+}
+
+/// A factor linearised at the current values: whitened residual and
+/// whitened Jacobian blocks, one per distinct variable.
+#[derive(Clone, Debug)]
+pub struct Linearized {
+    /// Whitened residual.
+    pub residual: DVector<f64>,
+    /// Whitened Jacobian block of each variable.
+    pub blocks: Vec<(VarKey, DMatrix<f64>)>,
+}
+
+fn push_block(
+    blocks: &mut Vec<(VarKey, DMatrix<f64>)>,
+    rows: usize,
+    key: VarKey,
+    block: &DMatrix<f64>,
+    col_offset: usize,
+) {
+    let cols = key.dim();
+    let part = block.view((0, col_offset), (rows, cols)).into_owned();
+    match blocks.iter_mut().find(|(k, _)| *k == key) {
+        Some((_, m)) => *m += part,
+        None => blocks.push((key, part)),
+    }
+}
+
+/// Jacobian of the normalised plane direction `pi / |pi|` in `pi`.
+fn normalise_jacobian(pi: &Vector4<f64>) -> Matrix4<f64> {
+    let n = pi.norm();
+    let u = pi / n;
+    (Matrix4::identity() - u * u.transpose()) / n
+}
+
+/// Residual of a predicted (not necessarily unit) plane against a
+/// measurement, with its Jacobian in the predicted 4-vector.
+fn plane_error(pred: &Vector4<f64>, measured: &Plane) -> (Vector3<f64>, Matrix3x4<f64>) {
+    let p = pred.normalize();
+    let m = if p.dot(measured.coords()) < 0.0 {
+        -measured.coords()
+    } else {
+        *measured.coords()
+    };
+    // conj(p) * m = right_matrix(m) * conj(p) = right_matrix(m) * C * p.
+    let c = Matrix4::from_diagonal(&Vector4::new(-1.0, -1.0, -1.0, 1.0));
+    let a = right_matrix(&m) * c;
+    let (r, dlog) = s3_log_with_jacobian(&(a * p));
+    (r, dlog * a * normalise_jacobian(pred))
+}
+
+/// Unit normal of a plane and its Jacobian in the plane's tangent step.
+fn normal_with_jacobian(plane: &Plane) -> (Vector3<f64>, Matrix3<f64>) {
+    let v = plane.coords().fixed_rows::<3>(0).into_owned();
+    let nv = v.norm();
+    let n = v / nv;
+    let dn_dv = (Matrix3::identity() - n * n.transpose()) / nv;
+    let dpi: Matrix4x3<f64> = plane.retract_jacobian();
+    (n, dn_dv * dpi.fixed_rows::<3>(0))
+}
+
+fn to_dynamic<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
+    DMatrix::from_column_slice(R, C, m.as_slice())
+}
+
+impl Factor {
+    /// Number of residual components.
+    pub fn dim(&self) -> usize {
+        match self.kind {
+            FactorKind::PosePrior { .. } | FactorKind::Odometry { .. } => 6,
+            FactorKind::PlaneObservation { .. } | FactorKind::Parallel { .. } => 3,
+            FactorKind::Perpendicular { .. } => 1,
+        }
+    }
+
+    /// The variables it touches (distinct).
+    pub fn keys(&self) -> Vec<VarKey> {
+        let mut k = match self.kind {
+            FactorKind::PosePrior { pose, .. } => vec![VarKey::Pose(pose)],
+            FactorKind::Odometry { from, to, .. } => vec![VarKey::Pose(from), VarKey::Pose(to)],
+            FactorKind::PlaneObservation {
+                base, pose, plane, ..
+            } => vec![VarKey::Pose(base), VarKey::Pose(pose), VarKey::Plane(plane)],
+            FactorKind::Perpendicular { a, b } | FactorKind::Parallel { a, b } => vec![
+                VarKey::Plane(a.0),
+                VarKey::Pose(a.1),
+                VarKey::Plane(b.0),
+                VarKey::Pose(b.1),
+            ],
+        };
+        if let FactorKind::PlaneObservation { base, pose, .. } = self.kind
+            && base == pose
+        {
+            // Seen from its own base pose, the plane factor is unary.
+            k.drain(..2);
+        }
+        k.sort();
+        k.dedup();
+        k
+    }
+
+    /// Unwhitened residual and Jacobians (columns: the variables in the
+    /// order of `layout`, each `dim` wide).
+    fn evaluate(&self, v: &Values) -> (DVector<f64>, Vec<(VarKey, DMatrix<f64>)>) {
+        let mut blocks = Vec::new();
+        match &self.kind {
+            FactorKind::PosePrior { pose, prior } => {
+                let t = &v.poses[*pose];
+                let r0t = prior.rotation.inverse();
+                let rt = r0t * (t.translation.vector - prior.translation.vector);
+                let rr = so3_log(&(r0t * t.rotation));
+                let mut j = DMatrix::zeros(6, 6);
+                j.view_mut((0, 0), (3, 3))
+                    .copy_from(&(r0t * t.rotation).to_rotation_matrix().into_inner());
+                j.view_mut((3, 3), (3, 3))
+                    .copy_from(&right_jacobian_inverse(&rr));
+                push_block(&mut blocks, 6, VarKey::Pose(*pose), &j, 0);
+                let mut r = DVector::zeros(6);
+                r.rows_mut(0, 3).copy_from(&rt);
+                r.rows_mut(3, 3).copy_from(&rr);
+                (r, blocks)
+            }
+            FactorKind::Odometry { from, to, measured } => {
+                let (ti, tj) = (&v.poses[*from], &v.poses[*to]);
+                let rz_t = measured
+                    .rotation
+                    .inverse()
+                    .to_rotation_matrix()
+                    .into_inner();
+                let ri = ti.rotation.to_rotation_matrix().into_inner();
+                let rj = tj.rotation.to_rotation_matrix().into_inner();
+                let delta = tj.translation.vector - ti.translation.vector;
+                let local = ri.transpose() * delta;
+                let rt = rz_t * (local - measured.translation.vector);
+                let rr =
+                    so3_log(&(measured.rotation.inverse() * ti.rotation.inverse() * tj.rotation));
+                let jr = right_jacobian_inverse(&rr);
+                let mut j = DMatrix::zeros(6, 12);
+                j.view_mut((0, 0), (3, 3)).copy_from(&(-rz_t));
+                j.view_mut((0, 3), (3, 3)).copy_from(&(rz_t * skew(&local)));
+                j.view_mut((3, 3), (3, 3))
+                    .copy_from(&(-jr * rj.transpose() * ri));
+                j.view_mut((0, 6), (3, 3))
+                    .copy_from(&(rz_t * ri.transpose() * rj));
+                j.view_mut((3, 9), (3, 3)).copy_from(&jr);
+                push_block(&mut blocks, 6, VarKey::Pose(*from), &j, 0);
+                push_block(&mut blocks, 6, VarKey::Pose(*to), &j, 6);
+                let mut r = DVector::zeros(6);
+                r.rows_mut(0, 3).copy_from(&rt);
+                r.rows_mut(3, 3).copy_from(&rr);
+                (r, blocks)
+            }
+            FactorKind::PlaneObservation {
+                base,
+                pose,
+                plane,
+                measured,
+            } => {
+                let pi = &v.planes[*plane];
+                let pib = *pi.coords();
+                if base == pose {
+                    let (r, de) = plane_error(&pib, measured);
+                    let j = de * pi.retract_jacobian();
+                    push_block(&mut blocks, 3, VarKey::Plane(*plane), &to_dynamic(&j), 0);
+                    return (DVector::from_column_slice(r.as_slice()), blocks);
+                }
+                let t_bc = v.poses[*base].inverse() * v.poses[*pose];
+                let r_bc = t_bc.rotation.to_rotation_matrix().into_inner();
+                // M = T_bc^T = [[R^T, 0], [t^T, 1]].
+                let mut m = Matrix4::zeros();
+                m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r_bc.transpose());
+                m.fixed_view_mut::<1, 3>(3, 0)
+                    .copy_from(&t_bc.translation.vector.transpose());
+                m[(3, 3)] = 1.0;
+                let pred = m * pib;
+                let (r, de) = plane_error(&pred, measured);
+                let nc = pred.fixed_rows::<3>(0).into_owned();
+                let nb = pib.fixed_rows::<3>(0).into_owned();
+                // Observing pose, T_bc Exp(xi): pred' = Exp(xi)^T pred.
+                let mut dc = SMatrix::<f64, 4, 6>::zeros();
+                dc.fixed_view_mut::<1, 3>(3, 0).copy_from(&nc.transpose());
+                dc.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&nc));
+                // Base pose, Exp(-xi) T_bc: pred' = M Exp(-xi)^T pi_b.
+                let mut db_inner = SMatrix::<f64, 4, 6>::zeros();
+                db_inner
+                    .fixed_view_mut::<1, 3>(3, 0)
+                    .copy_from(&(-nb.transpose()));
+                db_inner
+                    .fixed_view_mut::<3, 3>(0, 3)
+                    .copy_from(&(-skew(&nb)));
+                let db = m * db_inner;
+                let dpi = m * pi.retract_jacobian();
+                push_block(
+                    &mut blocks,
+                    3,
+                    VarKey::Pose(*base),
+                    &to_dynamic(&(de * db)),
+                    0,
+                );
+                push_block(
+                    &mut blocks,
+                    3,
+                    VarKey::Pose(*pose),
+                    &to_dynamic(&(de * dc)),
+                    0,
+                );
+                push_block(
+                    &mut blocks,
+                    3,
+                    VarKey::Plane(*plane),
+                    &to_dynamic(&(de * dpi)),
+                    0,
+                );
+                (DVector::from_column_slice(r.as_slice()), blocks)
+            }
+            FactorKind::Perpendicular { a, b } | FactorKind::Parallel { a, b } => {
+                let perpendicular = matches!(self.kind, FactorKind::Perpendicular { .. });
+                let (n1, dn1) = normal_with_jacobian(&v.planes[a.0]);
+                let (n2, dn2) = normal_with_jacobian(&v.planes[b.0]);
+                let r1 = v.poses[a.1].rotation.to_rotation_matrix().into_inner();
+                let r2 = v.poses[b.1].rotation.to_rotation_matrix().into_inner();
+                let r12 = r1.transpose() * r2;
+                let m = r12 * n2;
+                let dm_dphi1 = skew(&m);
+                let dm_dphi2 = -r12 * skew(&n2);
+                let dm_ddelta2 = r12 * dn2;
+                let (r, dr_dn1, dr_dm): (DVector<f64>, DMatrix<f64>, DMatrix<f64>) =
+                    if perpendicular {
+                        (
+                            DVector::from_element(1, n1.dot(&m)),
+                            to_dynamic(&m.transpose()),
+                            to_dynamic(&n1.transpose()),
+                        )
+                    } else {
+                        (
+                            DVector::from_column_slice(n1.cross(&m).as_slice()),
+                            to_dynamic(&(-skew(&m))),
+                            to_dynamic(&skew(&n1)),
+                        )
+                    };
+                let rows = r.len();
+                let pose_block = |dphi: &Matrix3<f64>| {
+                    let mut j = DMatrix::zeros(rows, 6);
+                    j.view_mut((0, 3), (rows, 3))
+                        .copy_from(&(&dr_dm * to_dynamic(dphi)));
+                    j
+                };
+                push_block(
+                    &mut blocks,
+                    rows,
+                    VarKey::Plane(a.0),
+                    &(&dr_dn1 * to_dynamic(&dn1)),
+                    0,
+                );
+                push_block(
+                    &mut blocks,
+                    rows,
+                    VarKey::Plane(b.0),
+                    &(&dr_dm * to_dynamic(&dm_ddelta2)),
+                    0,
+                );
+                push_block(
+                    &mut blocks,
+                    rows,
+                    VarKey::Pose(a.1),
+                    &pose_block(&dm_dphi1),
+                    0,
+                );
+                push_block(
+                    &mut blocks,
+                    rows,
+                    VarKey::Pose(b.1),
+                    &pose_block(&dm_dphi2),
+                    0,
+                );
+                (r, blocks)
+            }
+        }
+    }
+
+    /// The whitened residual only.
+    pub fn whitened_residual(&self, v: &Values) -> DVector<f64> {
+        let (mut r, _) = self.evaluate(v);
+        for (x, s) in r.iter_mut().zip(&self.sigmas) {
+            *x /= s;
+        }
+        r
+    }
+
+    /// Robust loss at `v` (the factor's share of the graph error).
+    pub fn error(&self, v: &Values) -> f64 {
+        self.kernel.loss(self.whitened_residual(v).norm())
+    }
+
+    /// Whitened residual and Jacobian blocks at `v` (no robust weight).
+    pub fn linearize(&self, v: &Values) -> Linearized {
+        let (mut r, mut blocks) = self.evaluate(v);
+        for (i, s) in self.sigmas.iter().enumerate() {
+            r[i] /= s;
+            for (_, j) in blocks.iter_mut() {
+                j.row_mut(i).scale_mut(1.0 / s);
+            }
+        }
+        Linearized {
+            residual: r,
+            blocks,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lie::retract_pose;
+    use nalgebra::{Translation3, UnitQuaternion, Vector6};
+
+    fn pose(t: [f64; 3], r: [f64; 3]) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(t[0], t[1], t[2]),
+            UnitQuaternion::from_scaled_axis(Vector3::new(r[0], r[1], r[2])),
+        )
+    }
+
+    fn values() -> Values {
+        Values {
+            poses: vec![
+                pose([0.2, -0.1, 0.3], [0.1, 0.05, 0.4]),
+                pose([1.5, 0.4, 0.2], [-0.05, 0.1, 0.9]),
+                pose([2.4, 1.1, 0.1], [0.02, -0.08, 1.3]),
+            ],
+            planes: vec![
+                Plane::from_normal_distance(&Vector3::new(0.1, 0.98, 0.05), 1.4).unwrap(),
+                Plane::from_normal_distance(&Vector3::new(0.97, -0.1, 0.1), -2.5).unwrap(),
+                Plane::from_normal_distance(&Vector3::new(0.05, 0.02, 1.0), 0.6).unwrap(),
+            ],
+        }
+    }
+
+    fn moved(v: &Values, key: VarKey, k: usize, h: f64) -> Values {
+        let mut out = v.clone();
+        match key {
+            VarKey::Pose(i) => {
+                let mut xi = Vector6::zeros();
+                xi[k] = h;
+                out.poses[i] = retract_pose(&v.poses[i], &xi);
+            }
+            VarKey::Plane(j) => {
+                let mut d = Vector3::zeros();
+                d[k] = h;
+                out.planes[j] = v.planes[j].retract(&d);
+            }
+        }
+        out
+    }
+
+    fn check_jacobians(f: &Factor, v: &Values) {
+        let lin = f.linearize(v);
+        assert_eq!(
+            lin.blocks
+                .iter()
+                .map(|(k, _)| *k)
+                .collect::<std::collections::BTreeSet<_>>(),
+            f.keys().into_iter().collect(),
+            "{:?}",
+            f.kind
+        );
+        let h = 1e-6;
+        for (key, j) in &lin.blocks {
+            for k in 0..key.dim() {
+                let plus = f.whitened_residual(&moved(v, *key, k, h));
+                let minus = f.whitened_residual(&moved(v, *key, k, -h));
+                let col = (plus - minus) / (2.0 * h);
+                let err = (&col - j.column(k)).norm();
+                assert!(
+                    err < 1e-5 * (1.0 + col.norm()),
+                    "{:?} {key:?} column {k}: numeric {col} analytic {}",
+                    f.kind,
+                    j.column(k)
+                );
+            }
+        }
+    }
+
+    fn factor(kind: FactorKind, dim: usize) -> Factor {
+        Factor {
+            kind,
+            sigmas: (0..dim).map(|i| 0.1 + 0.05 * i as f64).collect(),
+            kernel: RobustKernel::None,
+        }
+    }
+
+    #[test]
+    fn plane_factor_jacobians_match_finite_differences() {
+        let v = values();
+        let measured = Plane::from_normal_distance(&Vector3::new(0.2, 0.95, -0.1), 1.1).unwrap();
+        // Relative (ternary), with the measurement's sign flipped too, and
+        // the unary case (observed from its base pose).
+        for (base, pose, m) in [
+            (0, 2, measured),
+            (1, 0, measured.canonical()),
+            (1, 1, measured),
+        ] {
+            let m = if base == 1 {
+                Plane::from_coords(&-m.coords()).unwrap()
+            } else {
+                m
+            };
+            let f = factor(
+                FactorKind::PlaneObservation {
+                    base,
+                    pose,
+                    plane: 0,
+                    measured: m,
+                },
+                3,
+            );
+            check_jacobians(&f, &v);
+        }
+    }
+
+    #[test]
+    fn structural_factor_jacobians_match_finite_differences() {
+        let v = values();
+        for (a, b) in [((0, 0), (1, 2)), ((0, 1), (2, 1)), ((2, 0), (1, 2))] {
+            check_jacobians(&factor(FactorKind::Perpendicular { a, b }, 1), &v);
+            check_jacobians(&factor(FactorKind::Parallel { a, b }, 3), &v);
+        }
+    }
+
+    #[test]
+    fn pose_factor_jacobians_match_finite_differences() {
+        let v = values();
+        let measured = pose([1.1, 0.3, -0.1], [0.05, 0.02, 0.45]);
+        check_jacobians(
+            &factor(
+                FactorKind::Odometry {
+                    from: 0,
+                    to: 1,
+                    measured,
+                },
+                6,
+            ),
+            &v,
+        );
+        check_jacobians(
+            &factor(
+                FactorKind::PosePrior {
+                    pose: 2,
+                    prior: pose([2.0, 1.0, 0.0], [0.0, 0.0, 1.2]),
+                },
+                6,
+            ),
+            &v,
+        );
+    }
+
+    #[test]
+    fn a_relative_plane_observation_is_exact_for_the_true_plane() {
+        let v = values();
+        let world = v.planes[0].transformed(&v.poses[0]);
+        let seen = world.transformed(&v.poses[2].inverse());
+        let f = factor(
+            FactorKind::PlaneObservation {
+                base: 0,
+                pose: 2,
+                plane: 0,
+                measured: seen,
+            },
+            3,
+        );
+        assert!(f.whitened_residual(&v).norm() < 1e-12);
+    }
+}

@@ -1,0 +1,11 @@
+//! `plane-slam`: SLAM with infinite planes (thesis section 6.3).
+
+#![warn(missing_docs)]
+
+pub mod factor;
+pub mod factor_graph;
+pub mod levenberg_marquardt;
+pub mod lie;
+pub mod plane;
+pub mod robust_kernel;
+pub mod solver;
