@@ -2,10 +2,13 @@
 
 #![warn(missing_docs)]
 
+pub mod association;
 pub mod factor;
 pub mod factor_graph;
 pub mod levenberg_marquardt;
 pub mod lie;
+pub mod local_map;
 pub mod plane;
+pub mod plane_extraction;
 pub mod robust_kernel;
 pub mod solver;
