@@ -5,10 +5,12 @@
 pub mod association;
 pub mod factor;
 pub mod factor_graph;
+pub mod graph_export;
 pub mod levenberg_marquardt;
 pub mod lie;
 pub mod local_map;
 pub mod plane;
 pub mod plane_extraction;
+pub mod plane_slam_system;
 pub mod robust_kernel;
 pub mod solver;

@@ -1,0 +1,439 @@
+//! The plane SLAM system of thesis section 6.3.2 without the dataflow
+//! plumbing: frames (odometry pose + depth points) go in, submaps of K
+//! frames are accumulated, planes are extracted, associated and added to
+//! the factor graph, and the graph is re-optimised after every submap.
+//!
+//! Variables are keyframes, one per submap (its last frame, the anchor),
+//! and planes, each stored in the keyframe that first saw it. A frame's
+//! pose is its keyframe's optimised pose composed with the odometry from
+//! the keyframe to the frame; frames after the latest keyframe hang off it
+//! until their own submap closes.
+
+use crate::association::{AssociationParams, PlaneWithCentre, associate, normal_angle};
+use crate::factor::{Factor, FactorKind, Values};
+use crate::factor_graph::FactorGraph;
+use crate::graph_export::export_graph;
+use crate::levenberg_marquardt::LevenbergMarquardt;
+use crate::local_map::{LocalMap, VoxelPointMap};
+use crate::plane_extraction::{RansacParams, extract_planes};
+use crate::robust_kernel::RobustKernel;
+use crate::solver::{GraphSolver, SolveError, SolveReport};
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::Serialize;
+
+/// Everything that can be tuned.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SlamParams {
+    /// Frames per submap (K).
+    pub submap_frames: usize,
+    /// Voxel edge of the submap, m.
+    pub voxel_size: f64,
+    /// Depth points farther than this are not used, m.
+    pub max_range: f64,
+    /// Plane extraction.
+    pub ransac: RansacParams,
+    /// Plane association.
+    pub association: AssociationParams,
+    /// Planes within this angle of parallel or perpendicular get a
+    /// structural factor, radians.
+    pub structural_angle: f64,
+    /// Standard deviation of a plane observation on S^3 (tangent units).
+    pub plane_sigma: f64,
+    /// Standard deviation of a structural constraint (dot / cross product).
+    pub structural_sigma: f64,
+    /// Odometry translation standard deviation per metre travelled.
+    pub odometry_translation_sigma: f64,
+    /// Odometry rotation standard deviation (rad) per metre travelled.
+    pub odometry_rotation_sigma: f64,
+    /// Robust kernel of plane and structural factors.
+    pub kernel: RobustKernel,
+    /// The optimiser.
+    pub solver: LevenbergMarquardt,
+    /// Keep every update's graph for export.
+    pub record_graphs: bool,
+}
+
+impl Default for SlamParams {
+    fn default() -> Self {
+        SlamParams {
+            submap_frames: 8,
+            voxel_size: 0.1,
+            max_range: 7.5,
+            ransac: RansacParams::default(),
+            association: AssociationParams::default(),
+            structural_angle: 5f64.to_radians(),
+            plane_sigma: 0.02,
+            structural_sigma: 0.02,
+            odometry_translation_sigma: 0.05,
+            odometry_rotation_sigma: 0.02,
+            kernel: RobustKernel::Huber(1.345),
+            solver: LevenbergMarquardt::default(),
+            record_graphs: false,
+        }
+    }
+}
+
+/// Why a frame could not be processed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SlamError {
+    /// The optimiser failed.
+    Solve(SolveError),
+}
+
+impl std::fmt::Display for SlamError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Solve(e) => write!(f, "optimisation failed: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for SlamError {}
+
+/// A known plane.
+#[derive(Clone, Debug)]
+pub struct Landmark {
+    /// Keyframe it is stored in (its first sighting).
+    pub base: usize,
+    /// Mean of its sightings' inlier centroids, in the base frame.
+    pub centre: Vector3<f64>,
+    /// Sightings (submaps that saw it).
+    pub sightings: usize,
+    /// Some inlier points of each sighting, base frame (for pictures).
+    pub points: Vec<Point3<f64>>,
+}
+
+/// What one submap update did.
+#[derive(Clone, Debug, Serialize)]
+pub struct UpdateRecord {
+    /// Keyframe added.
+    pub keyframe: usize,
+    /// Planes extracted from the submap.
+    pub detected: usize,
+    /// Of them, matched to known planes.
+    pub associated: usize,
+    /// Variables and factors after the update.
+    pub poses: usize,
+    /// Planes in the graph.
+    pub planes: usize,
+    /// Factors in the graph.
+    pub factors: usize,
+    /// The solve.
+    pub solve: SolveReport,
+}
+
+struct Frame {
+    odometry: Isometry3<f64>,
+    /// Keyframe whose pose it hangs off (None: before the first keyframe).
+    keyframe: Option<usize>,
+}
+
+/// The plane SLAM system.
+pub struct PlaneSlam {
+    params: SlamParams,
+    map: Box<dyn LocalMap + Send>,
+    graph: FactorGraph,
+    values: Values,
+    landmarks: Vec<Landmark>,
+    keyframe_odometry: Vec<Isometry3<f64>>,
+    frames: Vec<Frame>,
+    pending: usize,
+    updates: Vec<UpdateRecord>,
+    exported: Vec<serde_json::Value>,
+}
+
+const POINTS_PER_SIGHTING: usize = 300;
+
+impl PlaneSlam {
+    /// A system with the voxel submap.
+    pub fn new(params: SlamParams) -> PlaneSlam {
+        let map = Box::new(VoxelPointMap::new(params.voxel_size, 1));
+        PlaneSlam::with_map(params, map)
+    }
+
+    /// A system with any local map implementation.
+    pub fn with_map(params: SlamParams, map: Box<dyn LocalMap + Send>) -> PlaneSlam {
+        PlaneSlam {
+            params,
+            map,
+            graph: FactorGraph::default(),
+            values: Values::default(),
+            landmarks: Vec::new(),
+            keyframe_odometry: Vec::new(),
+            frames: Vec::new(),
+            pending: 0,
+            updates: Vec::new(),
+            exported: Vec::new(),
+        }
+    }
+
+    /// Adds one frame: its odometry pose (T_odom<-sensor) and its depth
+    /// points in the sensor frame. Closes and optimises a submap every
+    /// `submap_frames` frames. Returns the frame's current pose estimate.
+    pub fn add_frame(
+        &mut self,
+        odometry: Isometry3<f64>,
+        points: &[Point3<f64>],
+    ) -> Result<Isometry3<f64>, SlamError> {
+        let r2 = self.params.max_range * self.params.max_range;
+        let near: Vec<Point3<f64>> = points
+            .iter()
+            .filter(|p| p.coords.norm_squared() <= r2)
+            .copied()
+            .collect();
+        self.map.insert_scan(&odometry, &near);
+        self.frames.push(Frame {
+            odometry,
+            keyframe: self.keyframe_odometry.len().checked_sub(1),
+        });
+        self.pending += 1;
+        if self.pending >= self.params.submap_frames.max(1) {
+            self.close_submap()?;
+        }
+        Ok(self.frame_pose(self.frames.len() - 1))
+    }
+
+    /// Ends the stream: a last partial submap of at least half the size is
+    /// closed too.
+    pub fn finish(&mut self) -> Result<(), SlamError> {
+        if self.pending > 0 && 2 * self.pending >= self.params.submap_frames {
+            self.close_submap()?;
+        }
+        Ok(())
+    }
+
+    fn frame_pose(&self, f: usize) -> Isometry3<f64> {
+        let frame = &self.frames[f];
+        match frame.keyframe {
+            Some(k) => self.values.poses[k] * self.keyframe_odometry[k].inverse() * frame.odometry,
+            None => frame.odometry,
+        }
+    }
+
+    /// The optimised pose of every frame so far (T_world<-sensor; the world
+    /// is the odometry frame, anchored by a prior on the first keyframe).
+    pub fn trajectory(&self) -> Vec<Isometry3<f64>> {
+        (0..self.frames.len()).map(|f| self.frame_pose(f)).collect()
+    }
+
+    /// The planes in the world frame, with their ids (landmark indices) and
+    /// centres.
+    pub fn plane_map(&self) -> Vec<(u32, PlaneWithCentre)> {
+        (0..self.landmarks.len())
+            .map(|j| (j as u32, self.world_plane(j)))
+            .collect()
+    }
+
+    /// The landmarks (base frames, points).
+    pub fn landmarks(&self) -> &[Landmark] {
+        &self.landmarks
+    }
+
+    /// Current variable values.
+    pub fn values(&self) -> &Values {
+        &self.values
+    }
+
+    /// The factor graph.
+    pub fn graph(&self) -> &FactorGraph {
+        &self.graph
+    }
+
+    /// One record per submap update.
+    pub fn updates(&self) -> &[UpdateRecord] {
+        &self.updates
+    }
+
+    /// The recorded graphs (when `record_graphs`), one JSON object each.
+    pub fn exported_graphs(&self) -> &[serde_json::Value] {
+        &self.exported
+    }
+
+    fn world_plane(&self, j: usize) -> PlaneWithCentre {
+        let l = &self.landmarks[j];
+        let t = &self.values.poses[l.base];
+        PlaneWithCentre {
+            plane: self.values.planes[j].transformed(t).canonical(),
+            centre: (t * Point3::from(l.centre)).coords,
+        }
+    }
+
+    fn factor(&self, kind: FactorKind, sigma: f64, dim: usize, kernel: RobustKernel) -> Factor {
+        Factor {
+            kind,
+            sigmas: vec![sigma; dim],
+            kernel,
+        }
+    }
+
+    fn add_keyframe(&mut self, anchor_odometry: Isometry3<f64>) -> usize {
+        let k = self.keyframe_odometry.len();
+        if k == 0 {
+            self.values.poses.push(anchor_odometry);
+            let prior = self.factor(
+                FactorKind::PosePrior {
+                    pose: 0,
+                    prior: anchor_odometry,
+                },
+                1e-3,
+                6,
+                RobustKernel::None,
+            );
+            self.graph.add(prior);
+        } else {
+            let measured = self.keyframe_odometry[k - 1].inverse() * anchor_odometry;
+            let dist = measured.translation.vector.norm().max(0.1);
+            self.values.poses.push(self.values.poses[k - 1] * measured);
+            let p = &self.params;
+            let (st, sr) = (
+                p.odometry_translation_sigma * dist,
+                p.odometry_rotation_sigma * dist,
+            );
+            self.graph.add(Factor {
+                kind: FactorKind::Odometry {
+                    from: k - 1,
+                    to: k,
+                    measured,
+                },
+                sigmas: vec![st, st, st, sr, sr, sr],
+                kernel: RobustKernel::None,
+            });
+        }
+        self.keyframe_odometry.push(anchor_odometry);
+        k
+    }
+
+    fn add_structural_factors(&mut self, j: usize) {
+        let pj = self.world_plane(j);
+        let (tol, sigma, kernel) = (
+            self.params.structural_angle,
+            self.params.structural_sigma,
+            self.params.kernel,
+        );
+        for i in 0..j {
+            let angle = normal_angle(&self.world_plane(i).plane, &pj.plane);
+            let a = (i, self.landmarks[i].base);
+            let b = (j, self.landmarks[j].base);
+            if angle < tol {
+                let f = self.factor(FactorKind::Parallel { a, b }, sigma, 3, kernel);
+                self.graph.add(f);
+            } else if (angle - std::f64::consts::FRAC_PI_2).abs() < tol {
+                let f = self.factor(FactorKind::Perpendicular { a, b }, sigma, 1, kernel);
+                self.graph.add(f);
+            }
+        }
+    }
+
+    fn close_submap(&mut self) -> Result<(), SlamError> {
+        let Some(last) = self.frames.last() else {
+            return Ok(());
+        };
+        let anchor_odometry = last.odometry;
+        let to_anchor = anchor_odometry.inverse();
+        let points: Vec<Point3<f64>> = self
+            .map
+            .surface_points()
+            .iter()
+            .map(|p| to_anchor * p)
+            .collect();
+        self.map.clear();
+        let first_pending = self.frames.len() - self.pending;
+        self.pending = 0;
+        let mut ransac = self.params.ransac.clone();
+        ransac.seed = ransac
+            .seed
+            .wrapping_add(self.keyframe_odometry.len() as u64);
+        let detections = extract_planes(&points, &ransac);
+
+        let k = self.add_keyframe(anchor_odometry);
+        for f in &mut self.frames[first_pending..] {
+            f.keyframe = Some(k);
+        }
+        let t_wk = self.values.poses[k];
+        let seen: Vec<PlaneWithCentre> = detections
+            .iter()
+            .map(|d| PlaneWithCentre {
+                plane: d.plane.transformed(&t_wk).canonical(),
+                centre: (t_wk * Point3::from(d.centroid)).coords,
+            })
+            .collect();
+        let known: Vec<PlaneWithCentre> = (0..self.landmarks.len())
+            .map(|j| self.world_plane(j))
+            .collect();
+        let matches = associate(&seen, &known, &self.params.association);
+        let (sigma, kernel) = (self.params.plane_sigma, self.params.kernel);
+        let mut associated = 0;
+        for (det, m) in detections.iter().zip(&matches) {
+            let step = (det.points.len() / POINTS_PER_SIGHTING).max(1);
+            let sample = det.points.iter().step_by(step);
+            match *m {
+                Some(j) => {
+                    associated += 1;
+                    let base = self.landmarks[j].base;
+                    let to_base = self.values.poses[base].inverse() * t_wk;
+                    let l = &mut self.landmarks[j];
+                    let c = (to_base * Point3::from(det.centroid)).coords;
+                    l.centre = (l.centre * l.sightings as f64 + c) / (l.sightings + 1) as f64;
+                    l.sightings += 1;
+                    l.points.extend(sample.map(|p| to_base * p));
+                    let f = self.factor(
+                        FactorKind::PlaneObservation {
+                            base,
+                            pose: k,
+                            plane: j,
+                            measured: det.plane,
+                        },
+                        sigma,
+                        3,
+                        kernel,
+                    );
+                    self.graph.add(f);
+                }
+                None => {
+                    let j = self.values.planes.len();
+                    self.values.planes.push(det.plane);
+                    self.landmarks.push(Landmark {
+                        base: k,
+                        centre: det.centroid,
+                        sightings: 1,
+                        points: sample.copied().collect(),
+                    });
+                    let f = self.factor(
+                        FactorKind::PlaneObservation {
+                            base: k,
+                            pose: k,
+                            plane: j,
+                            measured: det.plane,
+                        },
+                        sigma,
+                        3,
+                        kernel,
+                    );
+                    self.graph.add(f);
+                    self.add_structural_factors(j);
+                }
+            }
+        }
+        let start = self.params.record_graphs.then(|| self.values.clone());
+        let solve = self
+            .params
+            .solver
+            .clone()
+            .solve(&self.graph, &mut self.values)
+            .map_err(SlamError::Solve)?;
+        if let Some(start) = start {
+            self.exported
+                .push(export_graph(k, &self.graph, &start, &solve));
+        }
+        self.updates.push(UpdateRecord {
+            keyframe: k,
+            detected: detections.len(),
+            associated,
+            poses: self.values.poses.len(),
+            planes: self.values.planes.len(),
+            factors: self.graph.factors.len(),
+            solve,
+        });
+        Ok(())
+    }
+}

@@ -1,0 +1,130 @@
+//! `trajectory-eval`: a sink that compares an estimated trajectory and an
+//! odometry baseline with ground truth, frame by frame as they stream in,
+//! and at the end writes the ATE (after SE(3) Umeyama alignment) and RPE of
+//! both as a Markdown and JSON table, the three trajectories as TUM files,
+//! and a top-down picture of them.
+//!
+//! The library parts ([`trajectory_error`], [`alignment`], [`tum`],
+//! [`canvas`]) are used by `plane-slam` too.
+
+#![warn(missing_docs)]
+
+pub mod alignment;
+pub mod canvas;
+pub mod pose_conversion;
+pub mod report;
+pub mod trajectory_error;
+pub mod tum;
+
+use nalgebra::Isometry3;
+use radarflow_core::kinds::Pose;
+use radarflow_core::prelude::*;
+use std::path::PathBuf;
+
+/// The `trajectory-eval` plugin.
+pub struct TrajectoryEval {
+    id: String,
+    out_dir: PathBuf,
+    sequence: String,
+    rpe_delta: usize,
+    stamps: Vec<f64>,
+    truth: Vec<Isometry3<f64>>,
+    odometry: Vec<Isometry3<f64>>,
+    estimate: Vec<Isometry3<f64>>,
+}
+
+fn read(inputs: &Inputs, port: &str) -> Result<Isometry3<f64>, PluginError> {
+    let pose = Pose::read(inputs.require(port)?)?;
+    pose_conversion::isometry_of(&pose)
+        .map_err(|e| PluginError::new(format!("input `{port}`: {e}")))
+}
+
+impl Plugin for TrajectoryEval {
+    fn descriptor() -> PluginDescriptor {
+        PluginDescriptor::new(
+            "trajectory-eval",
+            "ATE and RPE of an estimate and an odometry baseline against ground truth; TUM files and a picture.",
+        )
+        .version(env!("CARGO_PKG_VERSION"))
+        .doc(
+            "Inputs are paired by sequence number (exact sync). At the end of the stream: \
+             `<out_dir>/trajectory_eval.json` and `.md` (ATE RMSE/max after SE(3) alignment, RPE \
+             translation/rotation RMSE over `rpe_delta` frames, unaligned final drift, for the \
+             odometry and the estimate, and the ATE reduction), `truth.tum`, `odometry.tum`, \
+             `estimate.tum`, and `trajectories.png` (top-down x-y: ground truth black, odometry \
+             blue, estimate red, 1 m bar lower left).",
+        )
+        .param(ParamSpec::optional(
+            "out_dir",
+            ParamKind::String,
+            ParamValue::String("out/trajectory_eval".into()),
+            "folder of the results (relative to the graph file)",
+        ))
+        .param(ParamSpec::optional(
+            "sequence",
+            ParamKind::String,
+            ParamValue::String("sequence".into()),
+            "name of the sequence in the table",
+        ))
+        .param(
+            ParamSpec::optional("rpe_delta", ParamKind::Int, ParamValue::Int(5), "RPE pair spacing, frames")
+                .with_range(1.0, 1e6),
+        )
+        .input(PortSpec::new("truth", Pose::schema(), "ground-truth T_world<-sensor"))
+        .input(PortSpec::new("odometry", Pose::schema(), "the odometry baseline"))
+        .input(PortSpec::new("estimate", Pose::schema(), "the estimate under test (e.g. plane-slam/pose)"))
+    }
+
+    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        Ok(TrajectoryEval {
+            id: ctx.node_id.clone(),
+            out_dir: ctx.resolve_path(params.str("out_dir")?),
+            sequence: params.str("sequence")?.to_string(),
+            rpe_delta: params.usize("rpe_delta")?,
+            stamps: Vec::new(),
+            truth: Vec::new(),
+            odometry: Vec::new(),
+            estimate: Vec::new(),
+        })
+    }
+
+    fn process(&mut self, inputs: &Inputs, _outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        let stamp = inputs.require("truth")?.header().stamp_ns as f64 * 1e-9;
+        self.truth.push(read(inputs, "truth")?);
+        self.odometry.push(read(inputs, "odometry")?);
+        self.estimate.push(read(inputs, "estimate")?);
+        self.stamps.push(stamp);
+        Ok(Flow::Continue)
+    }
+
+    fn stop(&mut self) -> Result<(), PluginError> {
+        let r = report::evaluate(
+            &self.sequence,
+            &self.stamps,
+            &self.truth,
+            &self.odometry,
+            &self.estimate,
+            self.rpe_delta,
+        );
+        report::write_all(
+            &self.out_dir,
+            &r,
+            &self.stamps,
+            &self.truth,
+            &self.odometry,
+            &self.estimate,
+        )
+        .map_err(|e| PluginError::new(format!("{}: {e}", self.out_dir.display())))?;
+        tracing::info!(
+            node = %self.id,
+            sequence = %self.sequence,
+            frames = r.odometry.poses,
+            "ATE odometry {:.3} m, estimate {:.3} m ({:+.1} %); results in {}",
+            r.odometry.ate_rmse,
+            r.estimate.ate_rmse,
+            -100.0 * r.ate_reduction,
+            self.out_dir.display()
+        );
+        Ok(())
+    }
+}
