@@ -23,6 +23,9 @@ pub fn builtin_registry() -> PluginRegistry {
         .register::<radarflow_plugin_lidar_depth::LidarDepth>()
         .register::<radarflow_plugin_cascade_dsp::CascadeDsp>()
         .register::<radarflow_plugin_render::RenderSink>()
-        .register::<radarflow_plugin_sim::SimSource>();
+        .register::<radarflow_plugin_sim::SimSource>()
+        .register::<radarflow_plugin_noisy_odometry::NoisyOdometry>()
+        .register::<radarflow_plugin_plane_slam::PlaneSlamPlugin>()
+        .register::<radarflow_plugin_trajectory_eval::TrajectoryEval>();
     r
 }

@@ -134,7 +134,6 @@ impl GraphSolver for LevenbergMarquardt {
                 let dx = -chol.solve(&g);
                 let candidate = retract(values, &dx);
                 let new_error = graph.error(&candidate);
-                eprintln!("it {iterations} lambda {lambda:e} err {error} new {new_error}");
                 if new_error.is_finite() && new_error < error {
                     let decrease = (error - new_error) / error.max(1e-300);
                     *values = candidate;

@@ -12,5 +12,8 @@ pub mod local_map;
 pub mod plane;
 pub mod plane_extraction;
 pub mod plane_slam_system;
+pub mod plugin;
 pub mod robust_kernel;
 pub mod solver;
+
+pub use plugin::PlaneSlamPlugin;

@@ -186,7 +186,7 @@ mod tests {
             "{r:?}"
         );
         assert!((r.path_length_m - 5.8).abs() < 1e-9);
-        let md = markdown(&[r.clone()]);
+        let md = markdown(std::slice::from_ref(&r));
         assert!(md.contains("| line | 30 | 5.8 | odometry |"), "{md}");
         assert!(
             md.contains(&format!("ATE reduction | {:.1} %", 100.0 * want)),

@@ -1,0 +1,284 @@
+//! The `plane-slam` plugin: depth images and odometry in, the optimised
+//! pose per frame and the plane map out; at the end of the stream the
+//! smoothed trajectory (TUM), a picture of the planes coloured by id with
+//! the trajectory, the per-update solve records and, on request, every
+//! update's factor graph (JSON lines, for benches/gtsam_plane_slam.py).
+
+use crate::association::AssociationParams;
+use crate::levenberg_marquardt::LevenbergMarquardt;
+use crate::plane_extraction::RansacParams;
+use crate::plane_slam_system::{PlaneSlam, SlamParams};
+use crate::robust_kernel::RobustKernel;
+use nalgebra::{Isometry3, Point3};
+use radarflow_core::kinds::{DepthImage, PlaneSet, Pose};
+use radarflow_core::prelude::*;
+use radarflow_plugin_trajectory_eval::canvas::{Canvas, palette};
+use radarflow_plugin_trajectory_eval::pose_conversion::{isometry_of, pose_of};
+use radarflow_plugin_trajectory_eval::tum::write_tum;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Most planes on the `planes` port.
+pub const MAX_PLANES: usize = 1024;
+
+/// The `plane-slam` plugin.
+pub struct PlaneSlamPlugin {
+    id: String,
+    slam: PlaneSlam,
+    out_dir: Option<PathBuf>,
+    export_graphs: bool,
+    stamps: Vec<f64>,
+}
+
+fn float(name: &str, default: f64, lo: f64, hi: f64, doc: &str) -> ParamSpec {
+    ParamSpec::optional(name, ParamKind::Float, ParamValue::Float(default), doc).with_range(lo, hi)
+}
+
+fn int(name: &str, default: i64, lo: f64, hi: f64, doc: &str) -> ParamSpec {
+    ParamSpec::optional(name, ParamKind::Int, ParamValue::Int(default), doc).with_range(lo, hi)
+}
+
+fn slam_params(p: &Params) -> Result<SlamParams, PluginError> {
+    let d = SlamParams::default();
+    let kernel = RobustKernel::parse(p.str("robust_kernel")?, p.f64("robust_threshold")?)
+        .map_err(|e| PluginError::new(e.to_string()))?;
+    Ok(SlamParams {
+        submap_frames: p.usize("submap_frames")?,
+        voxel_size: p.f64("voxel_size")?,
+        max_range: p.f64("max_range")?,
+        ransac: RansacParams {
+            distance_threshold: p.f64("ransac_threshold")?,
+            iterations: p.usize("ransac_iterations")?,
+            max_planes: p.usize("max_planes_per_submap")?,
+            min_inliers: p.usize("min_inliers")?,
+            min_extent: p.f64("min_extent")?,
+            seed: p.int("seed")? as u64,
+        },
+        association: AssociationParams {
+            max_angle: p.f64("association_angle_deg")?.to_radians(),
+            max_distance: p.f64("association_distance")?,
+        },
+        structural_angle: p.f64("structural_angle_deg")?.to_radians(),
+        plane_sigma: p.f64("plane_sigma")?,
+        structural_sigma: p.f64("structural_sigma")?,
+        odometry_translation_sigma: p.f64("odometry_translation_sigma")?,
+        odometry_rotation_sigma: p.f64("odometry_rotation_sigma")?,
+        kernel,
+        solver: LevenbergMarquardt {
+            max_iterations: p.usize("max_iterations")?,
+            ..d.solver
+        },
+        record_graphs: p.bool("export_graphs")?,
+    })
+}
+
+impl Plugin for PlaneSlamPlugin {
+    fn descriptor() -> PluginDescriptor {
+        let d = SlamParams::default();
+        PluginDescriptor::new(
+            "plane-slam",
+            "SLAM with infinite planes: submaps, RANSAC planes, relative S^3 plane factors, structural constraints, LM.",
+        )
+        .version(env!("CARGO_PKG_VERSION"))
+        .doc(
+            "Thesis section 6.3. Every `submap_frames` frames, the depth points of those frames, \
+             placed by the odometry, are voxel-downsampled into a submap in the frame of its last \
+             frame (a keyframe); planes are extracted by RANSAC (least-squares refit, minimum \
+             inliers and extent), associated with the known planes by normal angle and average \
+             centre-to-plane distance, and added to the factor graph: odometry between keyframes, \
+             relative plane factors on S^3 (the plane stored in the keyframe that first saw it), \
+             perpendicular / parallel factors between planes within `structural_angle_deg` of 90 / \
+             0 degrees, robust kernel on plane factors; then Levenberg-Marquardt. `pose`: each \
+             frame's pose as known when it arrives (its keyframe's optimised pose + odometry); \
+             `planes`: the plane map in the world frame (n.x + d = 0, ids stable). With `out_dir`: \
+             `slam.tum` (the smoothed trajectory after the last update), `planes.png` (top-down, \
+             plane inliers coloured by id, trajectory black), `updates.json` (per-update sizes \
+             and solve times) and with `export_graphs` `factor_graphs.jsonl`.",
+        )
+        .param(int("submap_frames", d.submap_frames as i64, 1.0, 1e4, "frames per submap"))
+        .param(float("voxel_size", d.voxel_size, 0.01, 10.0, "submap voxel edge, m"))
+        .param(float("max_range", d.max_range, 0.1, 1e3, "depth points farther are ignored, m"))
+        .param(float("ransac_threshold", d.ransac.distance_threshold, 1e-4, 10.0, "RANSAC inlier distance, m"))
+        .param(int("ransac_iterations", d.ransac.iterations as i64, 1.0, 1e6, "RANSAC hypotheses per plane"))
+        .param(int("max_planes_per_submap", d.ransac.max_planes as i64, 1.0, 100.0, "planes per submap"))
+        .param(int("min_inliers", d.ransac.min_inliers as i64, 3.0, 1e7, "fewest inlier voxels of a plane"))
+        .param(float("min_extent", d.ransac.min_extent, 0.0, 1e3, "smallest in-plane extent, m"))
+        .param(float("association_angle_deg", d.association.max_angle.to_degrees(), 0.0, 90.0, "largest normal angle of a match, deg"))
+        .param(float("association_distance", d.association.max_distance, 0.0, 100.0, "largest average centre-to-plane distance of a match, m"))
+        .param(float("structural_angle_deg", d.structural_angle.to_degrees(), 0.0, 45.0, "tolerance of parallel / perpendicular, deg (0: no structural factors)"))
+        .param(float("plane_sigma", d.plane_sigma, 1e-6, 10.0, "plane observation sigma (S^3 tangent)"))
+        .param(float("structural_sigma", d.structural_sigma, 1e-6, 10.0, "structural factor sigma"))
+        .param(float("odometry_translation_sigma", d.odometry_translation_sigma, 1e-6, 10.0, "odometry translation sigma per metre"))
+        .param(float("odometry_rotation_sigma", d.odometry_rotation_sigma, 1e-6, 10.0, "odometry rotation sigma per metre, rad"))
+        .param(
+            ParamSpec::optional("robust_kernel", ParamKind::String, ParamValue::String("huber".into()), "kernel of plane factors")
+                .with_choices(&["none", "huber", "cauchy"]),
+        )
+        .param(float("robust_threshold", 1.345, 1e-6, 1e3, "kernel threshold, whitened units"))
+        .param(int("max_iterations", d.solver.max_iterations as i64, 1.0, 1e4, "LM iterations per update"))
+        .param(int("seed", 0, 0.0, 9e15, "RANSAC seed"))
+        .param(ParamSpec::optional("out_dir", ParamKind::String, ParamValue::String(String::new()), "folder of the end-of-stream files (empty: none)"))
+        .param(ParamSpec::optional("export_graphs", ParamKind::Bool, ParamValue::Bool(false), "write every update's factor graph to out_dir/factor_graphs.jsonl"))
+        .input(PortSpec::new("depth", DepthImage::schema(None, None), "depth image (lidar-depth, cfar or the learned net)"))
+        .input(PortSpec::new("odometry", Pose::schema(), "odometry T_odom<-sensor for the same frame"))
+        .output(PortSpec::new("pose", Pose::schema(), "the frame's pose estimate T_world<-sensor"))
+        .output(PortSpec::new("planes", PlaneSet::schema(Some(MAX_PLANES)), "plane map, world frame"))
+    }
+
+    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let out = params.str("out_dir")?;
+        let export_graphs = params.bool("export_graphs")?;
+        if export_graphs && out.is_empty() {
+            return Err(PluginError::new("param `export_graphs` needs `out_dir`"));
+        }
+        Ok(PlaneSlamPlugin {
+            id: ctx.node_id.clone(),
+            slam: PlaneSlam::new(slam_params(params)?),
+            out_dir: (!out.is_empty()).then(|| ctx.resolve_path(out)),
+            export_graphs,
+            stamps: Vec::new(),
+        })
+    }
+
+    fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        let depth_msg = inputs.require("depth")?;
+        let odo_msg = inputs.require("odometry")?;
+        let depth = DepthImage::view(depth_msg)?;
+        let odometry = isometry_of(&Pose::read(odo_msg)?)
+            .map_err(|e| PluginError::new(format!("input `odometry`: {e}")))?;
+        let points: Vec<Point3<f64>> = depth
+            .points()
+            .map(|p| Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+            .collect();
+        let pose = self
+            .slam
+            .add_frame(odometry, &points)
+            .map_err(|e| PluginError::new(e.to_string()))?;
+        self.stamps.push(depth_msg.header().stamp_ns as f64 * 1e-9);
+
+        let mut msg = outputs.lend("pose")?;
+        *msg.header_mut() = *depth_msg.header();
+        msg.header_mut().frame_id = FrameId::new("world").unwrap_or_default();
+        msg.tensor_mut::<f64>("pose")?
+            .data_mut()
+            .copy_from_slice(&pose_of(&pose).to_array());
+        outputs.send("pose", msg)?;
+
+        let map = self.slam.plane_map();
+        let n = map.len().min(MAX_PLANES);
+        let mut msg = outputs.lend_shaped("planes", &[&[n, 4], &[n]])?;
+        *msg.header_mut() = *depth_msg.header();
+        msg.header_mut().frame_id = FrameId::new("world").unwrap_or_default();
+        {
+            let mut planes = msg.tensor_mut::<f64>("planes")?;
+            for (o, (_, p)) in planes.data_mut().chunks_exact_mut(4).zip(&map) {
+                let nrm = p.plane.normal();
+                o.copy_from_slice(&[nrm.x, nrm.y, nrm.z, p.plane.offset()]);
+            }
+        }
+        for (o, (id, _)) in msg
+            .tensor_mut::<u32>("ids")?
+            .data_mut()
+            .iter_mut()
+            .zip(&map)
+        {
+            *o = *id;
+        }
+        outputs.send("planes", msg)?;
+        Ok(Flow::Continue)
+    }
+
+    fn stop(&mut self) -> Result<(), PluginError> {
+        self.slam
+            .finish()
+            .map_err(|e| PluginError::new(e.to_string()))?;
+        let updates = self.slam.updates();
+        let solve: Vec<f64> = updates.iter().map(|u| u.solve.seconds * 1e3).collect();
+        tracing::info!(
+            node = %self.id,
+            keyframes = self.slam.values().poses.len(),
+            planes = self.slam.values().planes.len(),
+            factors = self.slam.graph().factors.len(),
+            "plane-slam done: {} updates, solve {:.2} ms mean, {:.2} ms max",
+            updates.len(),
+            solve.iter().sum::<f64>() / solve.len().max(1) as f64,
+            solve.iter().copied().fold(0.0, f64::max)
+        );
+        let Some(dir) = &self.out_dir else {
+            return Ok(());
+        };
+        self.write_results(dir)
+            .map_err(|e| PluginError::new(format!("{}: {e}", dir.display())))
+    }
+}
+
+impl PlaneSlamPlugin {
+    fn write_results(&self, dir: &Path) -> Result<(), Box<dyn std::error::Error>> {
+        std::fs::create_dir_all(dir)?;
+        let trajectory = self.slam.trajectory();
+        let stamped: Vec<(f64, Isometry3<f64>)> = self
+            .stamps
+            .iter()
+            .copied()
+            .zip(trajectory.iter().copied())
+            .collect();
+        write_tum(&dir.join("slam.tum"), &stamped)?;
+        std::fs::write(
+            dir.join("updates.json"),
+            serde_json::to_string_pretty(self.slam.updates())?,
+        )?;
+        if self.export_graphs {
+            let mut f =
+                std::io::BufWriter::new(std::fs::File::create(dir.join("factor_graphs.jsonl"))?);
+            for g in self.slam.exported_graphs() {
+                writeln!(f, "{g}")?;
+            }
+            f.flush()?;
+        }
+        plane_picture(&self.slam, &trajectory).save(&dir.join("planes.png"))?;
+        Ok(())
+    }
+}
+
+/// Top-down picture of the plane map: each plane's inliers (as placed by
+/// the optimised keyframes) in its id's colour, the trajectory in black.
+pub fn plane_picture(slam: &PlaneSlam, trajectory: &[Isometry3<f64>]) -> Canvas {
+    let poses = &slam.values().poses;
+    let placed: Vec<(usize, Vec<[f64; 2]>)> = slam
+        .landmarks()
+        .iter()
+        .enumerate()
+        .map(|(j, l)| {
+            let t = poses[l.base];
+            (
+                j,
+                l.points
+                    .iter()
+                    .map(|p| {
+                        let q = t * p;
+                        [q.x, q.y]
+                    })
+                    .collect(),
+            )
+        })
+        .collect();
+    let path: Vec<[f64; 2]> = trajectory
+        .iter()
+        .map(|p| [p.translation.x, p.translation.y])
+        .collect();
+    let mut c = Canvas::fitting(
+        placed
+            .iter()
+            .flat_map(|(_, v)| v.iter().copied())
+            .chain(path.iter().copied()),
+        900,
+    );
+    for (j, pts) in &placed {
+        for p in pts {
+            c.dot(*p, 1, palette(*j));
+        }
+    }
+    c.polyline(&path, 1, [0, 0, 0]);
+    c.scale_bar();
+    c
+}
