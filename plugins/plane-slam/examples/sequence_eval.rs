@@ -5,7 +5,11 @@
 //! and for the evaluation table over several sequences. Synthetic data.
 //!
 //! cargo run --release -p radarflow-plugin-plane-slam --example sequence_eval -- \
-//!     [--frames N] [--odometry-seed S] [--out FILE.md] SCENE:SEED...
+//!     [--frames N] [--odometry-seed S] [--out FILE.md] [--export GRAPHS.jsonl] SCENE:SEED...
+//!
+//! `--export` writes the factor graph of every update of the first sequence
+//! (for benches/gtsam_plane_slam.py). `PLANE_SLAM_SET="key=value,..."`
+//! overrides SLAM parameters (see `set`).
 
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 use radarflow_plugin_lidar_depth::project;
@@ -26,6 +30,8 @@ fn run(
     seed: u64,
     frames: u64,
     odo_seed: u64,
+    params: &SlamParams,
+    export: Option<&str>,
 ) -> Result<(EvaluationReport, EvaluationReport, f64), String> {
     let sim = Simulator::new(scene.parse()?, seed, &SimOptions::default())?;
     let az = sim.radar.azimuth().to_vec();
@@ -36,7 +42,9 @@ fn run(
         seed: odo_seed,
         ..DriftParams::default()
     });
-    let mut slam = PlaneSlam::new(SlamParams::default());
+    let mut params = params.clone();
+    params.record_graphs = export.is_some();
+    let mut slam = PlaneSlam::new(params);
     let (mut truth, mut odometry, mut online, mut stamps) = (vec![], vec![], vec![], vec![]);
     let (mut depth, mut valid) = (
         vec![0f32; az.len() * el.len()],
@@ -74,6 +82,14 @@ fn run(
         stamps.push(t);
     }
     slam.finish().map_err(|e| e.to_string())?;
+    if let Some(path) = export {
+        let lines: Vec<String> = slam
+            .exported_graphs()
+            .iter()
+            .map(|g| g.to_string())
+            .collect();
+        std::fs::write(path, lines.join("\n") + "\n").map_err(|e| format!("{path}: {e}"))?;
+    }
     let name = format!("{scene}_seed{seed}");
     let solve_ms: Vec<f64> = slam
         .updates()
@@ -102,9 +118,38 @@ fn run(
     ))
 }
 
+/// Applies one `key=value` override (PLANE_SLAM_SET="k=v,k=v").
+fn set(p: &mut SlamParams, kv: &str) -> Result<(), String> {
+    let (k, v) = kv
+        .split_once('=')
+        .ok_or_else(|| format!("expected key=value, found `{kv}`"))?;
+    let f: f64 = v.parse().map_err(|_| format!("`{v}` is not a number"))?;
+    match k {
+        "submap_frames" => p.submap_frames = f as usize,
+        "voxel_size" => p.voxel_size = f,
+        "max_range" => p.max_range = f,
+        "ransac_threshold" => p.ransac.distance_threshold = f,
+        "min_inliers" => p.ransac.min_inliers = f as usize,
+        "min_extent" => p.ransac.min_extent = f,
+        "max_planes" => p.ransac.max_planes = f as usize,
+        "association_angle_deg" => p.association.max_angle = f.to_radians(),
+        "association_distance" => p.association.max_distance = f,
+        "structural_angle_deg" => p.structural_angle = f.to_radians(),
+        "plane_sigma" => p.plane_sigma = f,
+        "structural_sigma" => p.structural_sigma = f,
+        "odometry_translation_sigma" => p.odometry_translation_sigma = f,
+        "odometry_rotation_sigma" => p.odometry_rotation_sigma = f,
+        "huber" => p.kernel = radarflow_plugin_plane_slam::robust_kernel::RobustKernel::Huber(f),
+        "cauchy" => p.kernel = radarflow_plugin_plane_slam::robust_kernel::RobustKernel::Cauchy(f),
+        _ => return Err(format!("unknown key `{k}`")),
+    }
+    Ok(())
+}
+
 fn main() {
     let mut args = std::env::args().skip(1);
     let (mut frames, mut odo_seed, mut out, mut seqs) = (150u64, 1u64, None, vec![]);
+    let mut export: Option<String> = None;
     while let Some(a) = args.next() {
         match a.as_str() {
             "--frames" => frames = args.next().and_then(|v| v.parse().ok()).unwrap_or(frames),
@@ -112,7 +157,19 @@ fn main() {
                 odo_seed = args.next().and_then(|v| v.parse().ok()).unwrap_or(odo_seed)
             }
             "--out" => out = args.next(),
+            "--export" => export = args.next(),
             s => seqs.push(s.to_string()),
+        }
+    }
+    let mut params = SlamParams::default();
+    for kv in std::env::var("PLANE_SLAM_SET")
+        .unwrap_or_default()
+        .split(',')
+        .filter(|s| !s.is_empty())
+    {
+        if let Err(e) = set(&mut params, kv) {
+            eprintln!("PLANE_SLAM_SET: {e}");
+            std::process::exit(2);
         }
     }
     let mut reports = Vec::new();
@@ -124,7 +181,14 @@ fn main() {
             eprintln!("expected SCENE:SEED, found `{s}`");
             std::process::exit(2);
         };
-        match run(scene, seed, frames, odo_seed) {
+        match run(
+            scene,
+            seed,
+            frames,
+            odo_seed,
+            &params,
+            export.take().as_deref(),
+        ) {
             Ok((online, smoothed, ms)) => {
                 eprintln!(
                     "{s}: ATE odometry {:.3} online {:.3} ({:.0} %) smoothed {:.3} ({:.0} %), solve {ms:.2} ms mean",

@@ -62,7 +62,7 @@ impl Default for SlamParams {
             ransac: RansacParams::default(),
             association: AssociationParams::default(),
             structural_angle: 5f64.to_radians(),
-            plane_sigma: 0.02,
+            plane_sigma: 0.01,
             structural_sigma: 0.02,
             odometry_translation_sigma: 0.05,
             odometry_rotation_sigma: 0.02,
