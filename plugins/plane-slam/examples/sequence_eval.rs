@@ -209,10 +209,10 @@ fn main() {
     }
     let md = markdown(&reports);
     print!("{md}");
-    if let Some(path) = out {
-        if let Err(e) = std::fs::write(&path, md) {
-            eprintln!("cannot write {path}: {e}");
-            std::process::exit(1);
-        }
+    if let Some(path) = out
+        && let Err(e) = std::fs::write(&path, md)
+    {
+        eprintln!("cannot write {path}: {e}");
+        std::process::exit(1);
     }
 }

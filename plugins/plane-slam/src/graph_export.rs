@@ -8,11 +8,148 @@
 //! variables, measurement, `sigmas` and `kernel` ({"kind": "huber", "k": 1.345}),
 //! plus `ours`: our solver's report on it.
 
+use crate::factor::Factor;
 use crate::factor::{FactorKind, Values};
 use crate::factor_graph::FactorGraph;
+use crate::plane::Plane;
+use crate::robust_kernel::RobustKernel;
 use crate::solver::SolveReport;
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector4};
 use serde_json::{Value, json};
+
+/// Why an exported graph cannot be read back.
+#[derive(Clone, Debug, PartialEq)]
+pub enum GraphImportError {
+    /// A field is missing or has the wrong type; the path names it.
+    Field(String),
+    /// A factor type is unknown.
+    UnknownFactor(String),
+    /// A plane or pose value is degenerate.
+    Degenerate(String),
+}
+
+impl std::fmt::Display for GraphImportError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Field(p) => write!(f, "missing or mistyped field `{p}`"),
+            Self::UnknownFactor(t) => write!(f, "unknown factor type `{t}`"),
+            Self::Degenerate(p) => write!(f, "degenerate value at `{p}`"),
+        }
+    }
+}
+
+impl std::error::Error for GraphImportError {}
+
+fn floats(v: &Value, path: &str, n: usize) -> Result<Vec<f64>, GraphImportError> {
+    let a = v
+        .as_array()
+        .filter(|a| a.len() == n)
+        .ok_or_else(|| GraphImportError::Field(path.to_string()))?;
+    a.iter()
+        .map(|x| {
+            x.as_f64()
+                .ok_or_else(|| GraphImportError::Field(path.to_string()))
+        })
+        .collect()
+}
+
+fn index(v: &Value, path: &str) -> Result<usize, GraphImportError> {
+    v.as_u64()
+        .map(|x| x as usize)
+        .ok_or_else(|| GraphImportError::Field(path.to_string()))
+}
+
+fn pose_from(v: &Value, path: &str) -> Result<Isometry3<f64>, GraphImportError> {
+    let p = floats(v, path, 7)?;
+    let q = Quaternion::new(p[6], p[3], p[4], p[5]);
+    if q.norm() < 1e-9 {
+        return Err(GraphImportError::Degenerate(path.to_string()));
+    }
+    Ok(Isometry3::from_parts(
+        Translation3::new(p[0], p[1], p[2]),
+        UnitQuaternion::from_quaternion(q),
+    ))
+}
+
+fn plane_from(v: &Value, path: &str) -> Result<Plane, GraphImportError> {
+    let p = floats(v, path, 4)?;
+    Plane::from_coords(&Vector4::new(p[0], p[1], p[2], p[3]))
+        .map_err(|_| GraphImportError::Degenerate(path.to_string()))
+}
+
+fn pair(v: &Value, path: &str) -> Result<(usize, usize), GraphImportError> {
+    let a = floats(v, path, 2)?;
+    Ok((a[0] as usize, a[1] as usize))
+}
+
+/// Reads back an object written by [`export_graph`]: the graph and its
+/// starting values.
+pub fn import_graph(v: &Value) -> Result<(FactorGraph, Values), GraphImportError> {
+    let list = |k: &str| {
+        v[k].as_array()
+            .ok_or_else(|| GraphImportError::Field(k.to_string()))
+    };
+    let poses = list("poses")?
+        .iter()
+        .enumerate()
+        .map(|(i, p)| pose_from(p, &format!("poses[{i}]")))
+        .collect::<Result<Vec<_>, _>>()?;
+    let planes = list("planes")?
+        .iter()
+        .enumerate()
+        .map(|(j, p)| plane_from(p, &format!("planes[{j}]")))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut graph = FactorGraph::default();
+    for (i, f) in list("factors")?.iter().enumerate() {
+        let at = |k: &str| format!("factors[{i}].{k}");
+        let kind = match f["type"]
+            .as_str()
+            .ok_or_else(|| GraphImportError::Field(at("type")))?
+        {
+            "prior" => FactorKind::PosePrior {
+                pose: index(&f["pose"], &at("pose"))?,
+                prior: pose_from(&f["prior"], &at("prior"))?,
+            },
+            "odometry" => FactorKind::Odometry {
+                from: index(&f["from"], &at("from"))?,
+                to: index(&f["to"], &at("to"))?,
+                measured: pose_from(&f["measured"], &at("measured"))?,
+            },
+            "plane" => FactorKind::PlaneObservation {
+                base: index(&f["base"], &at("base"))?,
+                pose: index(&f["pose"], &at("pose"))?,
+                plane: index(&f["plane"], &at("plane"))?,
+                measured: plane_from(&f["measured"], &at("measured"))?,
+            },
+            "perpendicular" => FactorKind::Perpendicular {
+                a: pair(&f["a"], &at("a"))?,
+                b: pair(&f["b"], &at("b"))?,
+            },
+            "parallel" => FactorKind::Parallel {
+                a: pair(&f["a"], &at("a"))?,
+                b: pair(&f["b"], &at("b"))?,
+            },
+            other => return Err(GraphImportError::UnknownFactor(other.to_string())),
+        };
+        let kernel: RobustKernel = serde_json::from_value(f["kernel"].clone())
+            .map_err(|_| GraphImportError::Field(at("kernel")))?;
+        let sigmas = f["sigmas"]
+            .as_array()
+            .ok_or_else(|| GraphImportError::Field(at("sigmas")))?
+            .iter()
+            .map(|x| {
+                x.as_f64()
+                    .ok_or_else(|| GraphImportError::Field(at("sigmas")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        graph.add(Factor {
+            kind,
+            sigmas,
+            kernel,
+        });
+    }
+    Ok((graph, Values { poses, planes }))
+}
 
 fn pose_array(p: &Isometry3<f64>) -> [f64; 7] {
     let t = p.translation.vector;
@@ -70,9 +207,6 @@ pub fn export_graph(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::factor::Factor;
-    use crate::plane::Plane;
-    use crate::robust_kernel::RobustKernel;
     use nalgebra::Vector3;
 
     #[test]
@@ -130,5 +264,21 @@ mod tests {
         );
         assert_eq!(v["poses"][1][6], 1.0);
         assert_eq!(v["update"], 3);
+        let (back, start) = import_graph(&v).unwrap();
+        // Equal up to the renormalisation of planes on reading (an ulp).
+        assert_eq!(back.factors.len(), g.factors.len());
+        for (a, b) in back.factors.iter().zip(&g.factors) {
+            assert_eq!(
+                (a.dim(), a.keys(), &a.sigmas, a.kernel),
+                (b.dim(), b.keys(), &b.sigmas, b.kernel)
+            );
+            assert!((a.whitened_residual(&start) - b.whitened_residual(&values)).norm() < 1e-12);
+        }
+        let mut broken = v.clone();
+        broken["factors"][1]["type"] = json!("loop");
+        assert_eq!(
+            import_graph(&broken).unwrap_err(),
+            GraphImportError::UnknownFactor("loop".into())
+        );
     }
 }

@@ -1,7 +1,7 @@
-//! End to end on synthetic geometry (no radar): a ray-cast corridor seen by
-//! a 128 x 16 depth image along a 29 m flight, drifting odometry from
-//! `noisy-odometry`, and the plane SLAM system; the ATE must fall by at
-//! least half. Synthetic data, heading-dominated drift.
+//! End to end on synthetic geometry (no radar): a ray-cast corridor with
+//! pillars seen by a 128 x 16 depth image along a 29 m flight, drifting
+//! odometry from `noisy-odometry` (its default model), and the plane SLAM
+//! system; the ATE must fall by at least half. Synthetic data.
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use radarflow_plugin_noisy_odometry::drift_model::{DriftParams, DriftingOdometry};
@@ -16,11 +16,23 @@ struct Wall {
     hi: [f64; 3],
 }
 
+/// A 4 m wide corridor with pillars: 1.2 m deep fins across it from
+/// alternating side walls every 7 m (what constrains motion along it).
 fn corridor() -> Vec<Wall> {
-    let (x0, x1, y0, y1, z0, z1) = (-3.0, 45.0, -1.1, 1.1, 0.0, 2.6);
+    let (x0, x1, y0, y1, z0, z1) = (-3.0, 45.0, -2.0, 2.0, 0.0, 2.6);
     let lo = [x0, y0, z0];
     let hi = [x1, y1, z1];
-    vec![
+    let fins = (0..6).map(|i| {
+        let x = 4.0 + 7.0 * i as f64;
+        let (a, b) = if i % 2 == 0 { (0.8, y1) } else { (y0, -0.8) };
+        Wall {
+            axis: 0,
+            at: x,
+            lo: [x, a, z0],
+            hi: [x, b, z1],
+        }
+    });
+    let mut walls = vec![
         Wall {
             axis: 2,
             at: z0,
@@ -57,7 +69,9 @@ fn corridor() -> Vec<Wall> {
             lo,
             hi,
         },
-    ]
+    ];
+    walls.extend(fins);
+    walls
 }
 
 fn cast(walls: &[Wall], o: &Vector3<f64>, d: &Vector3<f64>, max: f64) -> Option<f64> {
@@ -133,9 +147,10 @@ fn plane_slam_halves_the_odometry_ate_in_a_synthetic_corridor() {
         e_odo.ate_rmse,
         e_slam.ate_rmse
     );
-    // Six walls: the map must not be much larger (few duplicates).
+    // Six walls and six fins: the map must not be much larger (few
+    // duplicates).
     let n = slam.values().planes.len();
-    assert!((4..=12).contains(&n), "{n} planes");
+    assert!((6..=24).contains(&n), "{n} planes");
     assert!(
         slam.updates()
             .iter()
