@@ -205,14 +205,20 @@ impl Factor {
 
     /// Unwhitened residual and Jacobians (columns: the variables in the
     /// order of `layout`, each `dim` wide).
-    fn evaluate(&self, v: &Values) -> (DVector<f64>, Vec<(VarKey, DMatrix<f64>)>) {
+    fn evaluate(&self, v: &Values, jacobians: bool) -> (DVector<f64>, Vec<(VarKey, DMatrix<f64>)>) {
         let mut blocks = Vec::new();
+        let stacked = |rt: &Vector3<f64>, rr: &Vector3<f64>| {
+            DVector::from_iterator(6, rt.iter().chain(rr.iter()).copied())
+        };
         match &self.kind {
             FactorKind::PosePrior { pose, prior } => {
                 let t = &v.poses[*pose];
                 let r0t = prior.rotation.inverse();
                 let rt = r0t * (t.translation.vector - prior.translation.vector);
                 let rr = so3_log(&(r0t * t.rotation));
+                if !jacobians {
+                    return (stacked(&rt, &rr), blocks);
+                }
                 let mut j = DMatrix::zeros(6, 6);
                 j.view_mut((0, 0), (3, 3))
                     .copy_from(&(r0t * t.rotation).to_rotation_matrix().into_inner());
@@ -238,6 +244,9 @@ impl Factor {
                 let rt = rz_t * (local - measured.translation.vector);
                 let rr =
                     so3_log(&(measured.rotation.inverse() * ti.rotation.inverse() * tj.rotation));
+                if !jacobians {
+                    return (stacked(&rt, &rr), blocks);
+                }
                 let jr = right_jacobian_inverse(&rr);
                 let mut j = DMatrix::zeros(6, 12);
                 j.view_mut((0, 0), (3, 3)).copy_from(&(-rz_t));
@@ -264,6 +273,9 @@ impl Factor {
                 let pib = *pi.coords();
                 if base == pose {
                     let (r, de) = plane_error(&pib, measured);
+                    if !jacobians {
+                        return (DVector::from_column_slice(r.as_slice()), blocks);
+                    }
                     let j = de * pi.retract_jacobian();
                     push_block(&mut blocks, 3, VarKey::Plane(*plane), &to_dynamic(&j), 0);
                     return (DVector::from_column_slice(r.as_slice()), blocks);
@@ -278,6 +290,9 @@ impl Factor {
                 m[(3, 3)] = 1.0;
                 let pred = m * pib;
                 let (r, de) = plane_error(&pred, measured);
+                if !jacobians {
+                    return (DVector::from_column_slice(r.as_slice()), blocks);
+                }
                 let nc = pred.fixed_rows::<3>(0).into_owned();
                 let nb = pib.fixed_rows::<3>(0).into_owned();
                 // Observing pose, T_bc Exp(xi): pred' = Exp(xi)^T pred.
@@ -342,6 +357,9 @@ impl Factor {
                             to_dynamic(&skew(&n1)),
                         )
                     };
+                if !jacobians {
+                    return (r, blocks);
+                }
                 let rows = r.len();
                 let pose_block = |dphi: &Matrix3<f64>| {
                     let mut j = DMatrix::zeros(rows, 6);
@@ -384,7 +402,7 @@ impl Factor {
 
     /// The whitened residual only.
     pub fn whitened_residual(&self, v: &Values) -> DVector<f64> {
-        let (mut r, _) = self.evaluate(v);
+        let (mut r, _) = self.evaluate(v, false);
         for (x, s) in r.iter_mut().zip(&self.sigmas) {
             *x /= s;
         }
@@ -398,7 +416,7 @@ impl Factor {
 
     /// Whitened residual and Jacobian blocks at `v` (no robust weight).
     pub fn linearize(&self, v: &Values) -> Linearized {
-        let (mut r, mut blocks) = self.evaluate(v);
+        let (mut r, mut blocks) = self.evaluate(v, true);
         for (i, s) in self.sigmas.iter().enumerate() {
             r[i] /= s;
             for (_, j) in blocks.iter_mut() {

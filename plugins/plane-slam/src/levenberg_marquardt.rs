@@ -56,12 +56,12 @@ fn normal_equations(graph: &FactorGraph, values: &Values) -> (DMatrix<f64>, DVec
         let w = f.kernel.weight(lin.residual.norm());
         for (ka, ja) in &lin.blocks {
             let oa = offset(values, *ka);
-            let mut gs = g.rows_mut(oa, ja.ncols());
-            gs += w * ja.transpose() * &lin.residual;
+            g.rows_mut(oa, ja.ncols())
+                .gemv_tr(w, ja, &lin.residual, 1.0);
             for (kb, jb) in &lin.blocks {
                 let ob = offset(values, *kb);
-                let mut hs = h.view_mut((oa, ob), (ja.ncols(), jb.ncols()));
-                hs += w * ja.transpose() * jb;
+                h.view_mut((oa, ob), (ja.ncols(), jb.ncols()))
+                    .gemm_tr(w, ja, jb, 1.0);
             }
         }
     }
