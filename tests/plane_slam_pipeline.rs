@@ -1,0 +1,72 @@
+//! graphs/plane_slam.toml's pipeline end to end on a short simulated flight:
+//! sim -> lidar-depth (oracle depth) + noisy-odometry -> plane-slam ->
+//! trajectory-eval, every node finishing and every result file written.
+//! (Synthetic data; the ATE figures of longer sequences are in
+//! docs/plane_slam.md.)
+
+use radarflow_core::executor::{self, NodeOutcome, StopSignal};
+use radarflow_core::graph::load_graph_str;
+
+#[test]
+fn the_plane_slam_graph_runs_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = r#"
+[graph]
+name = "plane-slam-short"
+
+[[node]]
+id = "radar"
+plugin = "sim"
+params = { scene = "lab", seed = 2, frames = 16 }
+
+[[node]]
+id = "label"
+plugin = "lidar-depth"
+inputs = { lidar = "radar/lidar", radar = "radar/radar" }
+
+[[node]]
+id = "odometry"
+plugin = "noisy-odometry"
+inputs = { truth = "radar/pose" }
+params = { seed = 1 }
+
+[[node]]
+id = "slam"
+plugin = "plane-slam"
+inputs = { depth = "label/depth", odometry = "odometry/pose" }
+params = { out_dir = "out", submap_frames = 4, export_graphs = true }
+
+[[node]]
+id = "eval"
+plugin = "trajectory-eval"
+inputs = { truth = "radar/pose", odometry = "odometry/pose", estimate = "slam/pose" }
+params = { out_dir = "out", sequence = "lab_seed2_short" }
+"#;
+    let mut registry = radarflow::builtin_registry();
+    let g = load_graph_str(text, &dir.path().join("g.toml"), &mut registry, &[])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let report = executor::run(&g, StopSignal::new()).unwrap();
+    assert!(report.succeeded(), "{report}");
+    for n in &report.nodes {
+        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
+    }
+    let out = dir.path().join("out");
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trajectory_eval.json")).unwrap())
+            .unwrap();
+    assert_eq!(eval["odometry"]["poses"], 16);
+    assert_eq!(eval["estimate"]["poses"], 16);
+    assert!(eval["estimate"]["ate_rmse"].as_f64().unwrap().is_finite());
+    let updates: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("updates.json")).unwrap()).unwrap();
+    let updates = updates.as_array().unwrap();
+    assert_eq!(updates.len(), 4, "16 frames in submaps of 4");
+    assert!(updates.iter().any(|u| u["planes"].as_u64().unwrap() > 0), "a lab has walls");
+    let tum = std::fs::read_to_string(out.join("slam.tum")).unwrap();
+    assert_eq!(tum.lines().count(), 16);
+    let graphs = std::fs::read_to_string(out.join("factor_graphs.jsonl")).unwrap();
+    assert_eq!(graphs.lines().count(), 4);
+    for f in ["planes.png", "trajectories.png", "truth.tum", "odometry.tum", "estimate.tum", "trajectory_eval.md"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+}
