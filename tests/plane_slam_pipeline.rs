@@ -61,12 +61,22 @@ params = { out_dir = "out", sequence = "lab_seed2_short" }
         serde_json::from_str(&std::fs::read_to_string(out.join("updates.json")).unwrap()).unwrap();
     let updates = updates.as_array().unwrap();
     assert_eq!(updates.len(), 4, "16 frames in submaps of 4");
-    assert!(updates.iter().any(|u| u["planes"].as_u64().unwrap() > 0), "a lab has walls");
+    assert!(
+        updates.iter().any(|u| u["planes"].as_u64().unwrap() > 0),
+        "a lab has walls"
+    );
     let tum = std::fs::read_to_string(out.join("slam.tum")).unwrap();
     assert_eq!(tum.lines().count(), 16);
     let graphs = std::fs::read_to_string(out.join("factor_graphs.jsonl")).unwrap();
     assert_eq!(graphs.lines().count(), 4);
-    for f in ["planes.png", "trajectories.png", "truth.tum", "odometry.tum", "estimate.tum", "trajectory_eval.md"] {
+    for f in [
+        "planes.png",
+        "trajectories.png",
+        "truth.tum",
+        "odometry.tum",
+        "estimate.tum",
+        "trajectory_eval.md",
+    ] {
         assert!(out.join(f).is_file(), "{f}");
     }
 }

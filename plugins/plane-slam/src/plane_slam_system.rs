@@ -136,6 +136,8 @@ pub struct PlaneSlam {
     values: Values,
     landmarks: Vec<Landmark>,
     keyframe_odometry: Vec<Isometry3<f64>>,
+    /// Frame index of each keyframe (its submap's last frame).
+    keyframe_frame: Vec<usize>,
     frames: Vec<Frame>,
     pending: usize,
     updates: Vec<UpdateRecord>,
@@ -160,6 +162,7 @@ impl PlaneSlam {
             values: Values::default(),
             landmarks: Vec::new(),
             keyframe_odometry: Vec::new(),
+            keyframe_frame: Vec::new(),
             frames: Vec::new(),
             pending: 0,
             updates: Vec::new(),
@@ -210,10 +213,33 @@ impl PlaneSlam {
         }
     }
 
-    /// The optimised pose of every frame so far (T_world<-sensor; the world
-    /// is the odometry frame, anchored by a prior on the first keyframe).
+    /// Each frame's pose as it was known when the frame arrived would jump
+    /// at keyframes; this is the smoothed one: the optimised pose of every
+    /// frame so far (T_world<-sensor; the world is the odometry frame,
+    /// anchored by a prior on the first keyframe), with the keyframes'
+    /// corrections (`T_opt * T_odom^-1`) interpolated over the frames
+    /// between them (linear in translation, slerp in rotation).
     pub fn trajectory(&self) -> Vec<Isometry3<f64>> {
-        (0..self.frames.len()).map(|f| self.frame_pose(f)).collect()
+        let corrections: Vec<Isometry3<f64>> = (0..self.keyframe_frame.len())
+            .map(|k| self.values.poses[k] * self.keyframe_odometry[k].inverse())
+            .collect();
+        (0..self.frames.len())
+            .map(|f| {
+                let odo = self.frames[f].odometry;
+                let next = self.keyframe_frame.partition_point(|&a| a < f);
+                let c = match (next.checked_sub(1), corrections.get(next)) {
+                    (Some(prev), Some(c1)) => {
+                        let (a0, a1) = (self.keyframe_frame[prev], self.keyframe_frame[next]);
+                        let s = (f - a0) as f64 / (a1 - a0).max(1) as f64;
+                        corrections[prev].lerp_slerp(c1, s)
+                    }
+                    (None, Some(c1)) => *c1,
+                    (Some(prev), None) => corrections[prev],
+                    (None, None) => Isometry3::identity(),
+                };
+                c * odo
+            })
+            .collect()
     }
 
     /// The planes in the world frame, with their ids (landmark indices) and
@@ -300,6 +326,7 @@ impl PlaneSlam {
             });
         }
         self.keyframe_odometry.push(anchor_odometry);
+        self.keyframe_frame.push(self.frames.len() - 1);
         k
     }
 
