@@ -32,6 +32,9 @@ pub fn builtin_registry() -> PluginRegistry {
         .register::<radarflow_plugin_doppler_velocity::DopplerVelocity>()
         .register::<radarflow_plugin_doppler_velocity::DopplerVelocityImu>()
         .register::<radarflow_plugin_velocity_eval::VelocityEval>()
-        .register::<radarflow_plugin_velocity_eval::PoseVelocity>();
+        .register::<radarflow_plugin_velocity_eval::PoseVelocity>()
+        .register::<radarflow_plugin_noisy_odometry::NoisyOdometry>()
+        .register::<radarflow_plugin_plane_slam::PlaneSlamPlugin>()
+        .register::<radarflow_plugin_trajectory_eval::TrajectoryEval>();
     r
 }
