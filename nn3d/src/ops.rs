@@ -6,7 +6,7 @@ use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
 
 use crate::error::ConvShapeError;
 use crate::geometry::ConvGeometry;
-use crate::im2col_gemm;
+use crate::kernels;
 
 /// Borrows the contiguous `f32` data of a custom-op operand after checking its shape.
 fn operand<'a>(
@@ -68,7 +68,7 @@ impl CustomOp2 for ConvForward {
         let g = &self.0;
         let x = operand(s1, l1, g.input_shape(), "conv3d input")?;
         let w = operand(s2, l2, g.weight_shape(), "conv3d weight")?;
-        Ok(storage_of(im2col_gemm::forward(g, x, w), g.output_shape()))
+        Ok(storage_of(kernels::forward(g, x, w), g.output_shape()))
     }
 
     fn bwd(
@@ -101,7 +101,7 @@ impl CustomOp2 for ConvBackwardInput {
         let dy = operand(s1, l1, g.output_shape(), "output gradient")?;
         let w = operand(s2, l2, g.weight_shape(), "conv3d weight")?;
         Ok(storage_of(
-            im2col_gemm::backward_input(g, dy, w),
+            kernels::backward_input(g, dy, w),
             g.input_shape(),
         ))
     }
@@ -138,7 +138,7 @@ impl CustomOp2 for ConvBackwardWeight {
         let x = operand(s1, l1, g.input_shape(), "conv3d input")?;
         let dy = operand(s2, l2, g.output_shape(), "output gradient")?;
         Ok(storage_of(
-            im2col_gemm::backward_weight(g, x, dy),
+            kernels::backward_weight(g, x, dy),
             g.weight_shape(),
         ))
     }
