@@ -149,7 +149,7 @@ def median_ms(fn, iters):
 
 
 def run_ours(iters):
-    cmd = ["cargo", "bench", "-q", "-p", "radarflow-nn3d", "--bench", "conv3d", "--",
+    cmd = ["cargo", "bench", "-q", "-p", "radarflow-nn3d", "--bench", "conv3d", "--bench", "unet", "--",
            "--iters", str(iters)]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
     return {m[1]: float(m[2]) for m in re.finditer(r"^RESULT (\S+) ([0-9.]+)", out, re.M)}
