@@ -164,7 +164,11 @@ fn main() -> candle_core::Result<()> {
     let net = CostRegNet::new(VarBuilder::from_varmap(&varmap, DType::F32, &dev), 128)?;
     let x = Tensor::randn(0f32, 1.0, (1, 1, 128, 16, 128), &dev)?;
     let target = Tensor::rand(0f32, 7.5, (1, 16, 128), &dev)?;
-    let params = varmap.all_vars();
+    let prob_weight = varmap
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?["prob.weight"]
+        .clone();
     for _ in 0..rounds {
         let infer = median_ms(iters, || {
             let (_, depth) = net.forward(&x, false).expect("u-net inference");
@@ -180,7 +184,7 @@ fn main() -> candle_core::Result<()> {
                 .mean_all()
                 .expect("loss");
             let grads = loss.backward().expect("u-net backward");
-            assert!(grads.get(params[0].as_tensor()).is_some());
+            assert!(grads.get(prob_weight.as_tensor()).is_some());
         });
         println!("RESULT nn3d_unet_train_step {step:.3}");
     }

@@ -3,6 +3,7 @@
 use candle_core::{Tensor, Var};
 use candle_nn::{Init, VarBuilder};
 
+use crate::channel_affine::channel_affine;
 use crate::error::BatchNorm3dError;
 
 /// Per-channel batch normalisation of 3D volumes, with PyTorch's semantics and parameter names
@@ -77,38 +78,35 @@ impl BatchNorm3d {
             .into());
         }
         let per_channel = dims[0] * dims[2] * dims[3] * dims[4];
-        let per_channel_shape = (1, self.channels, 1, 1, 1);
-        let (mean, var) = if train {
+        // Every pass over the volume is one fused per-channel affine map; the statistics and the
+        // folded scale / shift are [C]-sized candle ops, so autograd reaches weight, bias and,
+        // in training, the batch statistics.
+        if train {
             if per_channel < 2 {
                 return Err(BatchNorm3dError::TooFewValues { per_channel }.into());
             }
-            let flat = x.reshape((dims[0], self.channels, per_channel / dims[0]))?;
-            let mean = flat.mean_keepdim(2)?.mean_keepdim(0)?;
-            let centred = flat.broadcast_sub(&mean)?;
-            let var = centred.sqr()?.mean_keepdim(2)?.mean_keepdim(0)?;
+            let channel_mean = |t: &Tensor| -> candle_core::Result<Tensor> {
+                t.reshape((dims[0], self.channels, ()))?
+                    .mean_keepdim(2)?
+                    .mean(0)?
+                    .flatten_all()
+            };
+            let mean = channel_mean(x)?;
+            let centred = channel_affine(x, &mean.ones_like()?, &mean.neg()?)?;
+            let var = channel_mean(&centred.sqr()?)?;
             let m = self.momentum;
-            let unbiased =
-                (var.detach().flatten_all()? * (per_channel as f64 / (per_channel as f64 - 1.0)))?;
-            let new_mean = ((self.running_mean.as_tensor() * (1.0 - m))?
-                + (mean.detach().flatten_all()? * m)?)?;
+            let unbiased = (var.detach() * (per_channel as f64 / (per_channel as f64 - 1.0)))?;
+            let new_mean = ((self.running_mean.as_tensor() * (1.0 - m))? + (mean.detach() * m)?)?;
             let new_var = ((self.running_var.as_tensor() * (1.0 - m))? + (unbiased * m)?)?;
             self.running_mean.set(&new_mean)?;
             self.running_var.set(&new_var)?;
-            (
-                mean.reshape(per_channel_shape)?,
-                var.reshape(per_channel_shape)?,
-            )
+            let scale = (&self.weight / (var + self.eps)?.sqrt()?)?;
+            channel_affine(&centred, &scale, &self.bias)
         } else {
-            (
-                self.running_mean.as_tensor().reshape(per_channel_shape)?,
-                self.running_var.as_tensor().reshape(per_channel_shape)?,
-            )
-        };
-        let inv_std = (var + self.eps)?.sqrt()?.recip()?;
-        let scale = inv_std.broadcast_mul(&self.weight.reshape(per_channel_shape)?)?;
-        x.broadcast_sub(&mean)?
-            .broadcast_mul(&scale)?
-            .broadcast_add(&self.bias.reshape(per_channel_shape)?)
+            let scale = (&self.weight / (self.running_var.as_tensor() + self.eps)?.sqrt()?)?;
+            let shift = (&self.bias - (self.running_mean.as_tensor() * &scale)?)?;
+            channel_affine(x, &scale, &shift)
+        }
     }
 }
 

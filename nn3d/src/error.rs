@@ -238,3 +238,67 @@ impl From<BatchNorm3dError> for candle_core::Error {
         candle_core::Error::wrap(e)
     }
 }
+
+/// Why a per-channel affine map cannot be applied.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ChannelAffineError {
+    /// The input has fewer than two dims (`[N, C, ...]` expected).
+    InputRank {
+        /// The dims that were passed.
+        dims: Vec<usize>,
+    },
+    /// `scale` or `shift` is not `[C]`.
+    ParamShape {
+        /// Which parameter.
+        what: &'static str,
+        /// The input's channel count.
+        channels: usize,
+        /// The parameter's dims.
+        dims: Vec<usize>,
+    },
+    /// A tensor is not `f32`.
+    UnsupportedDType {
+        /// The dtype that was passed.
+        dtype: &'static str,
+    },
+    /// A tensor is not on the CPU.
+    UnsupportedDevice,
+    /// An operand reached the kernel non-contiguous (internal error: the wrapper makes it so).
+    NotContiguous {
+        /// Which operand.
+        operand: &'static str,
+    },
+}
+
+impl fmt::Display for ChannelAffineError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InputRank { dims } => {
+                write!(f, "channel affine needs [N, C, ...], got dims {dims:?}")
+            }
+            Self::ParamShape {
+                what,
+                channels,
+                dims,
+            } => write!(
+                f,
+                "channel affine {what} must be [{channels}], got {dims:?}"
+            ),
+            Self::UnsupportedDType { dtype } => {
+                write!(f, "channel affine supports f32 only, got {dtype}")
+            }
+            Self::UnsupportedDevice => write!(f, "channel affine has a CPU kernel only"),
+            Self::NotContiguous { operand } => {
+                write!(f, "internal error: channel affine {operand} not contiguous")
+            }
+        }
+    }
+}
+
+impl std::error::Error for ChannelAffineError {}
+
+impl From<ChannelAffineError> for candle_core::Error {
+    fn from(e: ChannelAffineError) -> Self {
+        candle_core::Error::wrap(e)
+    }
+}

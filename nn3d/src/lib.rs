@@ -8,6 +8,7 @@
 //! weights `[C_out, C_in, kD, kH, kW]`, transposed-convolution weights `[C_in, C_out, kD, kH, kW]`.
 
 mod batch_norm3d;
+mod channel_affine;
 mod config;
 mod conv3d_layer;
 mod conv_transpose3d_layer;
@@ -22,10 +23,11 @@ mod soft_argmax;
 mod vol2col;
 
 pub use batch_norm3d::BatchNorm3d;
+pub use channel_affine::channel_affine;
 pub use config::{Conv3dConfig, ConvTranspose3dConfig};
 pub use conv_transpose3d_layer::ConvTranspose3d;
 pub use conv3d_layer::Conv3d;
-pub use error::{BatchNorm3dError, ConvShapeError, SoftArgmaxError};
+pub use error::{BatchNorm3dError, ChannelAffineError, ConvShapeError, SoftArgmaxError};
 pub use functional::{conv_transpose3d, conv3d};
 pub use geometry::ConvGeometry;
 pub use kernels::{KernelChoice, backward_input_kernel, forward_kernel};

@@ -263,3 +263,37 @@ fn batch_norm3d_rejects_bad_input_and_parameters() {
     let single = Tensor::zeros((1, 2, 1, 1, 1), DType::F32, &dev).unwrap();
     assert!(bn.forward_t(&single, true).is_err());
 }
+
+#[test]
+fn batch_norm3d_training_gradients_match_finite_differences() {
+    let dev = Device::Cpu;
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
+    let bn = BatchNorm3d::new(vb.pp("bn"), 2, 1e-5, 0.1).unwrap();
+    let x = Var::from_vec(lcg_tensor(11, &[2, 2, 2, 3, 3]), (2, 2, 2, 3, 3), &dev).unwrap();
+    let r = Tensor::from_vec(lcg_tensor(12, &[2, 2, 2, 3, 3]), (2, 2, 2, 3, 3), &dev)
+        .unwrap()
+        .to_dtype(DType::F64)
+        .unwrap();
+    let loss_of = |x: &Tensor| {
+        bn.forward_t(x, true)
+            .unwrap()
+            .to_dtype(DType::F64)
+            .unwrap()
+            .mul(&r)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+    };
+    let grads = loss_of(x.as_tensor()).backward().unwrap();
+    let eval = || loss_of(x.as_tensor()).to_scalar::<f64>().unwrap();
+    check_entries(
+        &x,
+        grads.get(&x).unwrap(),
+        &eval,
+        "dx through batch statistics",
+    );
+    let vars = varmap.data().lock().unwrap().clone();
+    let w = &vars["bn.weight"];
+    check_entries(w, grads.get(w).unwrap(), &eval, "d gamma");
+}
