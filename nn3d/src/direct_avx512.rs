@@ -121,20 +121,7 @@ mod avx512 {
 
     use super::{CO_BLOCK, LANES, valid_range};
     use crate::geometry::ConvGeometry;
-
-    /// Lanes `0..16` of the vector starting at input column `start` that lie in `0..len`, and
-    /// (for stores) whose output column `out_start + lane` lies below `out_len`.
-    #[inline(always)]
-    fn lane_mask(start: isize, len: usize, out_start: usize, out_len: usize) -> u16 {
-        let mut m = 0u16;
-        for lane in 0..LANES {
-            let i = start + lane as isize;
-            if i >= 0 && (i as usize) < len && out_start + lane < out_len {
-                m |= 1 << lane;
-            }
-        }
-        m
-    }
+    use crate::lane_mask::lane_mask;
 
     /// One output row for `nco` output channels; `y` points at `y[n, co0, od, oh, 0]` and
     /// `y_co_stride` is the distance between output channels.

@@ -2,6 +2,7 @@
 //! tiled vol2col + gemm otherwise.
 
 use crate::direct_avx512;
+use crate::direct_avx512_transpose;
 use crate::geometry::ConvGeometry;
 use crate::im2col_gemm;
 
@@ -10,6 +11,8 @@ use crate::im2col_gemm;
 pub enum KernelChoice {
     /// Direct convolution, AVX-512 microkernel.
     DirectAvx512,
+    /// Direct transposed convolution (input gradient), AVX-512 microkernel.
+    DirectTransposeAvx512,
     /// Tiled vol2col + gemm.
     Im2colGemm,
 }
@@ -51,6 +54,7 @@ fn flipped_geometry(g: &ConvGeometry) -> Option<ConvGeometry> {
 pub fn backward_input_kernel(g: &ConvGeometry) -> KernelChoice {
     match flipped_geometry(g) {
         Some(f) if direct_avx512::applies(&f) => KernelChoice::DirectAvx512,
+        _ if direct_avx512_transpose::applies(g) => KernelChoice::DirectTransposeAvx512,
         _ => KernelChoice::Im2colGemm,
     }
 }
@@ -82,7 +86,7 @@ fn flip_weights(g: &ConvGeometry, w: &[f32]) -> Vec<f32> {
 pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
     match forward_kernel(g) {
         KernelChoice::DirectAvx512 => direct_avx512::forward(g, x, w),
-        KernelChoice::Im2colGemm => im2col_gemm::forward(g, x, w),
+        _ => im2col_gemm::forward(g, x, w),
     }
 }
 
@@ -91,6 +95,9 @@ pub(crate) fn backward_input(g: &ConvGeometry, dy: &[f32], w: &[f32]) -> Vec<f32
     match (backward_input_kernel(g), flipped_geometry(g)) {
         (KernelChoice::DirectAvx512, Some(f)) => {
             direct_avx512::forward(&f, dy, &flip_weights(g, w))
+        }
+        (KernelChoice::DirectTransposeAvx512, _) => {
+            direct_avx512_transpose::backward_input(g, dy, w)
         }
         _ => im2col_gemm::backward_input(g, dy, w),
     }
@@ -187,6 +194,64 @@ mod tests {
             assert!(
                 d < 1e-4,
                 "backward input {x_dims:?} {w_dims:?}: max diff {d}"
+            );
+        }
+    }
+
+    #[test]
+    fn direct_transpose_kernel_matches_im2col_gemm() {
+        let cases: [([usize; 5], [usize; 5], Conv3dConfig); 4] = [
+            (
+                [1, 11, 9, 6, 37],
+                [5, 11, 3, 3, 3],
+                Conv3dConfig {
+                    stride: [2, 2, 2],
+                    padding: [1, 1, 1],
+                    dilation: [1, 1, 1],
+                },
+            ),
+            (
+                [2, 3, 7, 5, 70],
+                [9, 3, 3, 2, 3],
+                Conv3dConfig {
+                    stride: [2, 1, 2],
+                    padding: [0, 1, 2],
+                    dilation: [1, 2, 2],
+                },
+            ),
+            (
+                [1, 4, 6, 4, 16],
+                [3, 4, 2, 3, 1],
+                Conv3dConfig {
+                    stride: [3, 2, 1],
+                    padding: [1, 0, 0],
+                    dilation: [1, 1, 1],
+                },
+            ),
+            (
+                [1, 2, 4, 4, 33],
+                [2, 2, 1, 1, 4],
+                Conv3dConfig {
+                    stride: [1, 1, 2],
+                    padding: [0, 0, 3],
+                    dilation: [1, 1, 1],
+                },
+            ),
+        ];
+        for (x_dims, w_dims, cfg) in cases {
+            let g = ConvGeometry::for_conv(&x_dims, &w_dims, &cfg).unwrap();
+            if backward_input_kernel(&g) != KernelChoice::DirectTransposeAvx512 {
+                continue;
+            }
+            let dy = data(g.output_shape().iter().product(), 5);
+            let w = data(w_dims.iter().product(), 6);
+            let d = max_diff(
+                &direct_avx512_transpose::backward_input(&g, &dy, &w),
+                &im2col_gemm::backward_input(&g, &dy, &w),
+            );
+            assert!(
+                d < 1e-4,
+                "transpose {x_dims:?} {w_dims:?} {cfg:?}: max diff {d}"
             );
         }
     }
