@@ -3,6 +3,7 @@
 
 use crate::direct_avx512;
 use crate::direct_avx512_transpose;
+use crate::direct_avx512_weight_grad;
 use crate::geometry::ConvGeometry;
 use crate::im2col_gemm;
 
@@ -105,7 +106,19 @@ pub(crate) fn backward_input(g: &ConvGeometry, dy: &[f32], w: &[f32]) -> Vec<f32
 
 /// `dw` from `x` and `dy`.
 pub(crate) fn backward_weight(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
-    im2col_gemm::backward_weight(g, x, dy)
+    match backward_weight_kernel(g) {
+        KernelChoice::DirectAvx512 => direct_avx512_weight_grad::backward_weight(g, x, dy),
+        _ => im2col_gemm::backward_weight(g, x, dy),
+    }
+}
+
+/// The weight-gradient kernel used for `g`.
+pub fn backward_weight_kernel(g: &ConvGeometry) -> KernelChoice {
+    if direct_avx512_weight_grad::applies(g) {
+        KernelChoice::DirectAvx512
+    } else {
+        KernelChoice::Im2colGemm
+    }
 }
 
 #[cfg(test)]
@@ -252,6 +265,26 @@ mod tests {
             assert!(
                 d < 1e-4,
                 "transpose {x_dims:?} {w_dims:?} {cfg:?}: max diff {d}"
+            );
+        }
+    }
+
+    #[test]
+    fn direct_weight_gradient_matches_im2col_gemm() {
+        for (x_dims, w_dims, cfg) in CASES {
+            let g = ConvGeometry::for_conv(&x_dims, &w_dims, &cfg).unwrap();
+            if backward_weight_kernel(&g) != KernelChoice::DirectAvx512 {
+                continue;
+            }
+            let x = data(x_dims.iter().product(), 7);
+            let dy = data(g.output_shape().iter().product(), 8);
+            let direct = direct_avx512_weight_grad::backward_weight(&g, &x, &dy);
+            let gemm = im2col_gemm::backward_weight(&g, &x, &dy);
+            let scale = gemm.iter().fold(1.0f32, |m, v| m.max(v.abs()));
+            let d = max_diff(&direct, &gemm);
+            assert!(
+                d < 1e-5 * scale.max(1.0) * 10.0,
+                "weight grad {x_dims:?} {w_dims:?}: max diff {d}"
             );
         }
     }
