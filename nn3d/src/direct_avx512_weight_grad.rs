@@ -1,18 +1,20 @@
 //! A direct AVX-512 kernel for the weight gradient of a 3D convolution with stride 1 along W:
 //! `dw[co, ci, kd, kh, kw] = sum over n, d', h', w' of dy[n, co, d', h', w'] * x[n, ci, ...]`.
 //!
-//! Work is split into tiles of output rows; per tile and `(c_in, kd, kh)` the kernel keeps
-//! `8 output channels x 3 kw taps` vector accumulators in registers while it walks the tile's rows
-//! 16 positions at a time (8 `dy` loads and 3 shifted `x` loads feed 24 FMAs), then reduces them
-//! horizontally into the worker's partial `dw`. Partial sums of the workers are added at the end.
+//! Work is split into tiles of a few output rows, small enough that the tile's `dy` stays in the L1
+//! cache; per tile and `(c_in, kd, kh)` the kernel keeps `8 output channels x 3 kw taps` vector
+//! accumulators in registers while it walks the tile's rows 16 positions at a time (8 `dy` loads
+//! and 3 shifted `x` loads feed 24 FMAs). Accumulators are added lane-wise into the worker's
+//! 16-lane partial sums of `dw`; the lanes and the workers are summed once at the end.
 
 use rayon::prelude::*;
 
 use crate::geometry::ConvGeometry;
 
-/// Output rows per tile: enough work to amortise the horizontal reductions, while the tile's
-/// `dy` rows stay in the L2 cache.
-const TILE_ROWS: usize = 32;
+/// Bytes of `dy` (8 output channels) one tile aims at: a share of a 32-48 KiB L1 data cache.
+const TILE_DY_BYTES: usize = 24 * 1024;
+/// Lanes of an AVX-512 `f32` vector: the partial sums keep one value per lane.
+const LANES: usize = 16;
 
 /// Whether this kernel can compute the weight gradient of `g` on this CPU.
 pub(crate) fn applies(g: &ConvGeometry) -> bool {
@@ -31,19 +33,21 @@ pub(crate) fn applies(g: &ConvGeometry) -> bool {
 pub(crate) fn backward_weight(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let dw_len = g.out_channels * g.in_channels * g.kernel_volume();
     let rows = g.out_dims[0] * g.out_dims[1];
-    let tiles = rows.div_ceil(TILE_ROWS);
+    let row_bytes = g.out_dims[2] * g.out_channels.min(8) * std::mem::size_of::<f32>();
+    let tile_rows = (TILE_DY_BYTES / row_bytes.max(1)).clamp(1, rows.max(1));
+    let tiles = rows.div_ceil(tile_rows);
     if dw_len == 0 || rows == 0 || g.batch == 0 {
         return vec![0.0; dw_len];
     }
     let x_sample = g.in_channels * g.in_volume();
     let dy_sample = g.out_channels * g.out_volume();
-    (0..g.batch * tiles)
+    let lanes = (0..g.batch * tiles)
         .into_par_iter()
         .fold(
-            || vec![0.0f32; dw_len],
+            || vec![0.0f32; dw_len * LANES],
             |mut dw, job| {
                 let (n, t) = (job / tiles, job % tiles);
-                let tile = t * TILE_ROWS..((t + 1) * TILE_ROWS).min(rows);
+                let tile = t * tile_rows..((t + 1) * tile_rows).min(rows);
                 let x_n = &x[n * x_sample..(n + 1) * x_sample];
                 let dy_n = &dy[n * dy_sample..(n + 1) * dy_sample];
                 // SAFETY: `applies` checked AVX-512F; reads stay inside `x_n` and `dy_n`
@@ -61,14 +65,18 @@ pub(crate) fn backward_weight(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f3
             },
         )
         .reduce(
-            || vec![0.0f32; dw_len],
+            || vec![0.0f32; dw_len * LANES],
             |mut a, b| {
                 for (x, y) in a.iter_mut().zip(&b) {
                     *x += *y;
                 }
                 a
             },
-        )
+        );
+    lanes
+        .chunks_exact(LANES)
+        .map(|l| l.iter().sum::<f32>())
+        .collect()
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -93,10 +101,11 @@ mod avx512 {
         kw0: usize,
     }
 
-    /// Adds the tile's contribution to every entry of `dw`.
+    /// Adds the tile's contribution to every entry of `dw` (16 lane-wise partial sums per entry).
     ///
     /// # Safety
-    /// AVX-512F must be available; `x_n`, `dy_n` are one sample's input and output gradient.
+    /// AVX-512F must be available; `x_n`, `dy_n` are one sample's input and output gradient;
+    /// `dw` holds 16 partial sums per weight entry.
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn tile(
         g: &ConvGeometry,
@@ -105,21 +114,36 @@ mod avx512 {
         rows: Range<usize>,
         dw: &mut [f32],
     ) {
+        let [kd_n, kh_n, kw_n] = g.kernel;
+        let out_w = g.out_dims[2];
+        let chunks = out_w.div_ceil(LANES);
+        // Load masks per (kw, chunk) for x (left / right padding, row end) and per chunk for dy.
+        let mut masks = vec![0u16; (kw_n + 1) * chunks];
+        for kw in 0..kw_n {
+            for ch in 0..chunks {
+                let ow0 = ch * LANES;
+                let iw0 = (ow0 + kw * g.dilation[2]) as isize - g.padding[2] as isize;
+                masks[kw * chunks + ch] = lane_mask(iw0, g.in_dims[2], ow0, out_w);
+            }
+        }
+        for ch in 0..chunks {
+            masks[kw_n * chunks + ch] = lane_mask(0, LANES, ch * LANES, out_w);
+        }
+        let masks = &masks[..];
         macro_rules! run {
             ($nk:literal, $b:expr) => {
                 match (g.out_channels - $b.co0).min(CO_BLOCK) {
-                    1 => unsafe { block::<1, $nk>(g, x_n, dy_n, rows.clone(), $b, dw) },
-                    2 => unsafe { block::<2, $nk>(g, x_n, dy_n, rows.clone(), $b, dw) },
-                    3 => unsafe { block::<3, $nk>(g, x_n, dy_n, rows.clone(), $b, dw) },
-                    4 => unsafe { block::<4, $nk>(g, x_n, dy_n, rows.clone(), $b, dw) },
-                    5 => unsafe { block::<5, $nk>(g, x_n, dy_n, rows.clone(), $b, dw) },
-                    6 => unsafe { block::<6, $nk>(g, x_n, dy_n, rows.clone(), $b, dw) },
-                    7 => unsafe { block::<7, $nk>(g, x_n, dy_n, rows.clone(), $b, dw) },
-                    _ => unsafe { block::<8, $nk>(g, x_n, dy_n, rows.clone(), $b, dw) },
+                    1 => unsafe { block::<1, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
+                    2 => unsafe { block::<2, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
+                    3 => unsafe { block::<3, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
+                    4 => unsafe { block::<4, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
+                    5 => unsafe { block::<5, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
+                    6 => unsafe { block::<6, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
+                    7 => unsafe { block::<7, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
+                    _ => unsafe { block::<8, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
                 }
             };
         }
-        let [kd_n, kh_n, kw_n] = g.kernel;
         for co0 in (0..g.out_channels).step_by(CO_BLOCK) {
             for ci in 0..g.in_channels {
                 for kd in 0..kd_n {
@@ -147,20 +171,29 @@ mod avx512 {
     /// `NCO` output channels x `NK` kw taps of one `(ci, kd, kh)`, summed over the tile's rows.
     ///
     /// # Safety
-    /// As [`tile`].
+    /// As [`tile`]; `masks` as built there.
     #[target_feature(enable = "avx512f")]
     unsafe fn block<const NCO: usize, const NK: usize>(
         g: &ConvGeometry,
         x_n: &[f32],
         dy_n: &[f32],
         rows: Range<usize>,
+        masks: &[u16],
         b: Block,
         dw: &mut [f32],
     ) {
+        let chunks = g.out_dims[2].div_ceil(LANES);
+        let dy_masks = &masks[g.kernel[2] * chunks..];
         let [in_d, in_h, in_w] = g.in_dims;
         let [_, out_h, out_w] = g.out_dims;
         let out_vol = g.out_volume();
         let (x_ptr, dy_ptr) = (x_n.as_ptr(), dy_n.as_ptr());
+        let k = g.kernel_volume();
+        let [_, kh_n, kw_n] = g.kernel;
+        let entry = |c: usize, j: usize| {
+            (((b.co0 + c) * g.in_channels + b.ci) * k + (b.kd * kh_n + b.kh) * kw_n + b.kw0 + j)
+                * LANES
+        };
         let mut acc = [[_mm512_setzero_ps(); NK]; NCO];
         for row in rows {
             let (od, oh) = (row / out_h, row % out_h);
@@ -171,18 +204,18 @@ mod avx512 {
             }
             let x_row = ((b.ci * in_d + id as usize) * in_h + ih as usize) * in_w;
             let dy_row = b.co0 * out_vol + row * out_w;
-            for ow0 in (0..out_w).step_by(LANES) {
+            for (ch, &dm) in dy_masks.iter().enumerate() {
+                let ow0 = ch * LANES;
                 let mut xv = [_mm512_setzero_ps(); NK];
-                for (k, v) in xv.iter_mut().enumerate() {
-                    let iw0 = (ow0 + (b.kw0 + k) * g.dilation[2]) as isize - g.padding[2] as isize;
-                    let m = lane_mask(iw0, in_w, ow0, out_w);
+                for (t, v) in xv.iter_mut().enumerate() {
+                    let iw0 = (ow0 + (b.kw0 + t) * g.dilation[2]) as isize - g.padding[2] as isize;
+                    let m = masks[(b.kw0 + t) * chunks + ch];
                     // SAFETY: only lanes inside this input row are read; the pointer may lie
                     // before the row (left padding), hence wrapping_offset.
                     *v = unsafe {
                         _mm512_maskz_loadu_ps(m, x_ptr.wrapping_offset(x_row as isize + iw0))
                     };
                 }
-                let dm = lane_mask(0, LANES, ow0, out_w);
                 for (c, acc_c) in acc.iter_mut().enumerate() {
                     // SAFETY: lanes past the row end are masked off; the rest lie in dy's row.
                     let d = unsafe {
@@ -194,13 +227,14 @@ mod avx512 {
                 }
             }
         }
-        let k = g.kernel_volume();
-        let [_, kh_n, kw_n] = g.kernel;
         for (c, acc_c) in acc.iter().enumerate() {
-            let base =
-                ((b.co0 + c) * g.in_channels + b.ci) * k + (b.kd * kh_n + b.kh) * kw_n + b.kw0;
             for (j, a) in acc_c.iter().enumerate() {
-                dw[base + j] += _mm512_reduce_add_ps(*a);
+                let at = &mut dw[entry(c, j)..entry(c, j) + LANES];
+                // SAFETY: `at` is 16 f32s of this worker's partial sums.
+                unsafe {
+                    let sum = _mm512_add_ps(_mm512_loadu_ps(at.as_ptr()), *a);
+                    _mm512_storeu_ps(at.as_mut_ptr(), sum);
+                }
             }
         }
     }
