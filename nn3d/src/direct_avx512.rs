@@ -1,5 +1,6 @@
-//! A direct (no im2col) 3D convolution forward kernel for x86-64 CPUs with AVX-512, used when the
-//! stride along W is 1 (any kernel, padding and dilation; any stride along D and H).
+//! A direct (no im2col) 3D convolution forward kernel for x86-64 CPUs with AVX-512, for any kernel,
+//! stride, padding and dilation (a stride along W reads a phase-split copy of the input, see
+//! `width_phases`).
 //!
 //! Each task computes one output row `(n, d', h')` for a block of up to 8 output channels. The row is
 //! cut into chunks of up to 48 positions (three 16-lane vectors); a chunk's `8 x 3` accumulators stay
@@ -12,21 +13,23 @@ use rayon::prelude::*;
 
 use crate::geometry::ConvGeometry;
 use crate::vol2col::valid_range;
+use crate::width_phases::WidthPhases;
 
 /// Output channels per block (accumulator rows).
 const CO_BLOCK: usize = 8;
 /// Lanes of an AVX-512 `f32` vector.
 const LANES: usize = 16;
 
-/// Whether this kernel can compute the forward convolution of `g` on this CPU.
+/// Whether this kernel can compute the forward convolution of `g` on this CPU: every geometry
+/// qualifies where the CPU has AVX-512F.
 pub(crate) fn applies(g: &ConvGeometry) -> bool {
+    let _ = g;
     #[cfg(target_arch = "x86_64")]
     {
-        g.stride[2] == 1 && std::arch::is_x86_feature_detected!("avx512f")
+        std::arch::is_x86_feature_detected!("avx512f")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = g;
         false
     }
 }
@@ -82,6 +85,9 @@ pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
         return y;
     }
     let packed = pack_weights(g, w);
+    let phases = WidthPhases::new(g);
+    let x = phases.split(g, x);
+    let x_sample = g.in_channels * g.in_dims[0] * g.in_dims[1] * phases.row_len;
     let blocks = g.out_channels.div_ceil(CO_BLOCK);
     let rows = g.out_dims[0] * g.out_dims[1];
     let out = SharedOut(y.as_mut_ptr());
@@ -95,8 +101,7 @@ pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
             let co0 = b * CO_BLOCK;
             let nco = (g.out_channels - co0).min(CO_BLOCK);
             let per_block = packed.len() / blocks;
-            let x_n =
-                &x[n * g.in_channels * g.in_volume()..(n + 1) * g.in_channels * g.in_volume()];
+            let x_n = &x[n * x_sample..(n + 1) * x_sample];
             let w_b = &packed[b * per_block..(b + 1) * per_block];
             let (od, oh) = (row / g.out_dims[1], row % g.out_dims[1]);
             let y_offset = (n * g.out_channels + co0) * out_vol + row * g.out_dims[2];
@@ -104,7 +109,17 @@ pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
             // which no other task writes, and all reads stay inside `x_n` and `w_b` (see `row_kernel`).
             #[cfg(target_arch = "x86_64")]
             unsafe {
-                avx512::row(g, x_n, w_b, nco, od, oh, out.get().add(y_offset), out_vol)
+                avx512::row(
+                    g,
+                    &phases,
+                    x_n,
+                    w_b,
+                    nco,
+                    od,
+                    oh,
+                    out.get().add(y_offset),
+                    out_vol,
+                )
             };
             #[cfg(not(target_arch = "x86_64"))]
             {
@@ -119,7 +134,7 @@ pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
 mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::{CO_BLOCK, LANES, valid_range};
+    use super::{CO_BLOCK, LANES, WidthPhases, valid_range};
     use crate::geometry::ConvGeometry;
     use crate::lane_mask::lane_mask;
 
@@ -133,6 +148,7 @@ mod avx512 {
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn row(
         g: &ConvGeometry,
+        phases: &WidthPhases,
         x_n: &[f32],
         w_b: &[f32],
         nco: usize,
@@ -144,14 +160,30 @@ mod avx512 {
         macro_rules! dispatch {
             ($nv:literal, $ow0:expr) => {
                 match nco {
-                    1 => unsafe { chunk::<1, $nv>(g, x_n, w_b, od, oh, $ow0, y, y_co_stride) },
-                    2 => unsafe { chunk::<2, $nv>(g, x_n, w_b, od, oh, $ow0, y, y_co_stride) },
-                    3 => unsafe { chunk::<3, $nv>(g, x_n, w_b, od, oh, $ow0, y, y_co_stride) },
-                    4 => unsafe { chunk::<4, $nv>(g, x_n, w_b, od, oh, $ow0, y, y_co_stride) },
-                    5 => unsafe { chunk::<5, $nv>(g, x_n, w_b, od, oh, $ow0, y, y_co_stride) },
-                    6 => unsafe { chunk::<6, $nv>(g, x_n, w_b, od, oh, $ow0, y, y_co_stride) },
-                    7 => unsafe { chunk::<7, $nv>(g, x_n, w_b, od, oh, $ow0, y, y_co_stride) },
-                    _ => unsafe { chunk::<8, $nv>(g, x_n, w_b, od, oh, $ow0, y, y_co_stride) },
+                    1 => unsafe {
+                        chunk::<1, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                    },
+                    2 => unsafe {
+                        chunk::<2, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                    },
+                    3 => unsafe {
+                        chunk::<3, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                    },
+                    4 => unsafe {
+                        chunk::<4, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                    },
+                    5 => unsafe {
+                        chunk::<5, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                    },
+                    6 => unsafe {
+                        chunk::<6, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                    },
+                    7 => unsafe {
+                        chunk::<7, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                    },
+                    _ => unsafe {
+                        chunk::<8, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                    },
                 }
             };
         }
@@ -181,6 +213,7 @@ mod avx512 {
     #[target_feature(enable = "avx512f")]
     unsafe fn chunk<const NCO: usize, const NV: usize>(
         g: &ConvGeometry,
+        phases: &WidthPhases,
         x_n: &[f32],
         w_b: &[f32],
         od: usize,
@@ -189,32 +222,33 @@ mod avx512 {
         y: *mut f32,
         y_co_stride: usize,
     ) {
-        let [in_d, in_h, in_w] = g.in_dims;
-        let [kd_n, kh_n, kw_n] = g.kernel;
+        let [in_d, in_h, _] = g.in_dims;
+        let row_len = phases.row_len;
+        let [kd_n, kh_n, _] = g.kernel;
         let out_w = g.out_dims[2];
         let id0 = (od * g.stride[0]) as isize - g.padding[0] as isize;
         let ih0 = (oh * g.stride[1]) as isize - g.padding[1] as isize;
         // Taps whose input depth / height lies inside the volume (the others read zero padding).
         let (kd_lo, kd_hi) = valid_range(kd_n, in_d, g.dilation[0], id0);
         let (kh_lo, kh_hi) = valid_range(kh_n, in_h, g.dilation[1], ih0);
-        let ch_stride = in_d * in_h * in_w;
+        let ch_stride = in_d * in_h * row_len;
         let x_ptr = x_n.as_ptr();
         let mut acc = [[_mm512_setzero_ps(); NV]; NCO];
-        for kw in 0..kw_n {
-            let iw0 = (ow0 + kw * g.dilation[2]) as isize - g.padding[2] as isize;
+        for (kw, tap) in phases.taps.iter().enumerate() {
+            let iw0 = ow0 as isize + tap.shift;
             let mut masks = [0u16; NV];
             for (v, m) in masks.iter_mut().enumerate() {
-                *m = lane_mask(iw0 + (v * LANES) as isize, in_w, ow0 + v * LANES, out_w);
+                *m = lane_mask(iw0 + (v * LANES) as isize, tap.len, ow0 + v * LANES, out_w);
             }
             for ci in 0..g.in_channels {
                 for kd in kd_lo..kd_hi {
                     let id = (id0 + (kd * g.dilation[0]) as isize) as usize;
                     for kh in kh_lo..kh_hi {
                         let ih = (ih0 + (kh * g.dilation[1]) as isize) as usize;
-                        let row_start = ci * ch_stride + (id * in_h + ih) * in_w;
+                        let row_start = ci * ch_stride + (id * in_h + ih) * row_len + tap.plane;
                         let mut xv = [_mm512_setzero_ps(); NV];
                         for v in 0..NV {
-                            // SAFETY: only lanes whose column lies in 0..in_w of this input row
+                            // SAFETY: only lanes whose column lies in 0..tap.len of this row's phase
                             // are read (the mask); the pointer itself may point before the row
                             // (left padding), hence wrapping_offset.
                             xv[v] = unsafe {

@@ -1,4 +1,5 @@
-//! A direct AVX-512 kernel for the weight gradient of a 3D convolution with stride 1 along W:
+//! A direct AVX-512 kernel for the weight gradient of a 3D convolution (a stride along W reads a
+//! phase-split copy of the input, see `width_phases`):
 //! `dw[co, ci, kd, kh, kw] = sum over n, d', h', w' of dy[n, co, d', h', w'] * x[n, ci, ...]`.
 //!
 //! Work is split into tiles of a few output rows, small enough that the tile's `dy` stays in the L1
@@ -10,21 +11,23 @@
 use rayon::prelude::*;
 
 use crate::geometry::ConvGeometry;
+use crate::width_phases::WidthPhases;
 
 /// Bytes of `dy` (8 output channels) one tile aims at: a share of a 32-48 KiB L1 data cache.
 const TILE_DY_BYTES: usize = 24 * 1024;
 /// Lanes of an AVX-512 `f32` vector: the partial sums keep one value per lane.
 const LANES: usize = 16;
 
-/// Whether this kernel can compute the weight gradient of `g` on this CPU.
+/// Whether this kernel can compute the weight gradient of `g` on this CPU: every geometry
+/// qualifies where the CPU has AVX-512F.
 pub(crate) fn applies(g: &ConvGeometry) -> bool {
+    let _ = g;
     #[cfg(target_arch = "x86_64")]
     {
-        g.stride[2] == 1 && std::arch::is_x86_feature_detected!("avx512f")
+        std::arch::is_x86_feature_detected!("avx512f")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = g;
         false
     }
 }
@@ -39,7 +42,9 @@ pub(crate) fn backward_weight(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f3
     if dw_len == 0 || rows == 0 || g.batch == 0 {
         return vec![0.0; dw_len];
     }
-    let x_sample = g.in_channels * g.in_volume();
+    let phases = WidthPhases::new(g);
+    let x = phases.split(g, x);
+    let x_sample = g.in_channels * g.in_dims[0] * g.in_dims[1] * phases.row_len;
     let dy_sample = g.out_channels * g.out_volume();
     let lanes = (0..g.batch * tiles)
         .into_par_iter()
@@ -54,7 +59,7 @@ pub(crate) fn backward_weight(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f3
                 // (masked loads) and writes inside `dw`.
                 #[cfg(target_arch = "x86_64")]
                 unsafe {
-                    avx512::tile(g, x_n, dy_n, tile, &mut dw)
+                    avx512::tile(g, &phases, x_n, dy_n, tile, &mut dw)
                 };
                 #[cfg(not(target_arch = "x86_64"))]
                 {
@@ -86,6 +91,7 @@ mod avx512 {
 
     use crate::geometry::ConvGeometry;
     use crate::lane_mask::lane_mask;
+    use crate::width_phases::WidthPhases;
 
     const LANES: usize = 16;
     const CO_BLOCK: usize = 8;
@@ -109,6 +115,7 @@ mod avx512 {
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn tile(
         g: &ConvGeometry,
+        phases: &WidthPhases,
         x_n: &[f32],
         dy_n: &[f32],
         rows: Range<usize>,
@@ -122,8 +129,8 @@ mod avx512 {
         for kw in 0..kw_n {
             for ch in 0..chunks {
                 let ow0 = ch * LANES;
-                let iw0 = (ow0 + kw * g.dilation[2]) as isize - g.padding[2] as isize;
-                masks[kw * chunks + ch] = lane_mask(iw0, g.in_dims[2], ow0, out_w);
+                let tap = phases.taps[kw];
+                masks[kw * chunks + ch] = lane_mask(ow0 as isize + tap.shift, tap.len, ow0, out_w);
             }
         }
         for ch in 0..chunks {
@@ -133,14 +140,30 @@ mod avx512 {
         macro_rules! run {
             ($nk:literal, $b:expr) => {
                 match (g.out_channels - $b.co0).min(CO_BLOCK) {
-                    1 => unsafe { block::<1, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
-                    2 => unsafe { block::<2, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
-                    3 => unsafe { block::<3, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
-                    4 => unsafe { block::<4, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
-                    5 => unsafe { block::<5, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
-                    6 => unsafe { block::<6, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
-                    7 => unsafe { block::<7, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
-                    _ => unsafe { block::<8, $nk>(g, x_n, dy_n, rows.clone(), masks, $b, dw) },
+                    1 => unsafe {
+                        block::<1, $nk>(g, phases, x_n, dy_n, rows.clone(), masks, $b, dw)
+                    },
+                    2 => unsafe {
+                        block::<2, $nk>(g, phases, x_n, dy_n, rows.clone(), masks, $b, dw)
+                    },
+                    3 => unsafe {
+                        block::<3, $nk>(g, phases, x_n, dy_n, rows.clone(), masks, $b, dw)
+                    },
+                    4 => unsafe {
+                        block::<4, $nk>(g, phases, x_n, dy_n, rows.clone(), masks, $b, dw)
+                    },
+                    5 => unsafe {
+                        block::<5, $nk>(g, phases, x_n, dy_n, rows.clone(), masks, $b, dw)
+                    },
+                    6 => unsafe {
+                        block::<6, $nk>(g, phases, x_n, dy_n, rows.clone(), masks, $b, dw)
+                    },
+                    7 => unsafe {
+                        block::<7, $nk>(g, phases, x_n, dy_n, rows.clone(), masks, $b, dw)
+                    },
+                    _ => unsafe {
+                        block::<8, $nk>(g, phases, x_n, dy_n, rows.clone(), masks, $b, dw)
+                    },
                 }
             };
         }
@@ -175,6 +198,7 @@ mod avx512 {
     #[target_feature(enable = "avx512f")]
     unsafe fn block<const NCO: usize, const NK: usize>(
         g: &ConvGeometry,
+        phases: &WidthPhases,
         x_n: &[f32],
         dy_n: &[f32],
         rows: Range<usize>,
@@ -184,7 +208,7 @@ mod avx512 {
     ) {
         let chunks = g.out_dims[2].div_ceil(LANES);
         let dy_masks = &masks[g.kernel[2] * chunks..];
-        let [in_d, in_h, in_w] = g.in_dims;
+        let [in_d, in_h, _] = g.in_dims;
         let [_, out_h, out_w] = g.out_dims;
         let out_vol = g.out_volume();
         let (x_ptr, dy_ptr) = (x_n.as_ptr(), dy_n.as_ptr());
@@ -202,19 +226,18 @@ mod avx512 {
             if id < 0 || ih < 0 || id as usize >= in_d || ih as usize >= in_h {
                 continue;
             }
-            let x_row = ((b.ci * in_d + id as usize) * in_h + ih as usize) * in_w;
+            let x_row = ((b.ci * in_d + id as usize) * in_h + ih as usize) * phases.row_len;
             let dy_row = b.co0 * out_vol + row * out_w;
             for (ch, &dm) in dy_masks.iter().enumerate() {
                 let ow0 = ch * LANES;
                 let mut xv = [_mm512_setzero_ps(); NK];
                 for (t, v) in xv.iter_mut().enumerate() {
-                    let iw0 = (ow0 + (b.kw0 + t) * g.dilation[2]) as isize - g.padding[2] as isize;
+                    let tap = phases.taps[b.kw0 + t];
+                    let iw0 = (x_row + tap.plane) as isize + ow0 as isize + tap.shift;
                     let m = masks[(b.kw0 + t) * chunks + ch];
                     // SAFETY: only lanes inside this input row are read; the pointer may lie
                     // before the row (left padding), hence wrapping_offset.
-                    *v = unsafe {
-                        _mm512_maskz_loadu_ps(m, x_ptr.wrapping_offset(x_row as isize + iw0))
-                    };
+                    *v = unsafe { _mm512_maskz_loadu_ps(m, x_ptr.wrapping_offset(iw0)) };
                 }
                 for (c, acc_c) in acc.iter_mut().enumerate() {
                     // SAFETY: lanes past the row end are masked off; the rest lie in dy's row.

@@ -24,6 +24,7 @@ mod lane_mask;
 mod ops;
 mod soft_argmax;
 mod vol2col;
+mod width_phases;
 
 pub use batch_norm3d::BatchNorm3d;
 pub use channel_affine::channel_affine;
