@@ -6,13 +6,15 @@ Builds, with the onnx helper API:
   * a CostRegNet-like (MVSNet) 3D U-Net 8-16-32-64 with BN + ReLU, transposed-conv upsampling with
     skip connections, a final 1-channel conv, softmax over range and soft-argmax, on 1x1x128x16x128;
 and times them with ONNX Runtime's CPU engine, 2 intra-op threads. Between ORT rounds it runs our
-Rust bench binary (`cargo bench -p radarflow-nn3d --bench conv3d`), so both see the same machine
-load; the table at the end gives the medians over rounds.
+Rust bench binaries (`cargo bench -p radarflow-nn3d --bench conv3d --bench unet`, with
+RAYON_NUM_THREADS set to the same thread count), so both see the same machine load; the table at
+the end gives the medians over rounds.
 
   pip install onnxruntime onnx numpy
   python3 benches/ort_conv3d.py [--rounds 3] [--iters 15] [--no-ours]
 """
 import argparse
+import os
 import re
 import statistics
 import subprocess
@@ -148,10 +150,11 @@ def median_ms(fn, iters):
     return statistics.median(times)
 
 
-def run_ours(iters):
+def run_ours(iters, threads):
+    env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
     cmd = ["cargo", "bench", "-q", "-p", "radarflow-nn3d", "--bench", "conv3d", "--bench", "unet", "--",
            "--iters", str(iters)]
-    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout
     return {m[1]: float(m[2]) for m in re.finditer(r"^RESULT (\S+) ([0-9.]+)", out, re.M)}
 
 
@@ -177,13 +180,15 @@ def main():
         results.setdefault("ort_unet_inference", []).append(
             median_ms(lambda: s_unet.run(None, {"x": x_unet}), a.iters))
         if not a.no_ours:
-            for k, v in run_ours(a.iters).items():
+            for k, v in run_ours(a.iters, a.threads).items():
                 results.setdefault(k, []).append(v)
         print(f"# round {r + 1}: " + ", ".join(f"{k} {v[-1]:.2f} ms" for k, v in results.items()),
               flush=True)
     flops = {"ort_conv3d_forward": gl.flops, "nn3d_conv3d_forward": gl.flops,
              "candle_conv2d_equivalent": gl.flops, "nn3d_conv3d_backward": 2 * gl.flops,
-             "ort_unet_inference": gu.flops, "nn3d_unet_inference": gu.flops}
+             "ort_unet_inference": gu.flops, "nn3d_unet_inference": gu.flops,
+             "nn3d_unet_train_step": 3 * gu.flops}
+    print(f"threads {a.threads}, {a.rounds} rounds of {a.iters} iterations")
     print("| case | median ms over rounds (min..max) | GFLOP/s |")
     print("|---|---|---|")
     for k, v in results.items():

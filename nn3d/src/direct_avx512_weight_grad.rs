@@ -195,6 +195,7 @@ mod avx512 {
     ///
     /// # Safety
     /// As [`tile`]; `masks` as built there.
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f")]
     unsafe fn block<const NCO: usize, const NK: usize>(
         g: &ConvGeometry,

@@ -93,7 +93,7 @@ mod tests {
             for (kw, tap) in p.taps.iter().enumerate() {
                 let col = (ow * 3 + kw * 2) as isize - 2;
                 let j = ow as isize + tap.shift;
-                if col < 0 || col >= 11 {
+                if !(0..11).contains(&col) {
                     assert!(j < 0 || j as usize >= tap.len, "ow {ow} kw {kw}");
                 } else {
                     assert_eq!(split[tap.plane + j as usize], col as f32, "ow {ow} kw {kw}");
