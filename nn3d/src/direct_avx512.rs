@@ -187,11 +187,33 @@ mod avx512 {
                 }
             };
         }
+        macro_rules! call {
+            ($nco:literal, $nv:literal, $ow0:expr) => {
+                unsafe { chunk::<$nco, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride) }
+            };
+        }
         let out_w = g.out_dims[2];
         let mut ow0 = 0;
         while ow0 < out_w {
             let left = out_w - ow0;
-            if left > 2 * LANES {
+            // Few output channels leave registers free for more positions per chunk, which
+            // amortises the per-tap loop overhead over more FMAs.
+            if nco <= 2 && left > 7 * LANES {
+                if nco == 1 {
+                    call!(1, 8, ow0);
+                } else {
+                    call!(2, 8, ow0);
+                }
+                ow0 += 8 * LANES;
+            } else if nco <= 4 && left > 3 * LANES {
+                match nco {
+                    1 => call!(1, 4, ow0),
+                    2 => call!(2, 4, ow0),
+                    3 => call!(3, 4, ow0),
+                    _ => call!(4, 4, ow0),
+                }
+                ow0 += 4 * LANES;
+            } else if left > 2 * LANES {
                 dispatch!(3, ow0);
                 ow0 += 3 * LANES;
             } else if left > LANES {

@@ -145,7 +145,25 @@ mod tests {
 
     /// Shapes that reach every path of the direct kernel: two output-channel blocks (one partial),
     /// rows of 3-, 2- and 1-vector chunks with a ragged end, padding and dilation along W.
-    const CASES: [([usize; 5], [usize; 5], Conv3dConfig); 5] = [
+    const CASES: [([usize; 5], [usize; 5], Conv3dConfig); 7] = [
+        (
+            [1, 3, 4, 3, 200],
+            [1, 3, 3, 3, 3],
+            Conv3dConfig {
+                stride: [1, 1, 1],
+                padding: [1, 1, 1],
+                dilation: [1, 1, 1],
+            },
+        ),
+        (
+            [1, 2, 3, 3, 90],
+            [3, 2, 1, 3, 3],
+            Conv3dConfig {
+                stride: [1, 1, 1],
+                padding: [0, 1, 1],
+                dilation: [1, 1, 1],
+            },
+        ),
         (
             [1, 4, 7, 6, 41],
             [9, 4, 3, 3, 3],
