@@ -36,6 +36,19 @@ fn operand<'a>(
     Ok(&data[start..end])
 }
 
+/// The gradient for `arg`, computed only when autograd tracks `arg` (a variable or the result of
+/// tracked ops): the network input, for one, needs none, which saves a whole convolution.
+fn needed(
+    arg: &Tensor,
+    grad: impl FnOnce() -> candle_core::Result<Tensor>,
+) -> candle_core::Result<Option<Tensor>> {
+    if arg.track_op() {
+        grad().map(Some)
+    } else {
+        Ok(None)
+    }
+}
+
 fn storage_of(data: Vec<f32>, dims: [usize; 5]) -> (CpuStorage, Shape) {
     (CpuStorage::F32(data), Shape::from(dims.to_vec()))
 }
@@ -79,9 +92,9 @@ impl CustomOp2 for ConvForward {
         dy: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let dy = dy.contiguous()?;
-        let dx = dy.apply_op2(w, ConvBackwardInput(self.0))?;
-        let dw = x.apply_op2(&dy, ConvBackwardWeight(self.0))?;
-        Ok((Some(dx), Some(dw)))
+        let dx = needed(x, || dy.apply_op2(w, ConvBackwardInput(self.0)))?;
+        let dw = needed(w, || x.apply_op2(&dy, ConvBackwardWeight(self.0)))?;
+        Ok((dx, dw))
     }
 }
 
@@ -116,9 +129,9 @@ impl CustomOp2 for ConvBackwardInput {
         let grad = grad.contiguous()?;
         // dx is linear in dy (adjoint: the forward conv) and in w (adjoint: the weight gradient
         // with grad in the input's role).
-        let d_dy = grad.apply_op2(w, ConvForward(self.0))?;
-        let d_w = grad.apply_op2(dy, ConvBackwardWeight(self.0))?;
-        Ok((Some(d_dy), Some(d_w)))
+        let d_dy = needed(dy, || grad.apply_op2(w, ConvForward(self.0)))?;
+        let d_w = needed(w, || grad.apply_op2(dy, ConvBackwardWeight(self.0)))?;
+        Ok((d_dy, d_w))
     }
 }
 
@@ -152,8 +165,8 @@ impl CustomOp2 for ConvBackwardWeight {
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let grad = grad.contiguous()?;
         // <grad, dw(x, dy)> = <dy, conv(x, grad)> = <x, conv_backward_input(dy, grad)>.
-        let d_x = dy.apply_op2(&grad, ConvBackwardInput(self.0))?;
-        let d_dy = x.apply_op2(&grad, ConvForward(self.0))?;
-        Ok((Some(d_x), Some(d_dy)))
+        let d_x = needed(x, || dy.apply_op2(&grad, ConvBackwardInput(self.0)))?;
+        let d_dy = needed(dy, || x.apply_op2(&grad, ConvForward(self.0)))?;
+        Ok((d_x, d_dy))
     }
 }
