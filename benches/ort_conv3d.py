@@ -150,12 +150,20 @@ def median_ms(fn, iters):
     return statistics.median(times)
 
 
-def run_ours(iters, threads):
-    env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
-    cmd = ["cargo", "bench", "-q", "-p", "radarflow-nn3d", "--bench", "conv3d", "--bench", "unet", "--",
-           "--iters", str(iters)]
-    out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout
-    return {m[1]: float(m[2]) for m in re.finditer(r"^RESULT (\S+) ([0-9.]+)", out, re.M)}
+def run_ours(iters, threads, fallbacks):
+    """Our bench binaries; with `fallbacks` also the layer on the AVX2 and vol2col + gemm kernels."""
+    results = {}
+    runs = [(None, ["--bench", "conv3d", "--bench", "unet"])]
+    runs += [(cap, ["--bench", "conv3d"]) for cap in fallbacks]
+    for cap, benches in runs:
+        env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
+        env.pop("RADARFLOW_NN3D_KERNELS", None)
+        if cap:
+            env["RADARFLOW_NN3D_KERNELS"] = cap
+        cmd = ["cargo", "bench", "-q", "-p", "radarflow-nn3d"] + benches + ["--", "--iters", str(iters)]
+        out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout
+        results.update({m[1]: float(m[2]) for m in re.finditer(r"^RESULT (\S+) ([0-9.]+)", out, re.M)})
+    return results
 
 
 def main():
@@ -164,6 +172,8 @@ def main():
     ap.add_argument("--iters", type=int, default=15)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-ours", action="store_true", help="time ONNX Runtime only")
+    ap.add_argument("--fallbacks", action="store_true",
+                    help="also time our layer on the AVX2 and the vol2col + gemm kernels")
     a = ap.parse_args()
 
     gl, layer = conv_layer_model()
@@ -180,11 +190,13 @@ def main():
         results.setdefault("ort_unet_inference", []).append(
             median_ms(lambda: s_unet.run(None, {"x": x_unet}), a.iters))
         if not a.no_ours:
-            for k, v in run_ours(a.iters, a.threads).items():
+            for k, v in run_ours(a.iters, a.threads, ["avx2", "gemm"] if a.fallbacks else []).items():
                 results.setdefault(k, []).append(v)
         print(f"# round {r + 1}: " + ", ".join(f"{k} {v[-1]:.2f} ms" for k, v in results.items()),
               flush=True)
     flops = {"ort_conv3d_forward": gl.flops, "nn3d_conv3d_forward": gl.flops,
+             "nn3d_conv3d_forward_avx2": gl.flops, "nn3d_conv3d_forward_gemm": gl.flops,
+             "nn3d_conv3d_backward_avx2": 2 * gl.flops, "nn3d_conv3d_backward_gemm": 2 * gl.flops,
              "candle_conv2d_equivalent": gl.flops, "nn3d_conv3d_backward": 2 * gl.flops,
              "ort_unet_inference": gu.flops, "nn3d_unet_inference": gu.flops,
              "nn3d_unet_train_step": 3 * gu.flops}

@@ -7,6 +7,9 @@
 //! 8 output channels: 2 * 128 * 8 * 24 * 9 * 16 * 128 FLOPs, exactly the 3D layer's. (Building
 //! that stacked input costs extra and is not timed: the figure is candle's conv2d kernel alone.)
 //!
+//! With `RADARFLOW_NN3D_KERNELS=avx2` or `=gemm` the fallback kernels are timed instead (rows
+//! tagged `_avx2` / `_gemm`; candle's conv2d is then skipped).
+//!
 //! `cargo bench -p radarflow-nn3d --bench conv3d [-- --rounds R --iters I]` prints one
 //! `RESULT <name> <ms> <GFLOP/s>` line per case and round (median of I runs), which
 //! `benches/ort_conv3d.py` reads when it runs this binary side by side with ONNX Runtime.
@@ -14,7 +17,10 @@
 use std::time::Instant;
 
 use candle_core::{DType, Device, Tensor, Var};
-use radarflow_nn3d::{Conv3dConfig, ConvGeometry, conv3d};
+use radarflow_nn3d::{
+    Conv3dConfig, ConvGeometry, KERNEL_CAP_ENV, backward_input_kernel, backward_weight_kernel,
+    conv3d, forward_kernel,
+};
 
 /// Median wall time of `iters` calls of `f`, in milliseconds, after one warm-up call.
 fn median_ms(iters: usize, mut f: impl FnMut()) -> f64 {
@@ -54,9 +60,17 @@ fn main() -> candle_core::Result<()> {
     let x2 = Tensor::randn(0f32, 1.0, (128, 24, 16, 128), &dev)?;
     let w2 = Tensor::randn(0f32, 0.1, (8, 24, 3, 3), &dev)?;
     let y = conv3d(x.as_tensor(), w.as_tensor(), &cfg)?;
+    // Rows are tagged with the kernel family when RADARFLOW_NN3D_KERNELS caps it.
+    let tag = match std::env::var(KERNEL_CAP_ENV) {
+        Ok(cap) if cap == "gemm" || cap == "avx2" => format!("_{cap}"),
+        _ => String::new(),
+    };
     println!(
-        "# conv3d 1x8x128x16x128 -> 8, k3 p1: {gflop:.3} GFLOP; rayon threads {}",
-        rayon::current_num_threads()
+        "# conv3d 1x8x128x16x128 -> 8, k3 p1: {gflop:.3} GFLOP; rayon threads {}; kernels {:?} / {:?} / {:?}",
+        rayon::current_num_threads(),
+        forward_kernel(&geometry),
+        backward_input_kernel(&geometry),
+        backward_weight_kernel(&geometry),
     );
     for round in 0..rounds {
         let fwd = median_ms(iters, || {
@@ -73,9 +87,12 @@ fn main() -> candle_core::Result<()> {
             assert!(grads.get(&w).is_some());
         });
         println!(
-            "RESULT nn3d_conv3d_backward {bwd:.3} {:.1}",
+            "RESULT nn3d_conv3d_backward{tag} {bwd:.3} {:.1}",
             2.0 * gflop / bwd * 1e3
         );
+        if !tag.is_empty() {
+            continue;
+        }
         let c2 = median_ms(iters, || {
             let y = x2.conv2d(&w2, 1, 1, 1, 1).expect("candle conv2d");
             assert_eq!(y.dtype(), DType::F32);

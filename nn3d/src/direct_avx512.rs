@@ -34,23 +34,23 @@ pub(crate) fn applies(g: &ConvGeometry) -> bool {
     }
 }
 
-/// Weights reordered for the kernel: `[co_block][kw][c_in][kd][kh][8]`, output channels innermost
-/// (zero beyond `C_out`), so the 8 broadcasts of a tap read one cache line.
-fn pack_weights(g: &ConvGeometry, w: &[f32]) -> Vec<f32> {
+/// Weights reordered for the direct kernels: `[co_block][kw][c_in][kd][kh][block]`, output
+/// channels innermost (zero beyond `C_out`), so the broadcasts of a tap read one cache line.
+pub(crate) fn pack_weights(g: &ConvGeometry, w: &[f32], block: usize) -> Vec<f32> {
     let [kd_n, kh_n, kw_n] = g.kernel;
     let k = g.kernel_volume();
-    let blocks = g.out_channels.div_ceil(CO_BLOCK);
-    let per_block = kw_n * g.in_channels * kd_n * kh_n * CO_BLOCK;
+    let blocks = g.out_channels.div_ceil(block);
+    let per_block = kw_n * g.in_channels * kd_n * kh_n * block;
     let mut packed = vec![0.0f32; blocks * per_block];
     for co in 0..g.out_channels {
-        let (b, lane) = (co / CO_BLOCK, co % CO_BLOCK);
+        let (b, lane) = (co / block, co % block);
         for ci in 0..g.in_channels {
             for kd in 0..kd_n {
                 for kh in 0..kh_n {
                     for kw in 0..kw_n {
                         let src = (co * g.in_channels + ci) * k + (kd * kh_n + kh) * kw_n + kw;
                         let dst = b * per_block
-                            + (((kw * g.in_channels + ci) * kd_n + kd) * kh_n + kh) * CO_BLOCK
+                            + (((kw * g.in_channels + ci) * kd_n + kd) * kh_n + kh) * block
                             + lane;
                         packed[dst] = w[src];
                     }
@@ -84,7 +84,7 @@ pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
     if y.is_empty() {
         return y;
     }
-    let packed = pack_weights(g, w);
+    let packed = pack_weights(g, w, CO_BLOCK);
     let phases = WidthPhases::new(g);
     let x = phases.split(g, x);
     let x_sample = g.in_channels * g.in_dims[0] * g.in_dims[1] * phases.row_len;

@@ -1,6 +1,7 @@
 //! Chooses the CPU kernel for each convolution pass: the direct AVX-512 kernel where it applies,
 //! tiled vol2col + gemm otherwise.
 
+use crate::direct_avx2;
 use crate::direct_avx512;
 use crate::direct_avx512_transpose;
 use crate::direct_avx512_weight_grad;
@@ -12,16 +13,34 @@ use crate::im2col_gemm;
 pub enum KernelChoice {
     /// Direct convolution, AVX-512 microkernel.
     DirectAvx512,
+    /// Direct convolution, AVX2 + FMA microkernel (CPUs without AVX-512).
+    DirectAvx2,
     /// Direct transposed convolution (input gradient), AVX-512 microkernel.
     DirectTransposeAvx512,
     /// Tiled vol2col + gemm.
     Im2colGemm,
 }
 
+/// Name of the environment variable that caps the kernel families used: `gemm` (vol2col + gemm
+/// only), `avx2` (no AVX-512 kernels) or `avx512` (no cap). For benchmarks of the fallbacks and
+/// for ruling a kernel out when debugging; unset or any other value means no cap.
+pub const KERNEL_CAP_ENV: &str = "RADARFLOW_NN3D_KERNELS";
+
+/// Whether the cap in [`KERNEL_CAP_ENV`] allows kernels of `family` (`"avx512"` or `"avx2"`).
+fn allowed(family: &str) -> bool {
+    match std::env::var(KERNEL_CAP_ENV).as_deref() {
+        Ok("gemm") => false,
+        Ok("avx2") => family == "avx2",
+        _ => true,
+    }
+}
+
 /// The forward kernel used for `g`.
 pub fn forward_kernel(g: &ConvGeometry) -> KernelChoice {
-    if direct_avx512::applies(g) {
+    if allowed("avx512") && direct_avx512::applies(g) {
         KernelChoice::DirectAvx512
+    } else if allowed("avx2") && direct_avx2::applies(g) {
+        KernelChoice::DirectAvx2
     } else {
         KernelChoice::Im2colGemm
     }
@@ -54,8 +73,11 @@ fn flipped_geometry(g: &ConvGeometry) -> Option<ConvGeometry> {
 /// The input-gradient kernel used for `g` (also the transposed convolution's forward).
 pub fn backward_input_kernel(g: &ConvGeometry) -> KernelChoice {
     match flipped_geometry(g) {
-        Some(f) if direct_avx512::applies(&f) => KernelChoice::DirectAvx512,
-        _ if direct_avx512_transpose::applies(g) => KernelChoice::DirectTransposeAvx512,
+        Some(f) if allowed("avx512") && direct_avx512::applies(&f) => KernelChoice::DirectAvx512,
+        _ if allowed("avx512") && direct_avx512_transpose::applies(g) => {
+            KernelChoice::DirectTransposeAvx512
+        }
+        Some(f) if allowed("avx2") && direct_avx2::applies(&f) => KernelChoice::DirectAvx2,
         _ => KernelChoice::Im2colGemm,
     }
 }
@@ -87,6 +109,7 @@ fn flip_weights(g: &ConvGeometry, w: &[f32]) -> Vec<f32> {
 pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
     match forward_kernel(g) {
         KernelChoice::DirectAvx512 => direct_avx512::forward(g, x, w),
+        KernelChoice::DirectAvx2 => direct_avx2::forward(g, x, w),
         _ => im2col_gemm::forward(g, x, w),
     }
 }
@@ -97,6 +120,7 @@ pub(crate) fn backward_input(g: &ConvGeometry, dy: &[f32], w: &[f32]) -> Vec<f32
         (KernelChoice::DirectAvx512, Some(f)) => {
             direct_avx512::forward(&f, dy, &flip_weights(g, w))
         }
+        (KernelChoice::DirectAvx2, Some(f)) => direct_avx2::forward(&f, dy, &flip_weights(g, w)),
         (KernelChoice::DirectTransposeAvx512, _) => {
             direct_avx512_transpose::backward_input(g, dy, w)
         }
@@ -114,7 +138,7 @@ pub(crate) fn backward_weight(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f3
 
 /// The weight-gradient kernel used for `g`.
 pub fn backward_weight_kernel(g: &ConvGeometry) -> KernelChoice {
-    if direct_avx512_weight_grad::applies(g) {
+    if allowed("avx512") && direct_avx512_weight_grad::applies(g) {
         KernelChoice::DirectAvx512
     } else {
         KernelChoice::Im2colGemm
@@ -322,6 +346,23 @@ mod tests {
                 d < 1e-5 * scale.max(1.0) * 10.0,
                 "weight grad {x_dims:?} {w_dims:?}: max diff {d}"
             );
+        }
+    }
+
+    #[test]
+    fn avx2_kernel_matches_im2col_gemm() {
+        for (x_dims, w_dims, cfg) in CASES {
+            let g = ConvGeometry::for_conv(&x_dims, &w_dims, &cfg).unwrap();
+            if !direct_avx2::applies(&g) {
+                continue;
+            }
+            let x = data(x_dims.iter().product(), 9);
+            let w = data(w_dims.iter().product(), 10);
+            let d = max_diff(
+                &direct_avx2::forward(&g, &x, &w),
+                &im2col_gemm::forward(&g, &x, &w),
+            );
+            assert!(d < 1e-4, "avx2 forward {x_dims:?} {w_dims:?}: max diff {d}");
         }
     }
 }

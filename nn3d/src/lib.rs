@@ -12,6 +12,7 @@ mod channel_affine;
 mod config;
 mod conv3d_layer;
 mod conv_transpose3d_layer;
+mod direct_avx2;
 mod direct_avx512;
 mod direct_avx512_transpose;
 mod direct_avx512_weight_grad;
@@ -34,5 +35,7 @@ pub use conv3d_layer::Conv3d;
 pub use error::{BatchNorm3dError, ChannelAffineError, ConvShapeError, SoftArgmaxError};
 pub use functional::{conv_transpose3d, conv3d};
 pub use geometry::ConvGeometry;
-pub use kernels::{KernelChoice, backward_input_kernel, backward_weight_kernel, forward_kernel};
+pub use kernels::{
+    KERNEL_CAP_ENV, KernelChoice, backward_input_kernel, backward_weight_kernel, forward_kernel,
+};
 pub use soft_argmax::{soft_argmax, softmax_along};
