@@ -78,7 +78,7 @@ fn main() -> candle_core::Result<()> {
             assert_eq!(y.dims()[1], 8);
         });
         println!(
-            "RESULT nn3d_conv3d_forward {fwd:.3} {:.1}",
+            "RESULT nn3d_conv3d_forward{tag} {fwd:.3} {:.1}",
             gflop / fwd * 1e3
         );
         // Backward of y (seeded with ones): the input and weight gradients, 2x the forward FLOPs.
