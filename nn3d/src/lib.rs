@@ -1,11 +1,18 @@
 //! 3D convolutions for [candle](https://github.com/huggingface/candle), which has none: `conv3d` and
-//! `conv_transpose3d` with per-axis kernel, stride, padding and dilation, as candle custom ops with a
-//! CPU kernel (tiled vol2col + `gemm`, parallel with rayon) and backward passes, so candle's autograd
-//! trains through them; plus the layers a 3D-convolutional depth network needs around them
-//! (`Conv3d`, `ConvTranspose3d`, `BatchNorm3d`) and softmax / soft-argmax over the range axis.
+//! `conv_transpose3d` with per-axis kernel, stride, padding and dilation, as candle custom ops with
+//! backward passes, so candle's autograd trains through them; plus the layers a 3D-convolutional
+//! depth network needs around them (`Conv3d`, `ConvTranspose3d`, `BatchNorm3d`, a fused
+//! per-channel affine map) and softmax / soft-argmax over the range axis.
+//!
+//! CPU kernels, parallel with rayon: direct AVX-512 convolution, transposed-convolution and
+//! weight-gradient kernels; a direct AVX2 + FMA forward kernel on CPUs without AVX-512; tiled
+//! vol2col + `gemm` (the matrix crate candle uses) everywhere else. [`forward_kernel`] and friends
+//! say which one a geometry gets; [`KERNEL_CAP_ENV`] caps the choice.
 //!
 //! Tensors are `f32` on the CPU, laid out like PyTorch: activations `[N, C, D, H, W]`, convolution
 //! weights `[C_out, C_in, kD, kH, kW]`, transposed-convolution weights `[C_in, C_out, kD, kH, kW]`.
+
+#![warn(missing_docs)]
 
 mod batch_norm3d;
 mod channel_affine;
