@@ -297,3 +297,32 @@ fn conv3d_reports_bad_operands() {
     let w64 = Tensor::zeros((1, 2, 1, 1, 1), candle_core::DType::F64, &dev).unwrap();
     assert!(conv3d(&x, &w64, &Conv3dConfig::default()).is_err());
 }
+
+#[test]
+fn empty_batches_and_channel_counts_give_empty_outputs() {
+    let dev = Device::Cpu;
+    let cfg = Conv3dConfig {
+        padding: [1; 3],
+        ..Default::default()
+    };
+    for (x_dims, w_dims, out_dims) in [
+        ((0, 2, 3, 3, 3), (4, 2, 3, 3, 3), vec![0, 4, 3, 3, 3]),
+        ((1, 2, 3, 3, 3), (0, 2, 3, 3, 3), vec![1, 0, 3, 3, 3]),
+        ((1, 0, 3, 3, 3), (4, 0, 3, 3, 3), vec![1, 4, 3, 3, 3]),
+    ] {
+        let x = Tensor::zeros(x_dims, candle_core::DType::F32, &dev).unwrap();
+        let w = Tensor::zeros(w_dims, candle_core::DType::F32, &dev).unwrap();
+        let y = conv3d(&x, &w, &cfg).unwrap();
+        assert_eq!(y.dims(), out_dims.as_slice());
+        let t = conv_transpose3d(
+            &y,
+            &w,
+            &ConvTranspose3dConfig {
+                padding: [1; 3],
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(t.dims(), x.dims());
+    }
+}
