@@ -3,7 +3,7 @@
 use candle_core::{Tensor, Var};
 use candle_nn::{Init, VarBuilder};
 
-use crate::channel_affine::channel_affine;
+use crate::channel_affine::{channel_affine, channel_affine_relu};
 use crate::error::BatchNorm3dError;
 
 /// Per-channel batch normalisation of 3D volumes, with PyTorch's semantics and parameter names
@@ -69,6 +69,20 @@ impl BatchNorm3d {
     /// Normalises `x` (`[N, C, D, H, W]`): with batch statistics and a running-statistics update
     /// when `train`, with the running statistics otherwise.
     pub fn forward_t(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
+        self.normalise(x, train, false)
+    }
+
+    /// `relu(forward_t(x, train))`, with the ReLU fused into the normalising pass.
+    pub fn forward_relu_t(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
+        self.normalise(x, train, true)
+    }
+
+    fn normalise(&self, x: &Tensor, train: bool, relu: bool) -> candle_core::Result<Tensor> {
+        let last = if relu {
+            channel_affine_relu
+        } else {
+            channel_affine
+        };
         let dims = x.dims();
         if dims.len() != 5 || dims[1] != self.channels {
             return Err(BatchNorm3dError::InputShape {
@@ -101,11 +115,11 @@ impl BatchNorm3d {
             self.running_mean.set(&new_mean)?;
             self.running_var.set(&new_var)?;
             let scale = (&self.weight / (var + self.eps)?.sqrt()?)?;
-            channel_affine(&centred, &scale, &self.bias)
+            last(&centred, &scale, &self.bias)
         } else {
             let scale = (&self.weight / (self.running_var.as_tensor() + self.eps)?.sqrt()?)?;
             let shift = (&self.bias - (self.running_mean.as_tensor() * &scale)?)?;
-            channel_affine(x, &scale, &shift)
+            last(x, &scale, &shift)
         }
     }
 }

@@ -8,8 +8,10 @@ use rayon::prelude::*;
 
 use crate::error::ChannelAffineError;
 
-/// The fused op; the shapes were checked by [`channel_affine`].
-struct ChannelAffine;
+/// The fused op, optionally followed by a ReLU; the shapes were checked by [`channel_affine`].
+struct ChannelAffine {
+    relu: bool,
+}
 
 fn contiguous_f32<'a>(
     s: &'a CpuStorage,
@@ -54,8 +56,14 @@ impl CustomOp3 for ChannelAffine {
                 .enumerate()
                 .for_each(|(i, (yc, xc))| {
                     let (a, b) = (scale[i % channels], shift[i % channels]);
-                    for (yv, xv) in yc.iter_mut().zip(xc) {
-                        *yv = xv * a + b;
+                    if self.relu {
+                        for (yv, xv) in yc.iter_mut().zip(xc) {
+                            *yv = (xv * a + b).max(0.0);
+                        }
+                    } else {
+                        for (yv, xv) in yc.iter_mut().zip(xc) {
+                            *yv = xv * a + b;
+                        }
                     }
                 });
         }
@@ -67,10 +75,15 @@ impl CustomOp3 for ChannelAffine {
         x: &Tensor,
         scale: &Tensor,
         shift: &Tensor,
-        _y: &Tensor,
+        y: &Tensor,
         dy: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let dy = dy.contiguous()?;
+        let dy = if self.relu {
+            // The ReLU passes the gradient where its output is positive.
+            (dy * y.gt(0.0)?.to_dtype(DType::F32)?)?
+        } else {
+            dy.contiguous()?
+        };
         let dx = channel_affine(&dy, scale, &shift.zeros_like()?)?;
         let (n, c) = (x.dim(0)?, x.dim(1)?);
         let per_channel =
@@ -84,6 +97,20 @@ impl CustomOp3 for ChannelAffine {
 /// `y[n, c, ...] = x[n, c, ...] * scale[c] + shift[c]` for `x` of rank >= 2 (`[N, C, ...]`) and
 /// `scale`, `shift` of shape `[C]`, in one pass; differentiable in all three. `f32` on the CPU.
 pub fn channel_affine(x: &Tensor, scale: &Tensor, shift: &Tensor) -> candle_core::Result<Tensor> {
+    apply(x, scale, shift, false)
+}
+
+/// `relu(channel_affine(x, scale, shift))` in the same single pass (batch norm + ReLU, the block of
+/// every layer of a cost-regularisation U-Net, without a second pass and buffer for the ReLU).
+pub fn channel_affine_relu(
+    x: &Tensor,
+    scale: &Tensor,
+    shift: &Tensor,
+) -> candle_core::Result<Tensor> {
+    apply(x, scale, shift, true)
+}
+
+fn apply(x: &Tensor, scale: &Tensor, shift: &Tensor, relu: bool) -> candle_core::Result<Tensor> {
     if x.rank() < 2 {
         return Err(ChannelAffineError::InputRank {
             dims: x.dims().to_vec(),
@@ -112,8 +139,11 @@ pub fn channel_affine(x: &Tensor, scale: &Tensor, shift: &Tensor) -> candle_core
             return Err(ChannelAffineError::UnsupportedDevice.into());
         }
     }
-    x.contiguous()?
-        .apply_op3(&scale.contiguous()?, &shift.contiguous()?, ChannelAffine)
+    x.contiguous()?.apply_op3(
+        &scale.contiguous()?,
+        &shift.contiguous()?,
+        ChannelAffine { relu },
+    )
 }
 
 #[cfg(test)]
@@ -148,6 +178,35 @@ mod tests {
                 .unwrap()
                 .to_scalar::<f32>()
                 .unwrap();
+            assert!(d < 1e-4, "gradient differs by {d}");
+        }
+    }
+
+    #[test]
+    fn channel_affine_relu_matches_affine_then_relu_with_gradients() {
+        let dev = Device::Cpu;
+        let x = Var::randn(0f32, 1.0, (2, 3, 4, 5), &dev).unwrap();
+        let a = Var::randn(0f32, 1.0, 3, &dev).unwrap();
+        let b = Var::randn(0f32, 1.0, 3, &dev).unwrap();
+        let r = Tensor::randn(0f32, 1.0, (2, 3, 4, 5), &dev).unwrap();
+        let fused = channel_affine_relu(x.as_tensor(), a.as_tensor(), b.as_tensor()).unwrap();
+        let plain = channel_affine(x.as_tensor(), a.as_tensor(), b.as_tensor())
+            .unwrap()
+            .relu()
+            .unwrap();
+        let max_abs = |t: Tensor| {
+            t.abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+        };
+        assert!(max_abs((&fused - &plain).unwrap()) < 1e-6);
+        let g1 = (fused * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        let g2 = (plain * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        for v in [&x, &a, &b] {
+            let d = max_abs((g1.get(v).unwrap() - g2.get(v).unwrap()).unwrap());
             assert!(d < 1e-4, "gradient differs by {d}");
         }
     }

@@ -35,7 +35,7 @@ mod vol2col;
 mod width_phases;
 
 pub use batch_norm3d::BatchNorm3d;
-pub use channel_affine::channel_affine;
+pub use channel_affine::{channel_affine, channel_affine_relu};
 pub use config::{Conv3dConfig, ConvTranspose3dConfig};
 pub use conv_transpose3d_layer::ConvTranspose3d;
 pub use conv3d_layer::Conv3d;

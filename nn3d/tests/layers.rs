@@ -297,3 +297,23 @@ fn batch_norm3d_training_gradients_match_finite_differences() {
     let w = &vars["bn.weight"];
     check_entries(w, grads.get(w).unwrap(), &eval, "d gamma");
 }
+
+#[test]
+fn batch_norm3d_fused_relu_equals_relu_of_the_output() {
+    let dev = Device::Cpu;
+    let varmap = VarMap::new();
+    let bn = BatchNorm3d::new(
+        VarBuilder::from_varmap(&varmap, DType::F32, &dev),
+        2,
+        1e-5,
+        0.0,
+    )
+    .unwrap();
+    let x = Tensor::from_vec(lcg_tensor(21, &[1, 2, 2, 3, 4]), (1, 2, 2, 3, 4), &dev).unwrap();
+    for train in [true, false] {
+        let fused = bn.forward_relu_t(&x, train).unwrap();
+        let plain = bn.forward_t(&x, train).unwrap().relu().unwrap();
+        let d = (fused - plain).unwrap().abs().unwrap().max_all().unwrap();
+        assert!(d.to_scalar::<f32>().unwrap() < 1e-6, "train = {train}");
+    }
+}
