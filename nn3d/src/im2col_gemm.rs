@@ -1,4 +1,4 @@
-//! The CPU kernels of a 3D convolution, as tiled vol2col + matrix products (the `gemm` crate that
+//! The portable CPU kernels of a 3D convolution (the fallback where no direct SIMD kernel applies),
 //! candle itself uses), parallel over tiles with rayon.
 //!
 //! Three kernels cover forward and backward of both the convolution and its transpose:
