@@ -1,4 +1,5 @@
-//! The portable CPU kernels of a 3D convolution (the fallback where no direct SIMD kernel applies),
+//! The portable CPU kernels of a 3D convolution (the fallback where no direct SIMD kernel applies):
+//! tiled vol2col + matrix products (the `gemm` crate that
 //! candle itself uses), parallel over tiles with rayon.
 //!
 //! Three kernels cover forward and backward of both the convolution and its transpose:
