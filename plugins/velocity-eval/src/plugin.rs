@@ -94,7 +94,7 @@ impl Plugin for VelocityEval {
         let existing: Option<Value> = std::fs::read_to_string(&self.output)
             .ok()
             .and_then(|s| serde_json::from_str(&s).ok());
-        let rows = merge_rows(existing, row);
+        let rows = merge_rows(existing, row.clone());
         prepare(&self.output)?;
         let doc = serde_json::to_string_pretty(&json!({ "rows": rows }))
             .map_err(|e| PluginError::new(e.to_string()))?;
@@ -109,6 +109,10 @@ impl Plugin for VelocityEval {
             prepare(p)?;
             write_plot(&self.frames, p).map_err(PluginError::new)?;
         }
+        let r = &row["rmse"];
+        tracing::info!(frames = self.frames.len(), usable = %r["frames"],
+            "velocity-eval: {} on {}: RMSE vx {} vy {} vz {} m/s; results in {}",
+            self.method, self.sequence, r["vx"], r["vy"], r["vz"], self.output.display());
         Ok(())
     }
 }
