@@ -122,6 +122,46 @@ pub enum Command {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
+    /// Train the learned depth net + range classifier on ColoRadar-layout
+    /// sequences (LiDAR-supervised); writes safetensors weights.
+    Train {
+        /// Training sequences: sequence folders or folders of them (repeatable).
+        #[arg(long, value_name = "DIR", num_args = 1.., required = true)]
+        data: Vec<PathBuf>,
+        /// Validation sequences, never trained on (repeatable).
+        #[arg(long, value_name = "DIR", num_args = 1.., required = true)]
+        val: Vec<PathBuf>,
+        /// Epochs in total (a resumed run continues up to this).
+        #[arg(long, default_value_t = 10)]
+        epochs: usize,
+        /// The weights file (its checkpoint goes beside it).
+        #[arg(long, value_name = "FILE.safetensors")]
+        out: PathBuf,
+        /// Frames per step.
+        #[arg(long, default_value_t = 4)]
+        batch_size: usize,
+        /// Adam learning rate.
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// Seed of initialisation, order and crops.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Azimuth columns per training crop (multiple of 8; 0: full width).
+        #[arg(long, default_value_t = 32)]
+        crop_azimuth: usize,
+        /// At most this many frames per training sequence (0: all).
+        #[arg(long, default_value_t = 0)]
+        max_frames: usize,
+        /// At most this many frames per validation sequence (0: all).
+        #[arg(long, default_value_t = 20)]
+        val_frames: usize,
+        /// Continue from the checkpoint beside --out.
+        #[arg(long)]
+        resume: bool,
+        /// No progress bar.
+        #[arg(long)]
+        no_progress: bool,
+    },
 }
 
 /// The progress bar, when one is shown, so log lines can be printed above it.
@@ -255,6 +295,52 @@ pub fn main_with(cli: Cli) -> ExitCode {
                 ExitCode::from(1)
             }
         },
+        Command::Train {
+            data,
+            val,
+            epochs,
+            out,
+            batch_size,
+            lr,
+            seed,
+            crop_azimuth,
+            max_frames,
+            val_frames,
+            resume,
+            no_progress,
+        } => {
+            let opts = radarflow_plugin_depth_net::TrainOptions {
+                data: data.clone(),
+                val: val.clone(),
+                epochs: *epochs,
+                out: out.clone(),
+                batch_size: *batch_size,
+                lr: *lr,
+                seed: *seed,
+                crop_azimuth: *crop_azimuth,
+                max_frames: *max_frames,
+                val_frames: *val_frames,
+                resume: *resume,
+                progress: !*no_progress,
+                ..Default::default()
+            };
+            match radarflow_plugin_depth_net::train(&opts, |r| println!("{}", r.line())) {
+                Ok(r) => {
+                    println!(
+                        "wrote {} (checkpoint {}); std baseline threshold {:.3} m (train F {:.3})",
+                        out.display(),
+                        r.checkpoint.display(),
+                        r.std_threshold.0,
+                        r.std_threshold.1
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
     }
 }
 

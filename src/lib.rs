@@ -23,6 +23,8 @@ pub fn builtin_registry() -> PluginRegistry {
         .register::<radarflow_plugin_lidar_depth::LidarDepth>()
         .register::<radarflow_plugin_cascade_dsp::CascadeDsp>()
         .register::<radarflow_plugin_render::RenderSink>()
-        .register::<radarflow_plugin_sim::SimSource>();
+        .register::<radarflow_plugin_sim::SimSource>()
+        .register::<radarflow_plugin_depth_net::DepthNetNode>()
+        .register::<radarflow_plugin_depth_net::RangeClassifierNode>();
     r
 }

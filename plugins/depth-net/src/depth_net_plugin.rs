@@ -1,0 +1,157 @@
+//! `depth-net`: the learned depth stage. The radar volume's intensity goes
+//! through the U-Net; the soft-argmax depth image leaves on `depth` (the
+//! schema of `cfar` and `lidar-depth`) and P on `prob`. With `fuse = true`
+//! the classifier head runs too and `valid` is its in-range mask
+//! (P(in range) > `threshold`, out-of-range pixels hold `empty_depth`);
+//! with `fuse = false` every pixel is valid, for a separate
+//! `range-classifier` stage on `prob`.
+
+use crate::inference::{FrameInference, check_dims, infer_frame};
+use crate::network::DepthNet;
+use crate::probability_volume;
+use crate::weights::WeightsSource;
+use radarflow_core::kinds::{DepthImage, RadarVolume};
+use radarflow_core::prelude::*;
+
+/// The `depth-net` plugin.
+pub struct DepthNetNode {
+    net: DepthNet,
+    fuse: bool,
+    threshold: f32,
+    empty: f32,
+    scratch: Vec<f32>,
+    mask: Vec<u8>,
+    result: FrameInference,
+}
+
+/// The params every learned stage shares: `weights`, `threshold`,
+/// `empty_depth`.
+pub fn common_params(d: PluginDescriptor) -> PluginDescriptor {
+    d.param(ParamSpec::optional("weights", ParamKind::String, ParamValue::String("builtin".into()),
+        "safetensors weights file (relative to the graph file), or `builtin` for the shipped weights"))
+        .param(ParamSpec::optional("threshold", ParamKind::Float, ParamValue::Float(0.4),
+            "in range where the classifier's P(in range) exceeds this (0.4 as the published eval)").with_range(0.0, 1.0))
+        .param(ParamSpec::optional("empty_depth", ParamKind::Float, ParamValue::Float(10.0),
+            "depth written at out-of-range pixels, m"))
+}
+
+/// Loads the weights named by the `weights` param.
+pub fn load_net(params: &Params, ctx: &NodeContext) -> Result<DepthNet, PluginError> {
+    let source = WeightsSource::from_param(params.str("weights")?, |p| ctx.resolve_path(p));
+    DepthNet::load(&source).map_err(|e| PluginError::new(e.to_string()))
+}
+
+/// (elev, azim, range) of a radar-volume input schema, where known.
+fn radar_dims(inputs: &PortSchemas) -> (Option<usize>, Option<usize>, Option<usize>) {
+    let dim = |name: &str| -> Option<usize> {
+        let t = inputs.get("radar")?.tensor(name)?;
+        t.shape.concrete().and_then(|s| s.first().copied())
+    };
+    (dim("elevation"), dim("azimuth"), dim("range"))
+}
+
+impl Plugin for DepthNetNode {
+    fn descriptor() -> PluginDescriptor {
+        common_params(
+            PluginDescriptor::new("depth-net", "Learned radar depth: 3D U-Net, soft-argmax depth image and probability volume P.")
+                .version(env!("CARGO_PKG_VERSION"))
+                .doc("Input `radar` (radar-volume, 128 range bins, elevation and azimuth multiples of 8; the \
+                      coloradar/sim default crop of 16 x 128 is what the shipped weights were trained on). \
+                      Intensity normalised as stored in the weights, U-Net, softmax over range = P, \
+                      depth = sum_r range(r) P(r) (thesis eq. 4.1). Outputs `depth` (depth-image, the schema \
+                      of `cfar`) and `prob` (P, [range, elev, azim], with the bin tables). `fuse = true` runs \
+                      the range classifier head too and sets `valid` to its in-range mask; `fuse = false` \
+                      leaves every pixel valid (use a `range-classifier` stage on `prob`)."),
+        )
+        .param(ParamSpec::optional("fuse", ParamKind::Bool, ParamValue::Bool(true),
+            "run the range classifier head here and put its mask into `valid`"))
+        .input(PortSpec::new("radar", RadarVolume::schema(None, None, None), "heat volume"))
+        .output(PortSpec::new("depth", DepthImage::schema(None, None), "learned depth image [elev, azim]"))
+        .output(PortSpec::new("prob", probability_volume::schema(None, None, None), "probability volume P [range, elev, azim]"))
+    }
+
+    fn output_schemas(_params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        let (e, a, r) = radar_dims(inputs);
+        if let (Some(e), Some(a), Some(r)) = (e, a, r) {
+            check_dims((e, a, r))?;
+        }
+        Ok(PortSchemas::from([
+            ("depth".to_string(), DepthImage::schema(e, a)),
+            ("prob".to_string(), probability_volume::schema(r, e, a)),
+        ]))
+    }
+
+    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        Ok(DepthNetNode {
+            net: load_net(params, ctx)?,
+            fuse: params.bool("fuse")?,
+            threshold: params.f64("threshold")? as f32,
+            empty: params.f64("empty_depth")? as f32,
+            scratch: Vec::new(),
+            mask: Vec::new(),
+            result: FrameInference::default(),
+        })
+    }
+
+    fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        let radar = inputs.require("radar")?;
+        let vol = RadarVolume::view(radar)?;
+        let (ne, na, nr) = vol.dims();
+        check_dims((ne, na, nr)).map_err(PluginError::new)?;
+        infer_frame(
+            &self.net,
+            vol.heat(),
+            (ne, na, nr),
+            vol.range(),
+            &mut self.scratch,
+            &mut self.result,
+        )
+        .map_err(|e| PluginError::new(format!("depth-net inference: {e}")))?;
+
+        let mut out = outputs.lend_shaped("depth", &[&[ne, na], &[ne, na], &[na], &[ne]])?;
+        *out.header_mut() = *radar.header();
+        self.mask.clear();
+        self.mask.extend(
+            self.result
+                .in_range
+                .iter()
+                .map(|&p| u8::from(!self.fuse || p > self.threshold)),
+        );
+        out.tensor_mut::<u8>("valid")?
+            .data_mut()
+            .copy_from_slice(&self.mask);
+        let mut depth = out.tensor_mut::<f32>("depth")?;
+        for ((d, &x), &v) in depth
+            .data_mut()
+            .iter_mut()
+            .zip(&self.result.depth)
+            .zip(&self.mask)
+        {
+            *d = if v != 0 { x } else { self.empty };
+        }
+        out.tensor_mut::<f32>("azimuth")?
+            .data_mut()
+            .copy_from_slice(vol.azimuth());
+        out.tensor_mut::<f32>("elevation")?
+            .data_mut()
+            .copy_from_slice(vol.elevation());
+        outputs.send("depth", out)?;
+
+        let mut out = outputs.lend_shaped("prob", &[&[nr, ne, na], &[nr], &[na], &[ne]])?;
+        *out.header_mut() = *radar.header();
+        out.tensor_mut::<f32>("prob")?
+            .data_mut()
+            .copy_from_slice(&self.result.prob);
+        out.tensor_mut::<f32>("range")?
+            .data_mut()
+            .copy_from_slice(vol.range());
+        out.tensor_mut::<f32>("azimuth")?
+            .data_mut()
+            .copy_from_slice(vol.azimuth());
+        out.tensor_mut::<f32>("elevation")?
+            .data_mut()
+            .copy_from_slice(vol.elevation());
+        outputs.send("prob", out)?;
+        Ok(Flow::Continue)
+    }
+}

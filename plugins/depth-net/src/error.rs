@@ -1,0 +1,131 @@
+//! Error types, one per operation: loading or saving weights, reading a
+//! training set, training.
+
+use radarflow_plugin_coloradar::format::FormatError;
+use std::fmt;
+use std::path::PathBuf;
+
+/// Loading or saving a weights file failed.
+#[derive(Debug)]
+pub enum WeightsError {
+    /// The file could not be read or written.
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        error: std::io::Error,
+    },
+    /// The bytes are not a safetensors file candle can read.
+    Format {
+        /// Where the bytes came from (a path, or "built-in weights").
+        source: String,
+        /// candle's message.
+        error: candle_core::Error,
+    },
+    /// A tensor the network needs is absent or has the wrong shape.
+    Tensor {
+        /// Where the bytes came from.
+        source: String,
+        /// The tensor and what is wrong with it.
+        message: String,
+    },
+}
+
+impl fmt::Display for WeightsError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            WeightsError::Io { path, error } => write!(f, "{}: {error}", path.display()),
+            WeightsError::Format { source, error } => {
+                write!(f, "{source}: not a readable safetensors file: {error}")
+            }
+            WeightsError::Tensor { source, message } => write!(f, "{source}: {message}"),
+        }
+    }
+}
+
+impl std::error::Error for WeightsError {}
+
+/// Reading training or validation sequences failed.
+#[derive(Debug)]
+pub enum DatasetError {
+    /// A folder given on the command line holds no ColoRadar sequence.
+    NoSequence(PathBuf),
+    /// A sequence folder is malformed (see the coloradar reader's message).
+    Sequence(FormatError),
+    /// A sequence's bins differ from the first one's.
+    Mismatch {
+        /// The sequence.
+        path: PathBuf,
+        /// What differs.
+        message: String,
+    },
+    /// No frame at all was found.
+    Empty,
+}
+
+impl fmt::Display for DatasetError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DatasetError::NoSequence(p) => write!(
+                f,
+                "{}: no ColoRadar sequence (a folder with cascade/heatmaps) in or below it",
+                p.display()
+            ),
+            DatasetError::Sequence(e) => write!(f, "{e}"),
+            DatasetError::Mismatch { path, message } => write!(f, "{}: {message}", path.display()),
+            DatasetError::Empty => write!(f, "the sequences hold no radar frame"),
+        }
+    }
+}
+
+impl std::error::Error for DatasetError {}
+
+impl From<FormatError> for DatasetError {
+    fn from(e: FormatError) -> Self {
+        DatasetError::Sequence(e)
+    }
+}
+
+/// Training failed.
+#[derive(Debug)]
+pub enum TrainError {
+    /// An option is out of its range.
+    Option(String),
+    /// The training or validation data.
+    Dataset(DatasetError),
+    /// Reading the checkpoint or writing weights.
+    Weights(WeightsError),
+    /// A tensor operation failed (a bug or out of memory).
+    Tensor(candle_core::Error),
+}
+
+impl fmt::Display for TrainError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            TrainError::Option(m) => write!(f, "{m}"),
+            TrainError::Dataset(e) => write!(f, "{e}"),
+            TrainError::Weights(e) => write!(f, "{e}"),
+            TrainError::Tensor(e) => write!(f, "tensor operation failed: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for TrainError {}
+
+impl From<DatasetError> for TrainError {
+    fn from(e: DatasetError) -> Self {
+        TrainError::Dataset(e)
+    }
+}
+
+impl From<WeightsError> for TrainError {
+    fn from(e: WeightsError) -> Self {
+        TrainError::Weights(e)
+    }
+}
+
+impl From<candle_core::Error> for TrainError {
+    fn from(e: candle_core::Error) -> Self {
+        TrainError::Tensor(e)
+    }
+}

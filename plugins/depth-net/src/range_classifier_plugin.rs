@@ -1,0 +1,138 @@
+//! `range-classifier`: marks the directions of a depth image the radar can
+//! see. Inputs: P (`prob`, from `depth-net`) and the depth image; output the
+//! same depth image with `valid` = the in-range mask (out-of-range pixels
+//! hold `empty_depth`). `method = "net"` uses the learned head (P(in range)
+//! > `threshold`); `method = "std"` the per-ray standard-deviation baseline
+//! (spread of P along range < `std_threshold`, by default the threshold
+//! fitted on the training set and stored in the weights).
+
+use crate::depth_net_plugin::{common_params, load_net};
+use crate::inference::classify;
+use crate::network::DepthNet;
+use crate::probability_volume::{self, ProbabilityVolume};
+use crate::std_baseline::ray_std;
+use radarflow_core::kinds::DepthImage;
+use radarflow_core::prelude::*;
+
+/// How a direction is judged in range.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Method {
+    /// The learned classifier head, P(in range) > threshold.
+    Net {
+        /// Probability threshold.
+        threshold: f32,
+    },
+    /// Per-ray standard deviation of P below a threshold, metres.
+    Std {
+        /// Spread threshold, m.
+        threshold: f32,
+    },
+}
+
+/// The `range-classifier` plugin.
+pub struct RangeClassifierNode {
+    net: DepthNet,
+    method: Method,
+    empty: f32,
+    score: Vec<f32>,
+}
+
+impl Plugin for RangeClassifierNode {
+    fn descriptor() -> PluginDescriptor {
+        common_params(
+            PluginDescriptor::new("range-classifier", "In-range mask of a learned depth image: the classifier head on P, or the std baseline.")
+                .version(env!("CARGO_PKG_VERSION"))
+                .doc("Inputs `prob` (range-probability, from `depth-net` with `fuse = false`) and `depth` \
+                      (the depth image to mask). Output `depth`: the input's depths with `valid` = in-range \
+                      mask, `empty_depth` where out of range. `method = \"net\"`: strided 3D convs collapse \
+                      range (thesis §4.3.4), in range where P(in range) > `threshold`. `method = \"std\"`: \
+                      in range where the standard deviation of P along range is below `std_threshold` m \
+                      (negative: the value fitted on the training set, stored in the weights)."),
+        )
+        .param(ParamSpec::optional("method", ParamKind::String, ParamValue::String("net".into()), "classifier").with_choices(&["net", "std"]))
+        .param(ParamSpec::optional("std_threshold", ParamKind::Float, ParamValue::Float(-1.0),
+            "std method: spread threshold, m (negative: the fitted one in the weights)"))
+        .input(PortSpec::new("prob", probability_volume::schema(None, None, None), "probability volume P"))
+        .input(PortSpec::new("depth", DepthImage::schema(None, None), "depth image to mask"))
+        .output(PortSpec::new("depth", DepthImage::schema(None, None), "the depth image with valid = in-range mask"))
+    }
+
+    fn output_schemas(_params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        let depth = inputs
+            .get("depth")
+            .cloned()
+            .unwrap_or_else(|| DepthImage::schema(None, None));
+        Ok(PortSchemas::from([("depth".to_string(), depth)]))
+    }
+
+    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let net = load_net(params, ctx)?;
+        let method = match params.str("method")? {
+            "net" => Method::Net {
+                threshold: params.f64("threshold")? as f32,
+            },
+            "std" => {
+                let t = params.f64("std_threshold")? as f32;
+                Method::Std {
+                    threshold: if t < 0.0 { net.meta.std_threshold } else { t },
+                }
+            }
+            m => return Err(PluginError::new(format!("unknown method `{m}`"))),
+        };
+        Ok(RangeClassifierNode {
+            net,
+            method,
+            empty: params.f64("empty_depth")? as f32,
+            score: Vec::new(),
+        })
+    }
+
+    fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        let pmsg = inputs.require("prob")?;
+        let dmsg = inputs.require("depth")?;
+        let p = ProbabilityVolume::view(pmsg)?;
+        let d = DepthImage::view(dmsg)?;
+        let (nr, ne, na) = p.dims();
+        if d.dims() != (ne, na) {
+            return Err(PluginError::new(format!(
+                "depth image {:?} and P {:?} differ in (elevation, azimuth)",
+                d.dims(),
+                (ne, na)
+            )));
+        }
+        let in_range: Box<dyn Fn(f32) -> bool> = match self.method {
+            Method::Net { threshold } => {
+                crate::inference::check_dims((ne, na, nr)).map_err(PluginError::new)?;
+                self.score = classify(&self.net, p.prob, (nr, ne, na))
+                    .map_err(|e| PluginError::new(format!("range classifier: {e}")))?;
+                Box::new(move |s| s > threshold)
+            }
+            Method::Std { threshold } => {
+                ray_std(p.prob, p.range, &mut self.score);
+                Box::new(move |s| s < threshold)
+            }
+        };
+        let mut out = outputs.lend_shaped("depth", &[&[ne, na], &[ne, na], &[na], &[ne]])?;
+        *out.header_mut() = *dmsg.header();
+        {
+            let mut valid = out.tensor_mut::<u8>("valid")?;
+            for (v, &s) in valid.data_mut().iter_mut().zip(&self.score) {
+                *v = u8::from(in_range(s));
+            }
+        }
+        {
+            let mut depth = out.tensor_mut::<f32>("depth")?;
+            for ((o, &x), &s) in depth.data_mut().iter_mut().zip(d.depth()).zip(&self.score) {
+                *o = if in_range(s) { x } else { self.empty };
+            }
+        }
+        out.tensor_mut::<f32>("azimuth")?
+            .data_mut()
+            .copy_from_slice(d.azimuth());
+        out.tensor_mut::<f32>("elevation")?
+            .data_mut()
+            .copy_from_slice(d.elevation());
+        outputs.send("depth", out)?;
+        Ok(Flow::Continue)
+    }
+}
