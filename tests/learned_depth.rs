@@ -1,0 +1,112 @@
+//! The learned depth stages in a graph: `sim` -> `depth-net` ->
+//! `range-classifier` -> `depth-eval` against the `lidar-depth` labels, with
+//! the shipped weights; the classifier fused into `depth-net` gives the same
+//! mask as the separate stage; the std baseline runs in the same slot; and
+//! `graphs/learned_depth.toml` validates and runs.
+
+use radarflow_core::executor::{self, NodeOutcome, StopSignal};
+use radarflow_core::graph::load_graph_str;
+
+const GRAPH: &str = r#"
+[graph]
+name = "learned-swap"
+
+[[node]]
+id = "radar"
+plugin = "sim"
+params = { scene = "office", seed = 21, frames = 2 }
+
+[[node]]
+id = "label"
+plugin = "lidar-depth"
+inputs = { lidar = "radar/lidar", radar = "radar/radar" }
+
+DEPTH_NODES
+
+[[node]]
+id = "eval"
+plugin = "depth-eval"
+inputs = { estimate = "depth/depth", label = "label/depth" }
+params = { output = "eval.json", table = "eval.md", method = "METHOD", sequence = "office" }
+"#;
+
+const SPLIT: &str = r#"[[node]]
+id = "net"
+plugin = "depth-net"
+inputs = { radar = "radar/radar" }
+params = { fuse = false }
+
+[[node]]
+id = "depth"
+plugin = "range-classifier"
+inputs = { prob = "net/prob", depth = "net/depth" }
+params = { method = "CLASSIFIER" }"#;
+
+const FUSED: &str = r#"[[node]]
+id = "depth"
+plugin = "depth-net"
+inputs = { radar = "radar/radar" }
+params = { fuse = true, threshold = 0.4 }"#;
+
+fn run(text: &str, path: &std::path::Path) {
+    let mut registry = radarflow::builtin_registry();
+    let g = load_graph_str(text, path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let report = executor::run(&g, StopSignal::new()).unwrap();
+    assert!(report.succeeded(), "{report}");
+    for n in &report.nodes {
+        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
+    }
+}
+
+fn rows(path: &std::path::Path) -> Vec<serde_json::Value> {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    v["rows"].as_array().unwrap().clone()
+}
+
+#[test]
+fn the_learned_stages_run_fused_split_and_with_the_std_baseline() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("learned.toml");
+    for (nodes, method) in [
+        (SPLIT.replace("CLASSIFIER", "net"), "split"),
+        (FUSED.to_string(), "fused"),
+        (SPLIT.replace("CLASSIFIER", "std"), "std"),
+    ] {
+        let text = GRAPH.replace("DEPTH_NODES", &nodes).replace("METHOD", method);
+        run(&text, &path);
+    }
+    let rows = rows(&dir.path().join("eval.json"));
+    assert_eq!(rows.len(), 3);
+    let (split, fused, std) = (&rows[0], &rows[1], &rows[2]);
+    for r in [split, fused, std] {
+        assert_eq!(r["frames"], 2);
+        let f = r["f_score"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&f), "{r}");
+    }
+    // The head inside depth-net and the separate stage see the same P.
+    assert_eq!(split["f_score"], fused["f_score"]);
+    assert_eq!(split["coverage"], fused["coverage"]);
+    assert_eq!(split["errors"], fused["errors"]);
+    let abs_rel = split["errors"]["abs_rel"].as_f64().unwrap();
+    assert!(abs_rel.is_finite() && abs_rel >= 0.0, "{split}");
+    println!("{}", std::fs::read_to_string(dir.path().join("eval.md")).unwrap());
+}
+
+#[test]
+fn the_learned_depth_graph_validates_and_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/graphs/learned_depth.toml"
+    ))
+    .unwrap();
+    let text = text.replace("frames = 10", "frames = 2");
+    assert!(text.contains("frames = 2"));
+    std::fs::create_dir_all(dir.path().join("graphs")).unwrap();
+    run(&text, &dir.path().join("graphs/learned_depth.toml"));
+    let rows = rows(&dir.path().join("out/learned_depth/eval.json"));
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0]["method"], "learned");
+    assert_eq!(rows[0]["per_frame"].as_array().unwrap().len(), 2);
+}
