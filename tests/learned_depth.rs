@@ -101,7 +101,7 @@ fn the_learned_depth_graph_validates_and_runs() {
         "/graphs/learned_depth.toml"
     ))
     .unwrap();
-    let text = text.replace("frames = 10", "frames = 2");
+    let text = text.replace("frames = 20", "frames = 2");
     assert!(text.contains("frames = 2"));
     std::fs::create_dir_all(dir.path().join("graphs")).unwrap();
     run(&text, &dir.path().join("graphs/learned_depth.toml"));

@@ -511,10 +511,30 @@ mod tests {
         )
         .unwrap();
         assert_eq!(b2.epochs.len(), 2, "resumed at epoch 3");
-        assert_eq!(b2.epochs[1].train, a.epochs[3].train);
-        let wa = std::fs::read(dir.path().join("a.safetensors")).unwrap();
-        let wb = std::fs::read(dir.path().join("b.safetensors")).unwrap();
-        assert!(wa == wb, "same seed, same weights");
+        // Equal up to float rounding: the parallel kernels' reduction order
+        // is not fixed, so the last bits may differ between runs.
+        let (ta, tb) = (a.epochs[3].train, b2.epochs[1].train);
+        assert!((ta.total - tb.total).abs() < 1e-4 * ta.total.abs().max(1.0), "{ta:?} vs {tb:?}");
+        let load = |name: &str| {
+            crate::weights::WeightsSource::File(dir.path().join(name))
+                .read()
+                .unwrap()
+        };
+        let (wa, wb) = (load("a.safetensors"), load("b.safetensors"));
+        assert_eq!(wa.len(), wb.len());
+        for (name, x) in &wa {
+            let d = (x - &wb[name])
+                .unwrap()
+                .abs()
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .max(0)
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(d < 1e-3, "{name} differs by {d}");
+        }
 
         // The trained file loads as a model.
         let net = DepthNet::load(&crate::weights::WeightsSource::File(base.out.clone())).unwrap();
