@@ -99,12 +99,17 @@ impl Adam {
             let Some(g) = grads.get(s.var.as_tensor()) else {
                 continue;
             };
-            s.m = ((&s.m * c.beta1)? + (g * (1.0 - c.beta1))?)?;
-            s.v = ((&s.v * c.beta2)? + (g.sqr()? * (1.0 - c.beta2))?)?;
+            // Detached: a gradient computed from a variable records its op,
+            // and moments built on it would keep every step's graph (and
+            // its activations) alive.
+            let g = g.detach();
+            s.m = ((&s.m * c.beta1)? + (&g * (1.0 - c.beta1))?)?.detach();
+            s.v = ((&s.v * c.beta2)? + (g.sqr()? * (1.0 - c.beta2))?)?.detach();
             let m_hat = (&s.m / corr1)?;
             let v_hat = (&s.v / corr2)?;
             let delta = (m_hat / (v_hat.sqrt()? + c.eps)?)?;
-            s.var.set(&s.var.as_tensor().sub(&(delta * c.lr)?)?)?;
+            let next = s.var.as_tensor().detach().sub(&(delta * c.lr)?)?;
+            s.var.set(&next)?;
         }
         Ok(())
     }

@@ -25,7 +25,8 @@ pub fn check_dims((ne, na, nr): (usize, usize, usize)) -> std::result::Result<()
             "the network needs {RANGE_BINS} range bins (its classifier head collapses exactly that many), got {nr}"
         ));
     }
-    if ne % SIZE_MULTIPLE != 0 || na % SIZE_MULTIPLE != 0 || ne == 0 || na == 0 {
+    if !ne.is_multiple_of(SIZE_MULTIPLE) || !na.is_multiple_of(SIZE_MULTIPLE) || ne == 0 || na == 0
+    {
         return Err(format!(
             "elevation and azimuth bins must be positive multiples of {SIZE_MULTIPLE} (three stride-2 levels), got {ne} x {na}"
         ));

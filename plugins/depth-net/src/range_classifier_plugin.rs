@@ -1,10 +1,11 @@
 //! `range-classifier`: marks the directions of a depth image the radar can
 //! see. Inputs: P (`prob`, from `depth-net`) and the depth image; output the
 //! same depth image with `valid` = the in-range mask (out-of-range pixels
-//! hold `empty_depth`). `method = "net"` uses the learned head (P(in range)
-//! > `threshold`); `method = "std"` the per-ray standard-deviation baseline
-//! (spread of P along range < `std_threshold`, by default the threshold
-//! fitted on the training set and stored in the weights).
+//! hold `empty_depth`). `method = "net"` uses the learned head, in range
+//! where P(in range) exceeds `threshold`; `method = "std"` the per-ray
+//! standard-deviation baseline, in range where the spread of P along range
+//! is below `std_threshold` (by default the threshold fitted on the training
+//! set and stored in the weights).
 
 use crate::depth_net_plugin::{common_params, load_net};
 use crate::inference::classify;

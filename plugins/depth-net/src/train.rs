@@ -156,7 +156,7 @@ fn check(opts: &TrainOptions) -> Result<(), TrainError> {
     if opts.batch_size == 0 {
         return bad("--batch-size must be at least 1");
     }
-    if opts.crop_azimuth % crate::unet::SIZE_MULTIPLE != 0 {
+    if !opts.crop_azimuth.is_multiple_of(crate::unet::SIZE_MULTIPLE) {
         return bad("--crop-azimuth must be a multiple of 8 (0: full width)");
     }
     if !(opts.lr > 0.0 && opts.lr.is_finite()) {
@@ -514,7 +514,10 @@ mod tests {
         // Equal up to float rounding: the parallel kernels' reduction order
         // is not fixed, so the last bits may differ between runs.
         let (ta, tb) = (a.epochs[3].train, b2.epochs[1].train);
-        assert!((ta.total - tb.total).abs() < 1e-4 * ta.total.abs().max(1.0), "{ta:?} vs {tb:?}");
+        assert!(
+            (ta.total - tb.total).abs() < 1e-4 * ta.total.abs().max(1.0),
+            "{ta:?} vs {tb:?}"
+        );
         let load = |name: &str| {
             crate::weights::WeightsSource::File(dir.path().join(name))
                 .read()
