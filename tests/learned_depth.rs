@@ -73,7 +73,9 @@ fn the_learned_stages_run_fused_split_and_with_the_std_baseline() {
         (FUSED.to_string(), "fused"),
         (SPLIT.replace("CLASSIFIER", "std"), "std"),
     ] {
-        let text = GRAPH.replace("DEPTH_NODES", &nodes).replace("METHOD", method);
+        let text = GRAPH
+            .replace("DEPTH_NODES", &nodes)
+            .replace("METHOD", method);
         run(&text, &path);
     }
     let rows = rows(&dir.path().join("eval.json"));
@@ -90,7 +92,10 @@ fn the_learned_stages_run_fused_split_and_with_the_std_baseline() {
     assert_eq!(split["errors"], fused["errors"]);
     let abs_rel = split["errors"]["abs_rel"].as_f64().unwrap();
     assert!(abs_rel.is_finite() && abs_rel >= 0.0, "{split}");
-    println!("{}", std::fs::read_to_string(dir.path().join("eval.md")).unwrap());
+    println!(
+        "{}",
+        std::fs::read_to_string(dir.path().join("eval.md")).unwrap()
+    );
 }
 
 #[test]
