@@ -3,7 +3,9 @@
 //! mini-batches of random azimuth crops (the network is fully convolutional,
 //! so it runs on the full 128 columns afterwards), validation on other
 //! sequences after every epoch, a checkpoint after every epoch, `--resume`
-//! from it, and the same weights for the same `--seed` and data.
+//! from it, and the same run for the same `--seed` and data (order, crops and
+//! initial weights are seeded; the parallel conv kernels add float-rounding
+//! drift, about 1e-4 relative in the loss after a few steps).
 
 use crate::adam::{Adam, AdamConfig};
 use crate::dataset::Dataset;
