@@ -6,7 +6,7 @@ use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
 
 use crate::error::ConvShapeError;
 use crate::geometry::ConvGeometry;
-use crate::im2col_gemm;
+use crate::kernels;
 
 /// Borrows the contiguous `f32` data of a custom-op operand after checking its shape.
 fn operand<'a>(
@@ -34,6 +34,19 @@ fn operand<'a>(
         .contiguous_offsets()
         .ok_or(ConvShapeError::NotContiguous { operand: name })?;
     Ok(&data[start..end])
+}
+
+/// The gradient for `arg`, computed only when autograd tracks `arg` (a variable or the result of
+/// tracked ops): the network input, for one, needs none, which saves a whole convolution.
+fn needed(
+    arg: &Tensor,
+    grad: impl FnOnce() -> candle_core::Result<Tensor>,
+) -> candle_core::Result<Option<Tensor>> {
+    if arg.track_op() {
+        grad().map(Some)
+    } else {
+        Ok(None)
+    }
 }
 
 fn storage_of(data: Vec<f32>, dims: [usize; 5]) -> (CpuStorage, Shape) {
@@ -68,7 +81,7 @@ impl CustomOp2 for ConvForward {
         let g = &self.0;
         let x = operand(s1, l1, g.input_shape(), "conv3d input")?;
         let w = operand(s2, l2, g.weight_shape(), "conv3d weight")?;
-        Ok(storage_of(im2col_gemm::forward(g, x, w), g.output_shape()))
+        Ok(storage_of(kernels::forward(g, x, w), g.output_shape()))
     }
 
     fn bwd(
@@ -79,9 +92,9 @@ impl CustomOp2 for ConvForward {
         dy: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let dy = dy.contiguous()?;
-        let dx = dy.apply_op2(w, ConvBackwardInput(self.0))?;
-        let dw = x.apply_op2(&dy, ConvBackwardWeight(self.0))?;
-        Ok((Some(dx), Some(dw)))
+        let dx = needed(x, || dy.apply_op2(w, ConvBackwardInput(self.0)))?;
+        let dw = needed(w, || x.apply_op2(&dy, ConvBackwardWeight(self.0)))?;
+        Ok((dx, dw))
     }
 }
 
@@ -101,7 +114,7 @@ impl CustomOp2 for ConvBackwardInput {
         let dy = operand(s1, l1, g.output_shape(), "output gradient")?;
         let w = operand(s2, l2, g.weight_shape(), "conv3d weight")?;
         Ok(storage_of(
-            im2col_gemm::backward_input(g, dy, w),
+            kernels::backward_input(g, dy, w),
             g.input_shape(),
         ))
     }
@@ -116,9 +129,9 @@ impl CustomOp2 for ConvBackwardInput {
         let grad = grad.contiguous()?;
         // dx is linear in dy (adjoint: the forward conv) and in w (adjoint: the weight gradient
         // with grad in the input's role).
-        let d_dy = grad.apply_op2(w, ConvForward(self.0))?;
-        let d_w = grad.apply_op2(dy, ConvBackwardWeight(self.0))?;
-        Ok((Some(d_dy), Some(d_w)))
+        let d_dy = needed(dy, || grad.apply_op2(w, ConvForward(self.0)))?;
+        let d_w = needed(w, || grad.apply_op2(dy, ConvBackwardWeight(self.0)))?;
+        Ok((d_dy, d_w))
     }
 }
 
@@ -138,7 +151,7 @@ impl CustomOp2 for ConvBackwardWeight {
         let x = operand(s1, l1, g.input_shape(), "conv3d input")?;
         let dy = operand(s2, l2, g.output_shape(), "output gradient")?;
         Ok(storage_of(
-            im2col_gemm::backward_weight(g, x, dy),
+            kernels::backward_weight(g, x, dy),
             g.weight_shape(),
         ))
     }
@@ -152,8 +165,8 @@ impl CustomOp2 for ConvBackwardWeight {
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let grad = grad.contiguous()?;
         // <grad, dw(x, dy)> = <dy, conv(x, grad)> = <x, conv_backward_input(dy, grad)>.
-        let d_x = dy.apply_op2(&grad, ConvBackwardInput(self.0))?;
-        let d_dy = x.apply_op2(&grad, ConvForward(self.0))?;
-        Ok((Some(d_x), Some(d_dy)))
+        let d_x = needed(x, || dy.apply_op2(&grad, ConvBackwardInput(self.0)))?;
+        let d_dy = needed(dy, || x.apply_op2(&grad, ConvForward(self.0)))?;
+        Ok((d_x, d_dy))
     }
 }
