@@ -1,0 +1,44 @@
+//! The README's main job, `graphs/radar_slam.toml` (simulator -> learned
+//! depth -> velocity, occupancy map, plane SLAM -> evaluators), on a short
+//! flight: every node finishes and every evaluator writes its table.
+
+use radarflow_core::executor::{self, NodeOutcome, StopSignal};
+use radarflow_core::graph::load_graph_str;
+
+#[test]
+fn the_main_job_radar_slam_graph_runs_and_every_evaluator_writes_its_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/graphs/radar_slam.toml"
+    ))
+    .unwrap();
+    let text = text.replace("frames = 150", "frames = 24");
+    assert!(text.contains("frames = 24"), "the graph's frame count moved");
+    std::fs::create_dir_all(dir.path().join("graphs")).unwrap();
+    let path = dir.path().join("graphs/radar_slam.toml");
+    let mut registry = radarflow::builtin_registry();
+    let g = load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let report = executor::run(&g, StopSignal::new()).unwrap();
+    assert!(report.succeeded(), "{report}");
+    for n in &report.nodes {
+        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
+    }
+    let out = dir.path().join("out/radar_slam");
+    let json = |name: &str| -> serde_json::Value {
+        let p = out.join(name);
+        let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        serde_json::from_str(&text).unwrap()
+    };
+    let depth = json("depth_eval.json");
+    assert_eq!(depth["rows"][0]["frames"], 24);
+    let abs_rel = depth["rows"][0]["errors"]["abs_rel"].as_f64().unwrap();
+    assert!(abs_rel > 0.0 && abs_rel < 0.3, "learned depth AbsRel {abs_rel}");
+    let velocity = json("velocity_eval.json");
+    assert!(velocity["rows"][0]["rmse"]["vx"].as_f64().unwrap() < 0.5, "{velocity}");
+    let map = json("map_learned_eval.json");
+    assert!(map["f_score"].as_f64().unwrap() > 0.0, "{map}");
+    for f in ["trajectory_eval.md", "slam.tum", "velocity.png", "map_learned.bt"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+}
