@@ -14,7 +14,10 @@ fn the_main_job_radar_slam_graph_runs_and_every_evaluator_writes_its_table() {
     ))
     .unwrap();
     let text = text.replace("frames = 150", "frames = 24");
-    assert!(text.contains("frames = 24"), "the graph's frame count moved");
+    assert!(
+        text.contains("frames = 24"),
+        "the graph's frame count moved"
+    );
     std::fs::create_dir_all(dir.path().join("graphs")).unwrap();
     let path = dir.path().join("graphs/radar_slam.toml");
     let mut registry = radarflow::builtin_registry();
@@ -33,12 +36,23 @@ fn the_main_job_radar_slam_graph_runs_and_every_evaluator_writes_its_table() {
     let depth = json("depth_eval.json");
     assert_eq!(depth["rows"][0]["frames"], 24);
     let abs_rel = depth["rows"][0]["errors"]["abs_rel"].as_f64().unwrap();
-    assert!(abs_rel > 0.0 && abs_rel < 0.3, "learned depth AbsRel {abs_rel}");
+    assert!(
+        abs_rel > 0.0 && abs_rel < 0.3,
+        "learned depth AbsRel {abs_rel}"
+    );
     let velocity = json("velocity_eval.json");
-    assert!(velocity["rows"][0]["rmse"]["vx"].as_f64().unwrap() < 0.5, "{velocity}");
+    assert!(
+        velocity["rows"][0]["rmse"]["vx"].as_f64().unwrap() < 0.5,
+        "{velocity}"
+    );
     let map = json("map_learned_eval.json");
     assert!(map["f_score"].as_f64().unwrap() > 0.0, "{map}");
-    for f in ["trajectory_eval.md", "slam.tum", "velocity.png", "map_learned.bt"] {
+    for f in [
+        "trajectory_eval.md",
+        "slam.tum",
+        "velocity.png",
+        "map_learned.bt",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
 }
