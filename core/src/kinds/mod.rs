@@ -19,6 +19,9 @@ mod geometry;
 mod point_cloud;
 mod radar_volume;
 
+#[cfg(feature = "nalgebra")]
+pub mod pose_isometry;
+
 pub use depth_image::{DEPTH_IMAGE, DepthImage};
 pub use geometry::{PLANE_SET, POSE, PlaneSet, Pose, VELOCITY, Velocity, VelocityQuality};
 pub use point_cloud::{POINT_CLOUD, PointCloud};

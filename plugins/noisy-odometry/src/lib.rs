@@ -12,10 +12,9 @@
 
 pub mod drift_model;
 pub mod gaussian;
-pub mod pose_conversion;
 
 use drift_model::{DriftParams, DriftingOdometry};
-use radarflow_core::kinds::Pose;
+use radarflow_core::kinds::{Pose, pose_isometry};
 use radarflow_core::prelude::*;
 
 /// The `noisy-odometry` plugin.
@@ -121,9 +120,9 @@ impl Plugin for NoisyOdometry {
 
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
         let msg = inputs.require("truth")?;
-        let truth = pose_conversion::isometry_of(&Pose::read(msg)?)
+        let truth = pose_isometry::isometry_of(&Pose::read(msg)?)
             .map_err(|e| PluginError::new(format!("input `truth`: {e}")))?;
-        let estimate = pose_conversion::pose_of(&self.odometry.step(truth));
+        let estimate = pose_isometry::pose_of(&self.odometry.step(truth));
         let mut out = outputs.lend("pose")?;
         *out.header_mut() = *msg.header();
         out.tensor_mut::<f64>("pose")?

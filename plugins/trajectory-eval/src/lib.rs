@@ -11,13 +11,12 @@
 
 pub mod alignment;
 pub mod canvas;
-pub mod pose_conversion;
 pub mod report;
 pub mod trajectory_error;
 pub mod tum;
 
 use nalgebra::Isometry3;
-use radarflow_core::kinds::Pose;
+use radarflow_core::kinds::{Pose, pose_isometry};
 use radarflow_core::prelude::*;
 use std::path::PathBuf;
 
@@ -35,8 +34,7 @@ pub struct TrajectoryEval {
 
 fn read(inputs: &Inputs, port: &str) -> Result<Isometry3<f64>, PluginError> {
     let pose = Pose::read(inputs.require(port)?)?;
-    pose_conversion::isometry_of(&pose)
-        .map_err(|e| PluginError::new(format!("input `{port}`: {e}")))
+    pose_isometry::isometry_of(&pose).map_err(|e| PluginError::new(format!("input `{port}`: {e}")))
 }
 
 impl Plugin for TrajectoryEval {

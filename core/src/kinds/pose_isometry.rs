@@ -1,8 +1,9 @@
 //! Between the `pose` message kind (x y z qx qy qz qw) and nalgebra
-//! isometries.
+//! isometries, for the plugins that do geometry with nalgebra (feature
+//! `nalgebra`).
 
+use super::Pose;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
-use radarflow_core::kinds::Pose;
 
 /// Why a pose message cannot be used.
 #[derive(Clone, Debug, PartialEq)]
