@@ -13,8 +13,8 @@ use std::time::Instant;
 use candle_core::{DType, Device, Module, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use radarflow_nn3d::{
-    BatchNorm3d, Conv3d, Conv3dConfig, ConvTranspose3d, ConvTranspose3dConfig, soft_argmax,
-    softmax_along,
+    BatchNorm3d, Conv3d, Conv3dConfig, ConvTranspose3d, ConvTranspose3dConfig, residual_add,
+    soft_argmax, softmax_along,
 };
 
 /// Conv 3x3x3 (padding 1, given stride) + BatchNorm3d + ReLU.
@@ -37,7 +37,13 @@ impl ConvBnRelu {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
-        self.bn.forward_relu_t(&self.conv.forward(x)?, train)
+        if train {
+            self.bn.forward_relu_t(&self.conv.forward(x)?, true)
+        } else {
+            // Inference: batch norm + ReLU in the convolution's stores (ORT fuses them too).
+            let (scale, shift) = self.bn.eval_affine()?;
+            self.conv.forward_affine(x, &scale, &shift, true)
+        }
     }
 }
 
@@ -62,7 +68,13 @@ impl UpBnRelu {
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
-        self.bn.forward_relu_t(&self.conv.forward(x)?, train)
+        if train {
+            self.bn.forward_relu_t(&self.conv.forward(x)?, true)
+        } else {
+            // Inference: batch norm + ReLU in the convolution's stores (ORT fuses them too).
+            let (scale, shift) = self.bn.eval_affine()?;
+            self.conv.forward_affine(x, &scale, &shift, true)
+        }
     }
 }
 
@@ -124,10 +136,15 @@ impl CostRegNet {
         let c2 = self.down[2].forward(&self.down[1].forward(&c0, train)?, train)?;
         let c4 = self.down[4].forward(&self.down[3].forward(&c2, train)?, train)?;
         let c6 = self.down[6].forward(&self.down[5].forward(&c4, train)?, train)?;
-        let x = (c4 + self.up[0].forward(&c6, train)?)?;
-        let x = (c2 + self.up[1].forward(&x, train)?)?;
-        let x = (c0 + self.up[2].forward(&x, train)?)?;
-        let logits = self.prob.forward(&x)?.squeeze(1)?;
+        let x = residual_add(&c4, &self.up[0].forward(&c6, train)?)?;
+        let x = residual_add(&c2, &self.up[1].forward(&x, train)?)?;
+        let x = residual_add(&c0, &self.up[2].forward(&x, train)?)?;
+        let logits = if train {
+            self.prob.forward(&x)?
+        } else {
+            self.prob.forward_eval(&x)?
+        }
+        .squeeze(1)?;
         let prob = softmax_along(&logits, 1)?;
         let depth = soft_argmax(&prob, &self.ranges, 1)?;
         Ok((prob, depth))

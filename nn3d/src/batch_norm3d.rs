@@ -66,6 +66,15 @@ impl BatchNorm3d {
         self.running_var.as_tensor()
     }
 
+    /// The per-channel map this layer is at evaluation, `y = x * scale[c] + shift[c]` with
+    /// `scale = weight / sqrt(running_var + eps)` and `shift = bias - running_mean * scale`
+    /// (`[C]` each): what a preceding convolution can fold into its output pass.
+    pub fn eval_affine(&self) -> candle_core::Result<(Tensor, Tensor)> {
+        let scale = (&self.weight / (self.running_var.as_tensor() + self.eps)?.sqrt()?)?;
+        let shift = (&self.bias - (self.running_mean.as_tensor() * &scale)?)?;
+        Ok((scale, shift))
+    }
+
     /// Normalises `x` (`[N, C, D, H, W]`): with batch statistics and a running-statistics update
     /// when `train`, with the running statistics otherwise.
     pub fn forward_t(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
@@ -117,8 +126,7 @@ impl BatchNorm3d {
             let scale = (&self.weight / (var + self.eps)?.sqrt()?)?;
             last(&centred, &scale, &self.bias)
         } else {
-            let scale = (&self.weight / (self.running_var.as_tensor() + self.eps)?.sqrt()?)?;
-            let shift = (&self.bias - (self.running_mean.as_tensor() * &scale)?)?;
+            let (scale, shift) = self.eval_affine()?;
             last(x, &scale, &shift)
         }
     }

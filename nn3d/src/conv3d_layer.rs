@@ -63,6 +63,41 @@ impl Conv3d {
         self.bias.as_ref()
     }
 
+    /// `self.forward(x)` with the bias added in the kernel's stores instead of a second pass.
+    /// Not differentiable: for inference.
+    pub fn forward_eval(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        match &self.bias {
+            None => crate::conv3d_affine(
+                x,
+                &self.weight,
+                &self.cfg,
+                &Tensor::ones(self.weight.dim(0)?, candle_core::DType::F32, x.device())?,
+                &Tensor::zeros(self.weight.dim(0)?, candle_core::DType::F32, x.device())?,
+                false,
+            ),
+            Some(b) => crate::conv3d_affine(x, &self.weight, &self.cfg, &b.ones_like()?, b, false),
+        }
+    }
+
+    /// `relu?(self.forward(x) * scale[c] + shift[c])` in one fused pass: the evaluation form of
+    /// this layer followed by a batch norm with running statistics (see
+    /// [`BatchNorm3d::eval_affine`](crate::BatchNorm3d::eval_affine)) and a ReLU. Not
+    /// differentiable: for inference.
+    pub fn forward_affine(
+        &self,
+        x: &Tensor,
+        scale: &Tensor,
+        shift: &Tensor,
+        relu: bool,
+    ) -> candle_core::Result<Tensor> {
+        // (conv + b) * s + t = conv * s + (b * s + t).
+        let shift = match &self.bias {
+            None => shift.clone(),
+            Some(b) => ((b * scale)? + shift)?,
+        };
+        crate::conv3d_affine(x, &self.weight, &self.cfg, scale, &shift, relu)
+    }
+
     /// Stride, padding and dilation.
     pub fn config(&self) -> &Conv3dConfig {
         &self.cfg
@@ -74,7 +109,8 @@ impl Module for Conv3d {
         let y = conv3d(x, &self.weight, &self.cfg)?;
         match &self.bias {
             None => Ok(y),
-            Some(b) => y.broadcast_add(&b.reshape((1, (), 1, 1, 1))?),
+            // One fused per-channel pass instead of candle's broadcast addition.
+            Some(b) => crate::channel_affine(&y, &b.ones_like()?, b),
         }
     }
 }

@@ -64,6 +64,25 @@ impl ConvTranspose3d {
         self.bias.as_ref()
     }
 
+    /// `relu?(self.forward(x) * scale[c] + shift[c])` in one fused pass: the evaluation form of
+    /// this layer followed by a batch norm with running statistics (see
+    /// [`BatchNorm3d::eval_affine`](crate::BatchNorm3d::eval_affine)) and a ReLU. Not
+    /// differentiable: for inference.
+    pub fn forward_affine(
+        &self,
+        x: &Tensor,
+        scale: &Tensor,
+        shift: &Tensor,
+        relu: bool,
+    ) -> candle_core::Result<Tensor> {
+        // (conv + b) * s + t = conv * s + (b * s + t).
+        let shift = match &self.bias {
+            None => shift.clone(),
+            Some(b) => ((b * scale)? + shift)?,
+        };
+        crate::conv_transpose3d_affine(x, &self.weight, &self.cfg, scale, &shift, relu)
+    }
+
     /// Stride, padding, output padding and dilation.
     pub fn config(&self) -> &ConvTranspose3dConfig {
         &self.cfg
@@ -75,7 +94,8 @@ impl Module for ConvTranspose3d {
         let y = conv_transpose3d(x, &self.weight, &self.cfg)?;
         match &self.bias {
             None => Ok(y),
-            Some(b) => y.broadcast_add(&b.reshape((1, (), 1, 1, 1))?),
+            // One fused per-channel pass instead of candle's broadcast addition.
+            Some(b) => crate::channel_affine(&y, &b.ones_like()?, b),
         }
     }
 }

@@ -11,6 +11,7 @@
 
 use rayon::prelude::*;
 
+use crate::epilogue::Epilogue;
 use crate::geometry::ConvGeometry;
 use crate::vol2col::valid_range;
 use crate::width_phases::WidthPhases;
@@ -77,11 +78,15 @@ impl SharedOut {
     }
 }
 
-/// `y = conv3d(x, w)` with the direct kernel; the caller checked [`applies`].
-pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
+/// `y = conv3d(x, w)` with the direct kernel, `ep` applied as the results are stored; the caller
+/// checked [`applies`].
+pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], ep: Option<Epilogue>) -> Vec<f32> {
     let out_vol = g.out_volume();
-    let mut y = vec![0.0f32; g.batch * g.out_channels * out_vol];
-    if y.is_empty() {
+    let len = g.batch * g.out_channels * out_vol;
+    // Not zeroed: the row tasks store every element (every output channel block, every row, every
+    // column through masked stores), so a zeroing pass would only cost a serial memset.
+    let mut y: Vec<f32> = Vec::with_capacity(len);
+    if len == 0 {
         return y;
     }
     let packed = pack_weights(g, w, CO_BLOCK);
@@ -105,6 +110,7 @@ pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
             let w_b = &packed[b * per_block..(b + 1) * per_block];
             let (od, oh) = (row / g.out_dims[1], row % g.out_dims[1]);
             let y_offset = (n * g.out_channels + co0) * out_vol + row * g.out_dims[2];
+            let ep = ep.map(|e| e.block(co0, nco));
             // SAFETY: `applies` checked AVX-512F; the row task writes y[n, co0..co0+nco, od, oh, :],
             // which no other task writes, and all reads stay inside `x_n` and `w_b` (see `row_kernel`).
             #[cfg(target_arch = "x86_64")]
@@ -119,14 +125,18 @@ pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
                     oh,
                     out.get().add(y_offset),
                     out_vol,
+                    ep,
                 )
             };
             #[cfg(not(target_arch = "x86_64"))]
             {
-                let _ = (x_n, w_b, nco, od, oh, y_offset, out);
+                let _ = (x_n, w_b, nco, od, oh, y_offset, out, ep);
                 unreachable!("direct_avx512::forward called without AVX-512");
             }
         });
+    // SAFETY: the loop above wrote all `len` elements (see the allocation), and `f32` has no
+    // invalid bit patterns or drop glue.
+    unsafe { y.set_len(len) };
     y
 }
 
@@ -134,7 +144,7 @@ pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
 mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::{CO_BLOCK, LANES, WidthPhases, valid_range};
+    use super::{CO_BLOCK, Epilogue, LANES, WidthPhases, valid_range};
     use crate::geometry::ConvGeometry;
     use crate::lane_mask::lane_mask;
 
@@ -143,7 +153,8 @@ mod avx512 {
     ///
     /// # Safety
     /// AVX-512F must be available; `y` must be valid for writes of `nco` rows of `W'` elements at
-    /// stride `y_co_stride`; `x_n` is one sample's input and `w_b` one packed weight block.
+    /// stride `y_co_stride`; `x_n` is one sample's input and `w_b` one packed weight block; `ep`
+    /// (if any) covers the `nco` channels of the block.
     #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn row(
@@ -156,40 +167,41 @@ mod avx512 {
         oh: usize,
         y: *mut f32,
         y_co_stride: usize,
+        ep: Option<Epilogue>,
     ) {
         macro_rules! dispatch {
             ($nv:literal, $ow0:expr) => {
                 match nco {
                     1 => unsafe {
-                        chunk::<1, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                        chunk::<1, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride, ep)
                     },
                     2 => unsafe {
-                        chunk::<2, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                        chunk::<2, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride, ep)
                     },
                     3 => unsafe {
-                        chunk::<3, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                        chunk::<3, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride, ep)
                     },
                     4 => unsafe {
-                        chunk::<4, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                        chunk::<4, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride, ep)
                     },
                     5 => unsafe {
-                        chunk::<5, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                        chunk::<5, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride, ep)
                     },
                     6 => unsafe {
-                        chunk::<6, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                        chunk::<6, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride, ep)
                     },
                     7 => unsafe {
-                        chunk::<7, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                        chunk::<7, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride, ep)
                     },
                     _ => unsafe {
-                        chunk::<8, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride)
+                        chunk::<8, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride, ep)
                     },
                 }
             };
         }
         macro_rules! call {
             ($nco:literal, $nv:literal, $ow0:expr) => {
-                unsafe { chunk::<$nco, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride) }
+                unsafe { chunk::<$nco, $nv>(g, phases, x_n, w_b, od, oh, $ow0, y, y_co_stride, ep) }
             };
         }
         let out_w = g.out_dims[2];
@@ -243,6 +255,7 @@ mod avx512 {
         ow0: usize,
         y: *mut f32,
         y_co_stride: usize,
+        ep: Option<Epilogue>,
     ) {
         let [in_d, in_h, _] = g.in_dims;
         let row_len = phases.row_len;
@@ -299,8 +312,13 @@ mod avx512 {
             for (v, a) in acc_c.iter().enumerate() {
                 let col = ow0 + v * LANES;
                 let m = lane_mask(0, LANES, col, out_w);
+                let a = match &ep {
+                    // SAFETY: AVX-512F is enabled for this function.
+                    Some(e) => unsafe { e.avx512(c, *a) },
+                    None => *a,
+                };
                 // SAFETY: lanes past the row end are masked off; the rest lie in the caller's row.
-                unsafe { _mm512_mask_storeu_ps(y.add(c * y_co_stride + col), m, *a) };
+                unsafe { _mm512_mask_storeu_ps(y.add(c * y_co_stride + col), m, a) };
             }
         }
     }

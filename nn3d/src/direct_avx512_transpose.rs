@@ -10,6 +10,7 @@
 
 use rayon::prelude::*;
 
+use crate::epilogue::Epilogue;
 use crate::geometry::ConvGeometry;
 
 /// Channels of the result per block (accumulator rows).
@@ -89,11 +90,20 @@ impl SharedOut {
     }
 }
 
-/// `dx` from `dy` and `w` with the direct kernel; the caller checked [`applies`].
-pub(crate) fn backward_input(g: &ConvGeometry, dy: &[f32], w: &[f32]) -> Vec<f32> {
+/// `dx` from `dy` and `w` with the direct kernel, `ep` applied as the results are stored (a
+/// transposed convolution's output channels are `dx`'s); the caller checked [`applies`].
+pub(crate) fn backward_input(
+    g: &ConvGeometry,
+    dy: &[f32],
+    w: &[f32],
+    ep: Option<Epilogue>,
+) -> Vec<f32> {
     let in_vol = g.in_volume();
-    let mut dx = vec![0.0f32; g.batch * g.in_channels * in_vol];
-    if dx.is_empty() {
+    let len = g.batch * g.in_channels * in_vol;
+    // Not zeroed: the row tasks store every element (every channel block, every row, every
+    // column through masked stores).
+    let mut dx: Vec<f32> = Vec::with_capacity(len);
+    if len == 0 {
         return dx;
     }
     let packed = pack_weights(g, w);
@@ -116,6 +126,7 @@ pub(crate) fn backward_input(g: &ConvGeometry, dy: &[f32], w: &[f32]) -> Vec<f32
             let dy_n = &dy[n * dy_sample..(n + 1) * dy_sample];
             let w_b = &packed[b * per_block..(b + 1) * per_block];
             let dx_offset = (n * g.in_channels + ci0) * in_vol + row * g.in_dims[2];
+            let ep = ep.map(|e| e.block(ci0, nci));
             let row_taps = RowTaps {
                 d: &d_taps,
                 h: &h_taps,
@@ -132,14 +143,18 @@ pub(crate) fn backward_input(g: &ConvGeometry, dy: &[f32], w: &[f32]) -> Vec<f32
                     &row_taps,
                     out.get().add(dx_offset),
                     in_vol,
+                    ep,
                 )
             };
             #[cfg(not(target_arch = "x86_64"))]
             {
-                let _ = (dy_n, w_b, nci, row_taps, dx_offset, out);
+                let _ = (dy_n, w_b, nci, row_taps, dx_offset, out, ep);
                 unreachable!("direct_avx512_transpose called without AVX-512");
             }
         });
+    // SAFETY: the loop above wrote all `len` elements (see the allocation), and `f32` has no
+    // invalid bit patterns or drop glue.
+    unsafe { dx.set_len(len) };
     dx
 }
 
@@ -153,7 +168,7 @@ struct RowTaps<'a> {
 mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::{CI_BLOCK, LANES, RowTaps};
+    use super::{CI_BLOCK, Epilogue, LANES, RowTaps};
     use crate::geometry::ConvGeometry;
     use crate::lane_mask::lane_mask;
 
@@ -172,18 +187,19 @@ mod avx512 {
         taps: &RowTaps,
         dx: *mut f32,
         dx_ci_stride: usize,
+        ep: Option<Epilogue>,
     ) {
         macro_rules! dispatch {
             ($sw:literal, $ow0:expr) => {
                 match nci {
-                    1 => unsafe { chunk::<1, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride) },
-                    2 => unsafe { chunk::<2, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride) },
-                    3 => unsafe { chunk::<3, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride) },
-                    4 => unsafe { chunk::<4, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride) },
-                    5 => unsafe { chunk::<5, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride) },
-                    6 => unsafe { chunk::<6, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride) },
-                    7 => unsafe { chunk::<7, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride) },
-                    _ => unsafe { chunk::<8, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride) },
+                    1 => unsafe { chunk::<1, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride, ep) },
+                    2 => unsafe { chunk::<2, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride, ep) },
+                    3 => unsafe { chunk::<3, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride, ep) },
+                    4 => unsafe { chunk::<4, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride, ep) },
+                    5 => unsafe { chunk::<5, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride, ep) },
+                    6 => unsafe { chunk::<6, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride, ep) },
+                    7 => unsafe { chunk::<7, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride, ep) },
+                    _ => unsafe { chunk::<8, $sw>(g, dy_n, w_b, taps, $ow0, dx, dx_ci_stride, ep) },
                 }
             };
         }
@@ -205,6 +221,7 @@ mod avx512 {
     ///
     /// # Safety
     /// As [`row`]; `SW` is the stride along W (1 or 2), `NCI <= 8`.
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f")]
     unsafe fn chunk<const NCI: usize, const SW: usize>(
         g: &ConvGeometry,
@@ -214,6 +231,7 @@ mod avx512 {
         ow0: usize,
         dx: *mut f32,
         dx_ci_stride: usize,
+        ep: Option<Epilogue>,
     ) {
         let [_, kh_n, kw_n] = g.kernel;
         let kd_n = g.kernel[0];
@@ -255,6 +273,14 @@ mod avx512 {
                             }
                         }
                     }
+                }
+            }
+        }
+        if let Some(e) = &ep {
+            for acc_p in acc.iter_mut() {
+                for (c, a) in acc_p.iter_mut().enumerate() {
+                    // SAFETY: AVX-512F is enabled for this function.
+                    *a = unsafe { e.avx512(c, *a) };
                 }
             }
         }

@@ -7,7 +7,7 @@ use crate::error::ConvShapeError;
 use crate::geometry::ConvGeometry;
 use crate::ops::{ConvBackwardInput, ConvForward};
 
-fn check_operands(input: &Tensor, weight: &Tensor) -> Result<(), ConvShapeError> {
+pub(crate) fn check_operands(input: &Tensor, weight: &Tensor) -> Result<(), ConvShapeError> {
     for t in [input, weight] {
         if t.dtype() != DType::F32 {
             return Err(ConvShapeError::UnsupportedDType {

@@ -5,6 +5,7 @@ use crate::direct_avx2;
 use crate::direct_avx512;
 use crate::direct_avx512_transpose;
 use crate::direct_avx512_weight_grad;
+use crate::epilogue::Epilogue;
 use crate::geometry::ConvGeometry;
 use crate::im2col_gemm;
 
@@ -105,26 +106,45 @@ fn flip_weights(g: &ConvGeometry, w: &[f32]) -> Vec<f32> {
     out
 }
 
-/// `y = conv3d(x, w)`.
-pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32]) -> Vec<f32> {
+/// `y = conv3d(x, w)`, then `ep` per output channel (fused into the stores where the kernel can).
+pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], ep: Option<Epilogue>) -> Vec<f32> {
+    let unfused = |mut y: Vec<f32>| {
+        if let Some(e) = ep {
+            e.apply(&mut y, g.out_channels, g.out_volume());
+        }
+        y
+    };
     match forward_kernel(g) {
-        KernelChoice::DirectAvx512 => direct_avx512::forward(g, x, w),
-        KernelChoice::DirectAvx2 => direct_avx2::forward(g, x, w),
-        _ => im2col_gemm::forward(g, x, w),
+        KernelChoice::DirectAvx512 => direct_avx512::forward(g, x, w, ep),
+        KernelChoice::DirectAvx2 => unfused(direct_avx2::forward(g, x, w)),
+        _ => unfused(im2col_gemm::forward(g, x, w)),
     }
 }
 
-/// `dx` from `dy` and `w`.
-pub(crate) fn backward_input(g: &ConvGeometry, dy: &[f32], w: &[f32]) -> Vec<f32> {
+/// `dx` from `dy` and `w` (a transposed convolution's output), then `ep` per `dx` channel.
+pub(crate) fn backward_input(
+    g: &ConvGeometry,
+    dy: &[f32],
+    w: &[f32],
+    ep: Option<Epilogue>,
+) -> Vec<f32> {
+    let unfused = |mut dx: Vec<f32>| {
+        if let Some(e) = ep {
+            e.apply(&mut dx, g.in_channels, g.in_volume());
+        }
+        dx
+    };
     match (backward_input_kernel(g), flipped_geometry(g)) {
         (KernelChoice::DirectAvx512, Some(f)) => {
-            direct_avx512::forward(&f, dy, &flip_weights(g, w))
+            direct_avx512::forward(&f, dy, &flip_weights(g, w), ep)
         }
-        (KernelChoice::DirectAvx2, Some(f)) => direct_avx2::forward(&f, dy, &flip_weights(g, w)),
+        (KernelChoice::DirectAvx2, Some(f)) => {
+            unfused(direct_avx2::forward(&f, dy, &flip_weights(g, w)))
+        }
         (KernelChoice::DirectTransposeAvx512, _) => {
-            direct_avx512_transpose::backward_input(g, dy, w)
+            direct_avx512_transpose::backward_input(g, dy, w, ep)
         }
-        _ => im2col_gemm::backward_input(g, dy, w),
+        _ => unfused(im2col_gemm::backward_input(g, dy, w)),
     }
 }
 
@@ -246,7 +266,7 @@ mod tests {
             let x = data(x_dims.iter().product(), 1);
             let w = data(w_dims.iter().product(), 2);
             let d = max_diff(
-                &direct_avx512::forward(&g, &x, &w),
+                &direct_avx512::forward(&g, &x, &w, None),
                 &im2col_gemm::forward(&g, &x, &w),
             );
             assert!(d < 1e-4, "forward {x_dims:?} {w_dims:?}: max diff {d}");
@@ -261,7 +281,7 @@ mod tests {
             let dy = data(g.output_shape().iter().product(), 3);
             let w = data(w_dims.iter().product(), 4);
             let d = max_diff(
-                &backward_input(&g, &dy, &w),
+                &backward_input(&g, &dy, &w, None),
                 &im2col_gemm::backward_input(&g, &dy, &w),
             );
             assert!(
@@ -319,7 +339,7 @@ mod tests {
             let dy = data(g.output_shape().iter().product(), 5);
             let w = data(w_dims.iter().product(), 6);
             let d = max_diff(
-                &direct_avx512_transpose::backward_input(&g, &dy, &w),
+                &direct_avx512_transpose::backward_input(&g, &dy, &w, None),
                 &im2col_gemm::backward_input(&g, &dy, &w),
             );
             assert!(

@@ -23,13 +23,16 @@ mod direct_avx2;
 mod direct_avx512;
 mod direct_avx512_transpose;
 mod direct_avx512_weight_grad;
+mod epilogue;
 mod error;
 mod functional;
+mod fused_conv;
 mod geometry;
 mod im2col_gemm;
 mod kernels;
 mod lane_mask;
 mod ops;
+mod residual_add;
 mod soft_argmax;
 mod vol2col;
 mod width_phases;
@@ -41,8 +44,10 @@ pub use conv_transpose3d_layer::ConvTranspose3d;
 pub use conv3d_layer::Conv3d;
 pub use error::{BatchNorm3dError, ChannelAffineError, ConvShapeError, SoftArgmaxError};
 pub use functional::{conv_transpose3d, conv3d};
+pub use fused_conv::{conv_transpose3d_affine, conv3d_affine};
 pub use geometry::ConvGeometry;
 pub use kernels::{
     KERNEL_CAP_ENV, KernelChoice, backward_input_kernel, backward_weight_kernel, forward_kernel,
 };
+pub use residual_add::residual_add;
 pub use soft_argmax::{soft_argmax, softmax_along};

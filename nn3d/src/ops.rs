@@ -9,7 +9,7 @@ use crate::geometry::ConvGeometry;
 use crate::kernels;
 
 /// Borrows the contiguous `f32` data of a custom-op operand after checking its shape.
-fn operand<'a>(
+pub(crate) fn operand<'a>(
     storage: &'a CpuStorage,
     layout: &Layout,
     expected: [usize; 5],
@@ -49,7 +49,7 @@ fn needed(
     }
 }
 
-fn storage_of(data: Vec<f32>, dims: [usize; 5]) -> (CpuStorage, Shape) {
+pub(crate) fn storage_of(data: Vec<f32>, dims: [usize; 5]) -> (CpuStorage, Shape) {
     (CpuStorage::F32(data), Shape::from(dims.to_vec()))
 }
 
@@ -81,7 +81,10 @@ impl CustomOp2 for ConvForward {
         let g = &self.0;
         let x = operand(s1, l1, g.input_shape(), "conv3d input")?;
         let w = operand(s2, l2, g.weight_shape(), "conv3d weight")?;
-        Ok(storage_of(kernels::forward(g, x, w), g.output_shape()))
+        Ok(storage_of(
+            kernels::forward(g, x, w, None),
+            g.output_shape(),
+        ))
     }
 
     fn bwd(
@@ -114,7 +117,7 @@ impl CustomOp2 for ConvBackwardInput {
         let dy = operand(s1, l1, g.output_shape(), "output gradient")?;
         let w = operand(s2, l2, g.weight_shape(), "conv3d weight")?;
         Ok(storage_of(
-            kernels::backward_input(g, dy, w),
+            kernels::backward_input(g, dy, w, None),
             g.input_shape(),
         ))
     }

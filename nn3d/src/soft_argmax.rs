@@ -37,12 +37,7 @@ impl candle_core::CustomOp1 for SoftmaxAlong {
         let bins = dims[self.dim];
         let inner: usize = dims[self.dim + 1..].iter().product();
         let mut y = vec![0.0f32; x.len()];
-        let slab = bins * inner;
-        if slab > 0 {
-            y.par_chunks_mut(slab)
-                .zip(x.par_chunks(slab))
-                .for_each(|(ys, xs)| softmax_slab(xs, ys, bins, inner));
-        }
+        for_each_column_block(x, &mut y, bins, inner, softmax_columns);
         Ok((candle_core::CpuStorage::F32(y), layout.shape().clone()))
     }
 
@@ -58,20 +53,59 @@ impl candle_core::CustomOp1 for SoftmaxAlong {
     }
 }
 
-/// Softmax of one `[bins, inner]` slab along `bins`.
-fn softmax_slab(x: &[f32], y: &mut [f32], bins: usize, inner: usize) {
-    let mut max = x[..inner].to_vec();
-    for r in 1..bins {
-        for (m, v) in max.iter_mut().zip(&x[r * inner..(r + 1) * inner]) {
+/// Columns per parallel task: a few cache lines per row, enough rows' worth of work per task.
+const COLUMN_BLOCK: usize = 256;
+
+/// One column block's rows: of the input, and of the output.
+type ColumnBlock<'a, 'b> = (Vec<&'a [f32]>, Vec<&'b mut [f32]>);
+
+/// Runs `f` on every block of at most [`COLUMN_BLOCK`] columns of every `[bins, inner]` slab of
+/// `x` and `y` (laid out slab after slab, row after row), in parallel: a probability volume of
+/// one frame is a single slab, so splitting by slab alone would leave one core working. `f` gets
+/// the block's rows of `x` and of `y`, each `bins` slices of equal width.
+fn for_each_column_block<F>(x: &[f32], y: &mut [f32], bins: usize, inner: usize, f: F)
+where
+    F: Fn(&[&[f32]], &mut [&mut [f32]]) + Sync,
+{
+    let slab = bins * inner;
+    if slab == 0 {
+        return;
+    }
+    // Borrow the blocks' row pieces up front (safe disjoint borrows), then hand them to tasks.
+    let mut blocks: Vec<ColumnBlock> = Vec::new();
+    for (xs, ys) in x.chunks(slab).zip(y.chunks_mut(slab)) {
+        let first = blocks.len();
+        let per_slab = inner.div_ceil(COLUMN_BLOCK);
+        blocks.extend((0..per_slab).map(|_| (Vec::with_capacity(bins), Vec::with_capacity(bins))));
+        for (xr, yr) in xs.chunks(inner).zip(ys.chunks_mut(inner)) {
+            for (b, (xp, yp)) in xr
+                .chunks(COLUMN_BLOCK)
+                .zip(yr.chunks_mut(COLUMN_BLOCK))
+                .enumerate()
+            {
+                blocks[first + b].0.push(xp);
+                blocks[first + b].1.push(yp);
+            }
+        }
+    }
+    blocks
+        .par_iter_mut()
+        .for_each(|(xs, ys)| f(xs.as_slice(), ys.as_mut_slice()));
+}
+
+/// Softmax along the rows of one column block.
+fn softmax_columns(x: &[&[f32]], y: &mut [&mut [f32]]) {
+    let mut max = x[0].to_vec();
+    for row in &x[1..] {
+        for (m, v) in max.iter_mut().zip(row.iter()) {
             *m = m.max(*v);
         }
     }
-    let mut sum = vec![0.0f32; inner];
-    for r in 0..bins {
-        let row = r * inner..(r + 1) * inner;
-        for ((e, v), (m, s)) in y[row.clone()]
+    let mut sum = vec![0.0f32; max.len()];
+    for (yr, xr) in y.iter_mut().zip(x) {
+        for ((e, v), (m, s)) in yr
             .iter_mut()
-            .zip(&x[row])
+            .zip(xr.iter())
             .zip(max.iter().zip(sum.iter_mut()))
         {
             *e = (v - m).exp();
@@ -81,10 +115,87 @@ fn softmax_slab(x: &[f32], y: &mut [f32], bins: usize, inner: usize) {
     for s in sum.iter_mut() {
         *s = 1.0 / *s;
     }
-    for r in 0..bins {
-        for (e, s) in y[r * inner..(r + 1) * inner].iter_mut().zip(&sum) {
+    for yr in y.iter_mut() {
+        for (e, s) in yr.iter_mut().zip(&sum) {
             *e *= s;
         }
+    }
+}
+
+/// Soft-argmax of `f32` probabilities along `dim` over one value per bin, as a custom op: one
+/// pass, no broadcast product volume. The values are constants (bin centres): no gradient
+/// flows to them.
+struct SoftArgmaxAlong {
+    dim: usize,
+}
+
+impl candle_core::CustomOp2 for SoftArgmaxAlong {
+    fn name(&self) -> &'static str {
+        "nn3d-soft-argmax-along"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &candle_core::CpuStorage,
+        l1: &candle_core::Layout,
+        s2: &candle_core::CpuStorage,
+        l2: &candle_core::Layout,
+    ) -> candle_core::Result<(candle_core::CpuStorage, candle_core::Shape)> {
+        let (candle_core::CpuStorage::F32(p), candle_core::CpuStorage::F32(v)) = (s1, s2) else {
+            return Err(candle_core::Error::msg(
+                "internal error: soft-argmax fast path on non-f32 storage",
+            ));
+        };
+        let contiguous = |l: &candle_core::Layout| {
+            l.contiguous_offsets().ok_or_else(|| {
+                candle_core::Error::msg("internal error: soft-argmax input not contiguous")
+            })
+        };
+        let ((pa, pb), (va, vb)) = (contiguous(l1)?, contiguous(l2)?);
+        let (prob, values) = (&p[pa..pb], &v[va..vb]);
+        let dims = l1.dims();
+        let bins = dims[self.dim];
+        let inner: usize = dims[self.dim + 1..].iter().product();
+        let outer: usize = dims[..self.dim].iter().product();
+        let mut out = vec![0.0f32; outer * inner];
+        let slab = bins * inner;
+        if slab > 0 {
+            // (slab, first column, output piece): blocks of columns never straddle two slabs.
+            let mut tasks: Vec<(usize, usize, &mut [f32])> = Vec::new();
+            for (si, o) in out.chunks_mut(inner).enumerate() {
+                for (bi, piece) in o.chunks_mut(COLUMN_BLOCK).enumerate() {
+                    tasks.push((si, bi * COLUMN_BLOCK, piece));
+                }
+            }
+            tasks.par_iter_mut().for_each(|(si, c0, piece)| {
+                let base = *si * slab + *c0;
+                for (r, value) in values.iter().enumerate() {
+                    let row = &prob[base + r * inner..base + r * inner + piece.len()];
+                    for (o, p) in piece.iter_mut().zip(row) {
+                        *o += p * value;
+                    }
+                }
+            });
+        }
+        let mut shape = dims.to_vec();
+        shape.remove(self.dim);
+        Ok((candle_core::CpuStorage::F32(out), shape.into()))
+    }
+
+    fn bwd(
+        &self,
+        prob: &Tensor,
+        values: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+        // d prob[.., r, ..] = grad[.., ..] * values[r].
+        let mut shape = vec![1usize; prob.rank()];
+        shape[self.dim] = values.dim(0)?;
+        let d = grad
+            .unsqueeze(self.dim)?
+            .broadcast_mul(&values.reshape(shape)?)?;
+        Ok((Some(d), None))
     }
 }
 
@@ -125,6 +236,12 @@ pub fn soft_argmax(prob: &Tensor, values: &Tensor, dim: usize) -> candle_core::R
                 values: values.dim(D::Minus1)?,
             }
             .into());
+        }
+        if prob.dtype() == candle_core::DType::F32 && prob.device().is_cpu() {
+            let values = values.to_dtype(candle_core::DType::F32)?.contiguous()?;
+            return prob
+                .contiguous()?
+                .apply_op2(&values, SoftArgmaxAlong { dim });
         }
         let mut shape = vec![1usize; rank];
         shape[dim] = bins;
@@ -217,6 +334,47 @@ mod tests {
         assert!(close(&fused, &plain) < 1e-6);
         let g1 = (fused * &r).unwrap().sum_all().unwrap().backward().unwrap();
         let g2 = (plain * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        assert!(close(g1.get(&x).unwrap(), g2.get(&x).unwrap()) < 1e-5);
+    }
+
+    #[test]
+    fn fused_softmax_and_soft_argmax_match_candle_ops_across_column_blocks() {
+        // Inner size 3 x 300 = 900 columns: several column blocks, the last one partial, and
+        // two slabs (batch 2).
+        let dev = Device::Cpu;
+        let x = candle_core::Var::randn(0f32, 2.0, (2, 7, 3, 300), &dev).unwrap();
+        let values = Tensor::new(&[0.5f32, 1.0, 1.5, 2.5, 3.0, 4.0, 8.0], &dev).unwrap();
+        let r = Tensor::randn(0f32, 1.0, (2, 3, 300), &dev).unwrap();
+        let close = |a: &Tensor, b: &Tensor| {
+            (a - b)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+        };
+        let p = softmax_along(x.as_tensor(), 1).unwrap();
+        let d = soft_argmax(&p, &values, 1).unwrap();
+        let max = x.as_tensor().max_keepdim(1).unwrap();
+        let e = x.as_tensor().broadcast_sub(&max).unwrap().exp().unwrap();
+        let p_plain = e.broadcast_div(&e.sum_keepdim(1).unwrap()).unwrap();
+        let d_plain = p_plain
+            .broadcast_mul(&values.reshape((1, 7, 1, 1)).unwrap())
+            .unwrap()
+            .sum(1)
+            .unwrap();
+        assert_eq!(d.dims(), &[2, 3, 300]);
+        assert!(close(&p, &p_plain) < 1e-6);
+        assert!(close(&d, &d_plain) < 1e-5);
+        let g1 = (d * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        let g2 = (d_plain * &r)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
         assert!(close(g1.get(&x).unwrap(), g2.get(&x).unwrap()) < 1e-5);
     }
 }

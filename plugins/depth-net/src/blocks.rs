@@ -50,9 +50,16 @@ impl ConvBnRelu {
     }
 
     /// Applies the block; `train` selects batch statistics (and updates the
-    /// running ones) or the running statistics.
+    /// running ones) or the running statistics. The ReLU is fused into the
+    /// normalising pass.
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        self.bn.forward_t(&self.conv.forward(x)?, train)?.relu()
+        if train {
+            self.bn.forward_relu_t(&self.conv.forward(x)?, true)
+        } else {
+            // Evaluation: the batch norm folded into the convolution's output pass.
+            let (scale, shift) = self.bn.eval_affine()?;
+            self.conv.forward_affine(x, &scale, &shift, true)
+        }
     }
 }
 
@@ -87,6 +94,74 @@ impl DeconvBnRelu {
 
     /// Applies the block, as [`ConvBnRelu::forward_t`].
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        self.bn.forward_t(&self.deconv.forward(x)?, train)?.relu()
+        if train {
+            self.bn.forward_relu_t(&self.deconv.forward(x)?, true)
+        } else {
+            let (scale, shift) = self.bn.eval_affine()?;
+            self.deconv.forward_affine(x, &scale, &shift, true)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Device};
+    use candle_nn::VarMap;
+
+    fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
+        (a - b)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+    }
+
+    fn random_varmap(varmap: &VarMap) {
+        for (name, var) in varmap.data().lock().unwrap().iter() {
+            let r = Tensor::randn(0f32, 0.3, var.shape(), &Device::Cpu).unwrap();
+            // Variances stay positive.
+            let r = if name.contains("var") {
+                (r.abs().unwrap() + 0.5).unwrap()
+            } else {
+                r
+            };
+            var.set(&r).unwrap();
+        }
+    }
+
+    #[test]
+    fn evaluation_blocks_equal_conv_then_batch_norm_then_relu() {
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let down = ConvBnRelu::new(vb.pp("down"), 3, 10, [3; 3], [2, 1, 2], [1; 3]).unwrap();
+        let up = DeconvBnRelu::doubling(vb.pp("up"), 10, 3).unwrap();
+        random_varmap(&varmap);
+        let x = Tensor::randn(0f32, 1.0, (1, 3, 8, 4, 24), &Device::Cpu).unwrap();
+        // Training passes move the running statistics off their initial values.
+        for _ in 0..3 {
+            up.forward_t(&down.forward_t(&x, true).unwrap(), true)
+                .unwrap();
+        }
+        let d_fused = down.forward_t(&x, false).unwrap();
+        let d_plain = down
+            .bn
+            .forward_t(&down.conv.forward(&x).unwrap(), false)
+            .unwrap()
+            .relu()
+            .unwrap();
+        assert!(max_diff(&d_fused, &d_plain) < 1e-5);
+        let u_fused = up.forward_t(&d_plain, false).unwrap();
+        let u_plain = up
+            .bn
+            .forward_t(&up.deconv.forward(&d_plain).unwrap(), false)
+            .unwrap()
+            .relu()
+            .unwrap();
+        assert_eq!(u_fused.dims(), &[1, 3, 8, 8, 24]);
+        assert!(max_diff(&u_fused, &u_plain) < 1e-5);
     }
 }

@@ -52,6 +52,10 @@ impl RangeClassifier {
         for b in &self.blocks {
             x = b.forward_t(&x, train)?;
         }
-        self.logits.forward(&x)?.squeeze(2)
+        if train {
+            self.logits.forward(&x)?.squeeze(2)
+        } else {
+            self.logits.forward_eval(&x)?.squeeze(2)
+        }
     }
 }

@@ -72,7 +72,7 @@ impl DepthNet {
 
     /// P from a normalised `[N, 1, R, E, A]` input.
     pub fn probability(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        candle_nn::ops::softmax(&self.unet.forward_t(x, train)?, 2)
+        radarflow_nn3d::softmax_along(&self.unet.forward_t(x, train)?, 2)
     }
 
     /// The soft-argmax depth `[N, E, A]` of P over `range` (`[R]`, metres).

@@ -8,7 +8,7 @@
 use crate::blocks::{ConvBnRelu, DeconvBnRelu, conv_config};
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Init, VarBuilder};
-use radarflow_nn3d::Conv3d;
+use radarflow_nn3d::{Conv3d, residual_add};
 
 /// Every axis must be a multiple of this (three stride-2 levels).
 pub const SIZE_MULTIPLE: usize = 8;
@@ -67,9 +67,13 @@ impl DepthUNet {
         let c6 = self
             .conv6
             .forward_t(&self.conv5.forward_t(&c4, train)?, train)?;
-        let u = (c4 + self.up7.forward_t(&c6, train)?)?;
-        let u = (c2 + self.up9.forward_t(&u, train)?)?;
-        let u = (c0 + self.up11.forward_t(&u, train)?)?;
-        self.logits.forward(&u)
+        let u = residual_add(&c4, &self.up7.forward_t(&c6, train)?)?;
+        let u = residual_add(&c2, &self.up9.forward_t(&u, train)?)?;
+        let u = residual_add(&c0, &self.up11.forward_t(&u, train)?)?;
+        if train {
+            self.logits.forward(&u)
+        } else {
+            self.logits.forward_eval(&u)
+        }
     }
 }
