@@ -8,8 +8,7 @@
 //! and 3 shifted `x` loads feed 24 FMAs). Accumulators are added lane-wise into the worker's
 //! 16-lane partial sums of `dw`; the lanes and the workers are summed once at the end.
 
-use rayon::prelude::*;
-
+use crate::fixed_order_sum::fixed_order_sum;
 use crate::geometry::ConvGeometry;
 use crate::width_phases::WidthPhases;
 
@@ -46,38 +45,24 @@ pub(crate) fn backward_weight(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f3
     let x = phases.split(g, x);
     let x_sample = g.in_channels * g.in_dims[0] * g.in_dims[1] * phases.row_len;
     let dy_sample = g.out_channels * g.out_volume();
-    let lanes = (0..g.batch * tiles)
-        .into_par_iter()
-        .fold(
-            || vec![0.0f32; dw_len * LANES],
-            |mut dw, job| {
-                let (n, t) = (job / tiles, job % tiles);
-                let tile = t * tile_rows..((t + 1) * tile_rows).min(rows);
-                let x_n = &x[n * x_sample..(n + 1) * x_sample];
-                let dy_n = &dy[n * dy_sample..(n + 1) * dy_sample];
-                // SAFETY: `applies` checked AVX-512F; reads stay inside `x_n` and `dy_n`
-                // (masked loads) and writes inside `dw`.
-                #[cfg(target_arch = "x86_64")]
-                unsafe {
-                    avx512::tile(g, &phases, x_n, dy_n, tile, &mut dw)
-                };
-                #[cfg(not(target_arch = "x86_64"))]
-                {
-                    let _ = (x_n, dy_n, tile);
-                    unreachable!("direct_avx512_weight_grad called without AVX-512");
-                }
-                dw
-            },
-        )
-        .reduce(
-            || vec![0.0f32; dw_len * LANES],
-            |mut a, b| {
-                for (x, y) in a.iter_mut().zip(&b) {
-                    *x += *y;
-                }
-                a
-            },
-        );
+    let jobs = g.batch * tiles;
+    let lanes = fixed_order_sum(jobs, dw_len * LANES, |dw, job| {
+        let (n, t) = (job / tiles, job % tiles);
+        let tile = t * tile_rows..((t + 1) * tile_rows).min(rows);
+        let x_n = &x[n * x_sample..(n + 1) * x_sample];
+        let dy_n = &dy[n * dy_sample..(n + 1) * dy_sample];
+        // SAFETY: `applies` checked AVX-512F; reads stay inside `x_n` and `dy_n`
+        // (masked loads) and writes inside `dw`.
+        #[cfg(target_arch = "x86_64")]
+        unsafe {
+            avx512::tile(g, &phases, x_n, dy_n, tile, dw)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (x_n, dy_n, tile, dw);
+            unreachable!("direct_avx512_weight_grad called without AVX-512");
+        }
+    });
     lanes
         .chunks_exact(LANES)
         .map(|l| l.iter().sum::<f32>())

@@ -8,6 +8,7 @@
 
 use rayon::prelude::*;
 
+use crate::fixed_order_sum::fixed_order_sum_with;
 use crate::geometry::ConvGeometry;
 use crate::vol2col::{col2vol_channel, vol2col};
 
@@ -203,7 +204,8 @@ pub(crate) fn backward_input(g: &ConvGeometry, dy: &[f32], w: &[f32]) -> Vec<f32
 
 /// `dw`, the gradient of `conv3d(x, w)` with respect to `w` given the output gradient `dy`.
 ///
-/// Parallel over tiles; every worker sums into its own `dw`, the partial sums are added at the end.
+/// Parallel over tiles in fixed groups; every group sums into its own `dw`, the groups' sums are
+/// added in group order, so the result does not depend on the thread count or scheduling.
 pub(crate) fn backward_weight(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let ck = g.in_channels * g.kernel_volume();
     let (in_sample, out_vol) = (g.in_channels * g.in_volume(), g.out_volume());
@@ -215,46 +217,35 @@ pub(crate) fn backward_weight(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f3
     if dw_len == 0 || g.batch * out_sample == 0 {
         return vec![0.0; dw_len];
     }
-    (0..g.batch * tiles)
-        .into_par_iter()
-        .fold(
-            || (vec![0.0f32; dw_len], vec![0.0f32; ck * max_cols]),
-            |(mut dw, mut col), job| {
-                let (n, t) = (job / tiles, job % tiles);
-                let rows = tiling.tile(t);
-                let cols = rows.len() * g.out_dims[2];
-                let p0 = rows.start * g.out_dims[2];
-                vol2col(g, &x[n * in_sample..(n + 1) * in_sample], rows, &mut col);
-                // SAFETY: lhs is columns p0..p0+cols of sample n of dy (C_out x cols); rhs is col^T
-                // (cols x ck, element (j, r) at col[r * cols + j]); dst is this worker's dw.
-                unsafe {
-                    matmul(
-                        g.out_channels,
-                        ck,
-                        cols,
-                        dw.as_mut_ptr(),
-                        ck,
-                        1,
-                        true,
-                        dy.as_ptr().add(n * out_sample + p0),
-                        out_vol,
-                        1,
-                        col.as_ptr(),
-                        1,
-                        cols,
-                    );
-                }
-                (dw, col)
-            },
-        )
-        .map(|(dw, _)| dw)
-        .reduce(
-            || vec![0.0f32; dw_len],
-            |mut a, b| {
-                for (x, y) in a.iter_mut().zip(&b) {
-                    *x += *y;
-                }
-                a
-            },
-        )
+    fixed_order_sum_with(
+        g.batch * tiles,
+        dw_len,
+        || vec![0.0f32; ck * max_cols],
+        |dw, col, job| {
+            let (n, t) = (job / tiles, job % tiles);
+            let rows = tiling.tile(t);
+            let cols = rows.len() * g.out_dims[2];
+            let p0 = rows.start * g.out_dims[2];
+            vol2col(g, &x[n * in_sample..(n + 1) * in_sample], rows, col);
+            // SAFETY: lhs is columns p0..p0+cols of sample n of dy (C_out x cols); rhs is col^T
+            // (cols x ck, element (j, r) at col[r * cols + j]); dst is this group's dw.
+            unsafe {
+                matmul(
+                    g.out_channels,
+                    ck,
+                    cols,
+                    dw.as_mut_ptr(),
+                    ck,
+                    1,
+                    true,
+                    dy.as_ptr().add(n * out_sample + p0),
+                    out_vol,
+                    1,
+                    col.as_ptr(),
+                    1,
+                    cols,
+                );
+            }
+        },
+    )
 }

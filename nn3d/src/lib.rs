@@ -25,6 +25,7 @@ mod direct_avx512_transpose;
 mod direct_avx512_weight_grad;
 mod epilogue;
 mod error;
+mod fixed_order_sum;
 mod functional;
 mod fused_conv;
 mod geometry;

@@ -513,15 +513,10 @@ mod tests {
         )
         .unwrap();
         assert_eq!(b2.epochs.len(), 2, "resumed at epoch 3");
-        // Equal up to float rounding: the parallel convolution kernels do not
-        // fix their reduction order, so the last bits differ between runs and
-        // the difference grows a little with every step (measured: about
-        // 1e-4 relative in the loss after 8 steps).
+        // Bit for bit: every parallel reduction (the convolutions' weight gradients included)
+        // adds in a fixed order, and the checkpoint holds all of the optimiser's state.
         let (ta, tb) = (a.epochs[3].train, b2.epochs[1].train);
-        assert!(
-            (ta.total - tb.total).abs() < 2e-3 * ta.total.abs(),
-            "{ta:?} vs {tb:?}"
-        );
+        assert_eq!(ta.total, tb.total, "{ta:?} vs {tb:?}");
         let load = |name: &str| {
             crate::weights::WeightsSource::File(dir.path().join(name))
                 .read()
@@ -529,16 +524,15 @@ mod tests {
         };
         let (wa, wb) = (load("a.safetensors"), load("b.safetensors"));
         assert_eq!(wa.len(), wb.len());
-        let max_abs = |t: &Tensor| {
-            t.abs()
-                .and_then(|t| t.flatten_all())
-                .and_then(|t| t.max(0))
-                .and_then(|t| t.to_scalar::<f32>())
-                .unwrap()
-        };
         for (name, x) in &wa {
-            let d = max_abs(&(x - &wb[name]).unwrap());
-            assert!(d <= 2e-2 * (1.0 + max_abs(x)), "{name} differs by {d}");
+            let (va, vb) = (
+                x.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                wb[name].flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            );
+            assert!(
+                va == vb,
+                "{name} differs between the run and its resumed twin"
+            );
         }
 
         // The trained file loads as a model.
