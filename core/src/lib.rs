@@ -8,6 +8,7 @@
 //! - [`abi`]: the versioned C ABI for plugins in shared libraries.
 //! - [`graph`]: the TOML graph file, its validation and diagnostics.
 //! - [`executor`]: running a graph, one thread per node.
+//! - [`retained_heap`]: keeping freed memory for reuse (no page faults per frame).
 
 #![warn(missing_docs)]
 
@@ -20,6 +21,7 @@ pub mod node;
 pub mod params;
 pub mod plugin;
 pub mod registry;
+pub mod retained_heap;
 
 pub use message::Message;
 pub use node::{Node, PluginFactory, PluginOrigin};

@@ -4,6 +4,8 @@
 //! columns (the `radarflow train` default), from which samples/s follow.
 //! Threads: whatever candle and nn3d use (all cores; run with
 //! RAYON_NUM_THREADS=2 on a bigger machine to compare with 2-thread peers).
+//! Set `RADARFLOW_BENCH_DEFAULT_HEAP=1` to measure with glibc's default heap
+//! (page faults on every frame's fresh buffers) instead of the binary's setting.
 
 use candle_core::{Device, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -44,6 +46,16 @@ fn heat() -> Vec<f32> {
 }
 
 fn benches(c: &mut Criterion) {
+    // As the `radarflow` binary runs plugins: freed frame buffers stay in the process.
+    let heap = if std::env::var_os("RADARFLOW_BENCH_DEFAULT_HEAP").is_some() {
+        Err(radarflow_core::retained_heap::HeapTuningError::Unsupported)
+    } else {
+        radarflow_core::retained_heap::retain_freed_heap_memory()
+    };
+    eprintln!(
+        "heap: {}",
+        heap.map_or_else(|e| e.to_string(), |()| "freed memory retained".into())
+    );
     let (net, varmap) = DepthNet::for_training(meta(), 1).unwrap();
     let heat = heat();
     let range = meta().range;
