@@ -349,7 +349,7 @@ mod shm {
                     stamp_ns: age,
                     ..Default::default()
                 };
-                publisher.publish(reply, &h, &layout).unwrap();
+                publisher.publish(reply, &h, None, &layout).unwrap();
                 ControlFlow::Continue(())
             },
         )
@@ -394,7 +394,7 @@ fn bench_processes(c: &mut Criterion) {
                     stamp_ns: mono_ns(),
                     ..Default::default()
                 };
-                publisher.publish(sample, &h, &layout).unwrap();
+                publisher.publish(sample, &h, None, &layout).unwrap();
                 let mut age = 0;
                 sub.receive_loop(
                     || true,

@@ -165,6 +165,7 @@ impl ShmOutPort {
     fn publish_copy(
         &mut self,
         header: &MessageHeader,
+        origin_ns: Option<u64>,
         layout: &MessageLayout,
         bytes: &[u8],
     ) -> Result<(), PluginError> {
@@ -177,7 +178,7 @@ impl ShmOutPort {
             .loan(n)
             .map_err(|e| PluginError::new(format!("`{}`: {e}", self.name)))?;
         loan.payload_mut().copy_from_slice(&bytes[..n]);
-        p.publish(loan, header, layout)
+        p.publish(loan, header, origin_ns, layout)
             .map_err(|e| PluginError::new(format!("`{}`: {e}", self.name)))
     }
 }
@@ -244,6 +245,7 @@ impl OutputBackend for ShmOutputs {
         if !lent_here {
             p.check_fits("send", message.layout())?;
         }
+        let origin = message.origin_ns();
         let (header, layout, storage) = message.into_parts();
         match storage {
             Storage::External(e)
@@ -257,12 +259,12 @@ impl OutputBackend for ShmOutputs {
                 };
                 let publisher = p.publisher.as_mut().expect("a loan implies a publisher");
                 publisher
-                    .publish(loan.sample, &header, &layout)
+                    .publish(loan.sample, &header, origin, &layout)
                     .map_err(|e| PluginError::new(format!("output `{}`: {e}", p.name)))
             }
-            Storage::External(e) => p.publish_copy(&header, &layout, e.bytes()),
+            Storage::External(e) => p.publish_copy(&header, origin, &layout, e.bytes()),
             Storage::Pooled(b) if p.publisher.is_some() => {
-                p.publish_copy(&header, &layout, b.bytes())
+                p.publish_copy(&header, origin, &layout, b.bytes())
             }
             Storage::Pooled(_) => {
                 p.sent.fetch_add(1, Ordering::Relaxed);
@@ -274,7 +276,12 @@ impl OutputBackend for ShmOutputs {
     fn forward(&mut self, port: usize, message: &Message) -> Result<(), PluginError> {
         let p = self.port(port)?;
         p.check_fits("forward", message.layout())?;
-        p.publish_copy(message.header(), message.layout(), message.bytes())
+        p.publish_copy(
+            message.header(),
+            message.origin_ns(),
+            message.layout(),
+            message.bytes(),
+        )
     }
 }
 
@@ -416,8 +423,9 @@ impl InputBridge {
                             }
                         };
                         let header = h.message_header();
-                        match Message::from_storage(
+                        match Message::from_storage_with_origin(
                             header,
+                            h.origin(),
                             layout,
                             Storage::External(Box::new(SampleStorage(sample))),
                         ) {

@@ -448,6 +448,8 @@ fn merge(
                 fired: 0,
                 sent: 0,
                 latency: LatencySummary::default(),
+                arrival_age: LatencySummary::default(),
+                completion_age: LatencySummary::default(),
                 throughput_hz: 0.0,
                 restarts: 0,
                 errors: Vec::new(),

@@ -32,12 +32,17 @@ pub const MAX_RANK: usize = 8;
 pub const FLAG_EOS: u32 = 1;
 
 /// The user header of every sample: what a [`MessageHeader`] carries, the
-/// tensor shapes (so open-shaped ports need no side channel), the schema
-/// fingerprint and the per-publisher sequence that reveals overflow drops.
+/// message's end-to-end origin time, the tensor shapes (so open-shaped ports
+/// need no side channel), the schema fingerprint and the per-publisher
+/// sequence that reveals overflow drops.
 ///
-/// `repr(C)` with an explicit type name, so separately built binaries agree.
+/// `repr(C)` with an explicit, versioned type name, so separately built
+/// binaries agree: iceoryx2 refuses to connect ports whose header type names
+/// (or sizes) differ, so a binary with another layout fails at connection
+/// instead of misreading samples. Bump the version on any layout change
+/// (v2: `origin_ns`).
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("radarflow::ShmHeader.v1")]
+#[type_name("radarflow::ShmHeader.v2")]
 #[repr(C)]
 pub struct ShmHeader {
     /// FNV-1a of the producing port's resolved schema text.
@@ -48,6 +53,11 @@ pub struct ShmHeader {
     pub sequence: u64,
     /// [`MessageHeader::stamp_ns`].
     pub stamp_ns: u64,
+    /// The message's origin ([`Message::origin_ns`]): `CLOCK_MONOTONIC`
+    /// nanoseconds, one clock for every process of the machine; 0 for none.
+    ///
+    /// [`Message::origin_ns`]: radarflow_core::message::Message::origin_ns
+    pub origin_ns: u64,
     /// [`MessageHeader::frame_id`], NUL padded.
     pub frame_id: [u8; FRAME_ID_CAPACITY],
     /// [`FLAG_EOS`].
@@ -68,6 +78,7 @@ impl ShmHeader {
             edge_seq: 0,
             sequence: 0,
             stamp_ns: 0,
+            origin_ns: 0,
             frame_id: [0; FRAME_ID_CAPACITY],
             flags: 0,
             tensors: 0,
@@ -76,14 +87,16 @@ impl ShmHeader {
         }
     }
 
-    /// Fills in the message header and the layout's shapes.
+    /// Fills in the message header, the origin and the layout's shapes.
     pub fn describe(
         &mut self,
         header: &MessageHeader,
+        origin_ns: Option<u64>,
         layout: &MessageLayout,
     ) -> Result<(), String> {
         self.sequence = header.sequence;
         self.stamp_ns = header.stamp_ns;
+        self.origin_ns = origin_ns.unwrap_or(0);
         let name = header.frame_id.as_str().as_bytes();
         self.frame_id = [0; FRAME_ID_CAPACITY];
         self.frame_id[..name.len()].copy_from_slice(name);
@@ -124,6 +137,11 @@ impl ShmHeader {
             stamp_ns: self.stamp_ns,
             frame_id: radarflow_core::message::FrameId::new(frame).unwrap_or_default(),
         }
+    }
+
+    /// The origin it carries, if any (see [`ShmHeader::origin_ns`]).
+    pub fn origin(&self) -> Option<u64> {
+        (self.origin_ns != 0).then_some(self.origin_ns)
     }
 
     /// The shapes it carries, one per tensor.
@@ -385,16 +403,18 @@ impl ShmPublisher {
         Ok(unsafe { sample.assume_init() })
     }
 
-    /// Publishes a filled sample with the message header and layout.
+    /// Publishes a filled sample with the message header, origin time (see
+    /// [`ShmHeader::origin_ns`]) and layout.
     pub fn publish(
         &mut self,
         mut sample: Loan,
         header: &MessageHeader,
+        origin_ns: Option<u64>,
         layout: &MessageLayout,
     ) -> Result<(), String> {
         let h = sample.user_header_mut();
         *h = ShmHeader::empty(self.schema_hash);
-        h.describe(header, layout)?;
+        h.describe(header, origin_ns, layout)?;
         self.send(sample)
     }
 

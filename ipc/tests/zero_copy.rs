@@ -72,11 +72,15 @@ fn the_consumer_reads_the_bytes_the_producer_wrote_in_shared_memory() {
         }
         t.data_mut().as_ptr() as usize
     };
+    // The runtime stamps origins on the monotonic clock; any value will do
+    // to see that it crosses.
+    out.set_origin_ns(123_456_789);
     outputs.send(0, out).unwrap();
 
     let msg = rx.recv_timeout(Duration::from_secs(5)).expect("a message");
     assert_eq!(msg.header().sequence, 7);
     assert_eq!(msg.header().stamp_ns, 42);
+    assert_eq!(msg.origin_ns(), Some(123_456_789), "the origin crosses");
     let t = msg.tensor::<f32>("data").unwrap();
     assert_eq!(t.shape(), &[1024, 256]);
     assert_eq!(t.data()[1000], 500.0);
@@ -94,6 +98,14 @@ fn the_consumer_reads_the_bytes_the_producer_wrote_in_shared_memory() {
         "the consumer reads the same bytes of the same segment"
     );
 
+    // A relay across processes (one copy into a fresh sample) keeps the
+    // message's origin too.
+    outputs.forward(0, &msg).unwrap();
+    let relayed = rx.recv_timeout(Duration::from_secs(5)).expect("a relay");
+    assert_eq!(relayed.origin_ns(), Some(123_456_789));
+    assert!(!relayed.same_buffer(&msg));
+
+    drop(relayed);
     drop(msg);
     drop(outputs);
     done.store(true, Ordering::Release);

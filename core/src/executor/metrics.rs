@@ -6,7 +6,8 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::time::Duration;
 
-/// Latency percentiles of a node's `process` calls.
+/// Percentiles of a set of durations: a node's `process` calls, or the
+/// end-to-end ages of the data it worked on.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct LatencySummary {
     /// Calls measured.
@@ -85,6 +86,15 @@ pub struct NodeMetrics {
     pub sent: u64,
     /// `process` latency.
     pub latency: LatencySummary,
+    /// End-to-end age of the data when `process` starts: from the source
+    /// sending the frame (the oldest input's origin) to this node taking it
+    /// up, so upstream stages and queueing included. Empty for sources.
+    #[serde(default)]
+    pub arrival_age: LatencySummary,
+    /// End-to-end age when `process` returns: source send to this node's
+    /// outputs (or, for a sink, its result) existing. Empty for sources.
+    #[serde(default)]
+    pub completion_age: LatencySummary,
     /// Firings per second of active time (first to last firing).
     pub throughput_hz: f64,
     /// Restarts after failures.
@@ -219,6 +229,33 @@ impl fmt::Display for RunReport {
                     String::new()
                 }
             )?;
+        }
+        if self.nodes.iter().any(|n| n.completion_age.count > 0) {
+            // Ages: from the source sending the frame (oldest input) to the
+            // node starting ("in") and finishing ("done") its work on it.
+            writeln!(
+                f,
+                "  {:<18} {:>12} {:>12} {:>12} {:>12} {:>12}",
+                "end-to-end age",
+                "in p50 ms",
+                "in p99 ms",
+                "done p50 ms",
+                "done p99 ms",
+                "done max ms"
+            )?;
+            let ms = |us: f64| us / 1000.0;
+            for n in self.nodes.iter().filter(|n| n.completion_age.count > 0) {
+                writeln!(
+                    f,
+                    "  {:<18} {:>12.2} {:>12.2} {:>12.2} {:>12.2} {:>12.2}",
+                    n.id,
+                    ms(n.arrival_age.p50_us),
+                    ms(n.arrival_age.p99_us),
+                    ms(n.completion_age.p50_us),
+                    ms(n.completion_age.p99_us),
+                    ms(n.completion_age.max_us),
+                )?;
+            }
         }
         writeln!(
             f,

@@ -13,6 +13,8 @@ mod edge;
 mod input_sync;
 mod metrics;
 mod node_thread;
+mod origin_stamp;
+mod reservoir;
 mod stop_signal;
 mod thread_outputs;
 
@@ -107,6 +109,10 @@ pub fn run_single_node<O: NodeOutputs>(
     }
 }
 
+fn summary(r: reservoir::Reservoir) -> LatencySummary {
+    LatencySummary::from_samples(r.samples, r.seen, r.max)
+}
+
 fn node_metrics(id: String, plugin: String, r: NodeResult, fired: u64, sent: u64) -> NodeMetrics {
     let active = match (r.first_fire, r.last_fire) {
         (Some(a), Some(b)) => b.duration_since(a).as_secs_f64(),
@@ -118,7 +124,9 @@ fn node_metrics(id: String, plugin: String, r: NodeResult, fired: u64, sent: u64
         outcome: r.outcome,
         fired,
         sent,
-        latency: LatencySummary::from_samples(r.latencies_ns, r.calls, r.max_ns),
+        latency: summary(r.process),
+        arrival_age: summary(r.arrival_age),
+        completion_age: summary(r.completion_age),
         throughput_hz: if active > 0.0 && fired > 1 {
             (fired - 1) as f64 / active
         } else {

@@ -7,18 +7,16 @@ use crate::executor::StopSignal;
 use crate::executor::edge::EdgeStats;
 use crate::executor::input_sync::InputSync;
 use crate::executor::metrics::{NodeFailure, NodeOutcome};
+use crate::executor::origin_stamp::OriginStamp;
+use crate::executor::reservoir::Reservoir;
 use crate::graph::{GraphNode, QueuePolicy, RestartPolicy, SourceRate};
-use crate::message::{FrameId, Message, MessageHeader};
+use crate::message::{FrameId, Message, MessageHeader, monotonic_now_ns, oldest_origin};
 use crate::node::{Node, PluginFactory};
 use crate::plugin::{Flow, Inputs, NodeContext, Outputs, PluginError};
 use crossbeam_channel::{Receiver, Select};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-
-/// Most latency samples kept per node; beyond, reservoir sampling keeps an
-/// unbiased subset so long runs still report fair percentiles.
-const MAX_SAMPLES: usize = 1 << 20;
 
 /// Live counters of a node, read by the progress display while it runs.
 #[derive(Debug)]
@@ -41,9 +39,13 @@ impl Default for NodeShared {
 /// What a node thread reports when it ends.
 pub struct NodeResult {
     pub outcome: NodeOutcome,
-    pub latencies_ns: Vec<u64>,
-    pub calls: u64,
-    pub max_ns: u64,
+    /// `process` durations.
+    pub process: Reservoir,
+    /// Per firing on data with an origin (not a source's): from the origin
+    /// (the source sending the oldest input's frame) to `process` starting.
+    pub arrival_age: Reservoir,
+    /// The same, to `process` returning: the end-to-end age of the outputs.
+    pub completion_age: Reservoir,
     pub first_fire: Option<Instant>,
     pub last_fire: Option<Instant>,
     pub restarts: u32,
@@ -57,9 +59,9 @@ impl NodeResult {
         let message = crate::node::panic_message(payload);
         NodeResult {
             outcome: NodeOutcome::Failed,
-            latencies_ns: Vec::new(),
-            calls: 0,
-            max_ns: 0,
+            process: Reservoir::default(),
+            arrival_age: Reservoir::default(),
+            completion_age: Reservoir::default(),
             first_fire: None,
             last_fire: None,
             restarts: 0,
@@ -107,32 +109,39 @@ impl<A> NodeTask<A> {
     }
 }
 
+/// What a node's firings measured.
 struct Recorder {
-    samples: Vec<u64>,
-    seen: u64,
-    max: u64,
-    rng: u64,
+    /// `process` durations.
+    process: Reservoir,
+    /// Origin to the start of `process` (see [`NodeResult::arrival_age`]).
+    arrival_age: Reservoir,
+    /// Origin to the end of `process` (see [`NodeResult::completion_age`]).
+    completion_age: Reservoir,
     first: Option<Instant>,
     last: Option<Instant>,
 }
 
 impl Recorder {
-    fn record(&mut self, start: Instant, ns: u64) {
+    fn new() -> Recorder {
+        Recorder {
+            process: Reservoir::default(),
+            arrival_age: Reservoir::default(),
+            completion_age: Reservoir::default(),
+            first: None,
+            last: None,
+        }
+    }
+
+    /// Records one firing that began at `start` (`start_mono_ns` on the
+    /// origin clock) and took `ns`, on data whose origin is `origin_ns`.
+    fn record(&mut self, start: Instant, start_mono_ns: u64, ns: u64, origin_ns: Option<u64>) {
         self.first.get_or_insert(start);
         self.last = Some(Instant::now());
-        self.seen += 1;
-        self.max = self.max.max(ns);
-        if self.samples.len() < MAX_SAMPLES {
-            self.samples.push(ns);
-        } else {
-            // xorshift64: cheap, deterministic reservoir replacement.
-            self.rng ^= self.rng << 13;
-            self.rng ^= self.rng >> 7;
-            self.rng ^= self.rng << 17;
-            let j = self.rng % self.seen;
-            if (j as usize) < MAX_SAMPLES {
-                self.samples[j as usize] = ns;
-            }
+        self.process.push(ns);
+        if let Some(o) = origin_ns {
+            let arrival = start_mono_ns.saturating_sub(o);
+            self.arrival_age.push(arrival);
+            self.completion_age.push(arrival.saturating_add(ns));
         }
     }
 }
@@ -259,19 +268,26 @@ impl Runner {
     }
 }
 
+/// One call to `process`. `origin_ns` is the oldest origin among the
+/// inputs (`None` for a source): outputs inherit it, and the node's ages are
+/// measured from it.
+#[allow(clippy::too_many_arguments)]
 fn fire(
     node: &mut dyn Node,
     inputs: &Inputs,
     names: &[String],
     outputs: &mut dyn NodeOutputs,
     header: MessageHeader,
+    origin_ns: Option<u64>,
     rec: &mut Recorder,
     shared: &NodeShared,
 ) -> Result<Flow, PluginError> {
-    let mut outs = Outputs::new(names, outputs, header);
+    let mut stamp = OriginStamp::new(outputs, origin_ns);
+    let mut outs = Outputs::new(names, &mut stamp, header);
+    let t0_mono = monotonic_now_ns();
     let t0 = Instant::now();
     let r = node.process(inputs, &mut outs);
-    rec.record(t0, t0.elapsed().as_nanos() as u64);
+    rec.record(t0, t0_mono, t0.elapsed().as_nanos() as u64, origin_ns);
     shared.fired.fetch_add(1, Ordering::Relaxed);
     r
 }
@@ -303,14 +319,7 @@ pub fn run_node<O: NodeOutputs>(task: NodeTask<O>) -> NodeResult {
         stop: stop.clone(),
         shared: shared.clone(),
     };
-    let mut rec = Recorder {
-        samples: Vec::new(),
-        seen: 0,
-        rng: 0x9E37_79B9_7F4A_7C15,
-        max: 0,
-        first: None,
-        last: None,
-    };
+    let mut rec = Recorder::new();
     let mut node = match runner.create() {
         Ok(n) => Some(n),
         Err(e) => runner.fail(e, None),
@@ -367,9 +376,9 @@ pub fn run_node<O: NodeOutputs>(task: NodeTask<O>) -> NodeResult {
     }
     NodeResult {
         outcome,
-        latencies_ns: rec.samples,
-        calls: rec.seen,
-        max_ns: rec.max,
+        process: rec.process,
+        arrival_age: rec.arrival_age,
+        completion_age: rec.completion_age,
         first_fire: rec.first,
         last_fire: rec.last,
         restarts: runner.restarts,
@@ -419,6 +428,7 @@ fn run_source<O: NodeOutputs>(
             output_names,
             outputs,
             header,
+            None,
             rec,
             &runner.shared,
         );
@@ -494,6 +504,7 @@ fn run_consumer<O: NodeOutputs>(
             let Some(n) = node.as_mut() else {
                 return runner.ended_without_node();
             };
+            let origin = oldest_origin(set.iter().flatten().map(|m| m.origin_ns()));
             let inputs = Inputs::new(input_names, &set);
             let r = fire(
                 n.as_mut(),
@@ -501,6 +512,7 @@ fn run_consumer<O: NodeOutputs>(
                 output_names,
                 outputs,
                 header,
+                origin,
                 rec,
                 &runner.shared,
             );

@@ -59,11 +59,13 @@ impl Plugin for Counter {
     }
 }
 
-/// Doubles `v`; fails (or panics) on sequence `fail_at` in its first life.
+/// Doubles `v` after `sleep_ms`; fails (or panics) on sequence `fail_at` in
+/// its first life.
 struct Doubler {
     id: String,
     fail_at: i64,
     panic: bool,
+    sleep: Duration,
 }
 
 static LIVES: OnceLock<Mutex<HashMap<String, u32>>> = OnceLock::new();
@@ -84,6 +86,12 @@ impl Plugin for Doubler {
                 ParamValue::Bool(false),
                 "",
             ))
+            .param(ParamSpec::optional(
+                "sleep_ms",
+                ParamKind::Int,
+                ParamValue::Int(0),
+                "",
+            ))
             .input(PortSpec::new("in", vector(), ""))
             .output(PortSpec::new("out", vector(), ""))
     }
@@ -96,6 +104,7 @@ impl Plugin for Doubler {
             id: ctx.node_id.clone(),
             fail_at,
             panic: p.bool("panic")?,
+            sleep: Duration::from_millis(p.usize("sleep_ms")? as u64),
         })
     }
     fn stop(&mut self) -> Result<(), PluginError> {
@@ -108,6 +117,7 @@ impl Plugin for Doubler {
         Ok(())
     }
     fn process(&mut self, i: &Inputs, o: &mut Outputs) -> Result<Flow, PluginError> {
+        std::thread::sleep(self.sleep);
         let x = i.require("in")?;
         if x.header().sequence as i64 == self.fail_at {
             if self.panic {
@@ -353,6 +363,102 @@ fn a_three_node_chain_gives_exact_outputs_and_ends_by_itself() {
     assert_eq!(report.node("src").unwrap().outcome, NodeOutcome::Finished);
     assert_eq!(report.node("dbl").unwrap().fired, 4);
     assert_eq!(report.total_dropped(), 0);
+}
+
+#[test]
+fn end_to_end_ages_add_up_the_stages_along_a_chain() {
+    // src (20 Hz, so nothing queues) -> dbl (sends new messages) -> relay
+    // (forwards) -> sink, each of the three sleeping 10 ms per frame.
+    const SLEEP_MS: u64 = 10;
+    let sleep = ParamValue::Int(SLEEP_MS as i64);
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(6))], &[])
+        .rate = SourceRate::Hz(20.0);
+    b.add::<Doubler>(
+        "dbl",
+        &[("sleep_ms", sleep.clone())],
+        &[("in", "src", "out", Q)],
+    );
+    b.add::<Relay>(
+        "relay",
+        &[("sleep_ms", sleep.clone())],
+        &[("in", "dbl", "out", Q)],
+    );
+    b.add::<Collect>(
+        "sink",
+        &[
+            ("key", ParamValue::String("ages".into())),
+            ("sleep_ms", sleep),
+        ],
+        &[("a", "relay", "out", Q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let ms = |us: f64| us / 1000.0;
+    let src = report.node("src").unwrap();
+    assert_eq!(
+        src.completion_age.count, 0,
+        "a source's data starts when sent"
+    );
+    // Each stage finishes at least one more sleep after the source sent; a
+    // generous bound (a loaded 2-core CI machine) catches a clock mix-up.
+    for (k, id) in ["dbl", "relay", "sink"].iter().enumerate() {
+        let n = report.node(id).unwrap();
+        let (arrival, done) = (&n.arrival_age, &n.completion_age);
+        assert_eq!(done.count, 6, "{id}");
+        let at_least = ((k as u64 + 1) * SLEEP_MS) as f64;
+        assert!(
+            ms(done.p50_us) >= at_least && done.max_us >= done.p99_us,
+            "{id}: done {done:?}, want >= {at_least} ms"
+        );
+        assert!(
+            ms(arrival.p50_us) >= (k as u64 * SLEEP_MS) as f64,
+            "{id}: {arrival:?}"
+        );
+        assert!(arrival.p50_us <= done.p50_us, "{id}: {arrival:?} {done:?}");
+        assert!(ms(done.max_us) < at_least + 1000.0, "{id}: {done:?}");
+    }
+    // The messages the sink saw carry the origin through a send and a
+    // forward: set, and in source order.
+    let origins: Vec<u64> = collected("ages")
+        .iter()
+        .map(|s| s[0].origin_ns().expect("an origin"))
+        .collect();
+    assert_eq!(origins.len(), 6);
+    assert!(origins.windows(2).all(|w| w[0] < w[1]), "{origins:?}");
+}
+
+#[test]
+fn an_exact_join_takes_the_oldest_input_as_origin() {
+    // A slow branch (relay, 30 ms) and a fast one joined: the join's age is
+    // measured from the source, so it includes the slow branch.
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(3))], &[])
+        .rate = SourceRate::Hz(10.0);
+    b.add::<Relay>(
+        "slow",
+        &[("sleep_ms", ParamValue::Int(30))],
+        &[("in", "src", "out", Q)],
+    );
+    b.add::<Doubler>("fast", &[], &[("in", "src", "out", Q)]);
+    b.add::<Collect>(
+        "join",
+        &[("key", ParamValue::String("join-ages".into()))],
+        &[("a", "slow", "out", Q), ("b", "fast", "out", Q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let join = report.node("join").unwrap();
+    assert_eq!(join.arrival_age.count, 3);
+    assert!(
+        join.arrival_age.p50_us >= 30_000.0,
+        "{:?}",
+        join.arrival_age
+    );
+    for set in collected("join-ages") {
+        // Both branches stem from the same source message: same origin.
+        assert_eq!(set[0].origin_ns(), set[1].origin_ns());
+    }
 }
 
 #[test]

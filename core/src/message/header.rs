@@ -58,6 +58,12 @@ impl fmt::Display for FrameId {
 /// dropped. `stamp_ns` is the acquisition time in nanoseconds (sensor clock or
 /// Unix time), carried unchanged through processing stages so that outputs can
 /// be matched with their inputs.
+///
+/// The end-to-end origin time (when the source sent the frame, on the
+/// monotonic clock) is deliberately not here: plugins overwrite headers
+/// wholesale, so the runtime keeps it beside the header
+/// ([`Message::origin_ns`](crate::message::Message::origin_ns)) and across
+/// processes in the shared-memory sample header.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 #[repr(C)]
 pub struct MessageHeader {

@@ -11,6 +11,7 @@ mod buffer_pool;
 mod dtype;
 mod header;
 mod layout;
+mod origin;
 mod schema;
 mod tensor_view;
 
@@ -19,6 +20,7 @@ pub use buffer_pool::{BufferPool, PooledBuffer};
 pub use dtype::{DType, Element};
 pub use header::{FRAME_ID_CAPACITY, FrameId, MessageHeader};
 pub use layout::{LayoutError, MessageLayout, TENSOR_ALIGN, TensorLayout};
+pub use origin::{monotonic_now_ns, oldest_origin};
 pub use schema::{Dim, MAX_MESSAGE_BYTES, PortSchema, Shape, TensorSchema};
 pub use tensor_view::{TensorView, TensorViewMut};
 
@@ -147,6 +149,7 @@ fn find<'l>(
 
 struct MessageInner {
     header: MessageHeader,
+    origin_ns: Option<u64>,
     layout: Arc<MessageLayout>,
     storage: Storage,
 }
@@ -165,6 +168,17 @@ impl Message {
         layout: Arc<MessageLayout>,
         storage: Storage,
     ) -> Result<Message, MessageError> {
+        Message::from_storage_with_origin(header, None, layout, storage)
+    }
+
+    /// As [`Message::from_storage`], with the origin time the message
+    /// carried (a transport receiving it from another process).
+    pub fn from_storage_with_origin(
+        header: MessageHeader,
+        origin_ns: Option<u64>,
+        layout: Arc<MessageLayout>,
+        storage: Storage,
+    ) -> Result<Message, MessageError> {
         let actual = storage.bytes().len();
         if actual < layout.total_bytes() {
             return Err(MessageError::Truncated {
@@ -175,6 +189,7 @@ impl Message {
         Ok(Message {
             inner: Arc::new(MessageInner {
                 header,
+                origin_ns,
                 layout,
                 storage,
             }),
@@ -184,6 +199,15 @@ impl Message {
     /// Header: sequence, stamp, frame.
     pub fn header(&self) -> &MessageHeader {
         &self.inner.header
+    }
+
+    /// When the source sent the frame this message derives from, in
+    /// nanoseconds of [`monotonic_now_ns`] (`None`: not sent through the
+    /// runtime). The runtime stamps it: a source's message when it is sent, any
+    /// other with the oldest origin among the inputs of the firing that made
+    /// it, so `monotonic_now_ns() - origin` is the data's end-to-end age.
+    pub fn origin_ns(&self) -> Option<u64> {
+        self.inner.origin_ns
     }
 
     /// Tensor placement.
@@ -258,6 +282,7 @@ impl fmt::Debug for Message {
 /// A message being written into a lent buffer; becomes a [`Message`] when sent.
 pub struct OutputMessage {
     header: MessageHeader,
+    origin_ns: Option<u64>,
     layout: Arc<MessageLayout>,
     storage: Storage,
 }
@@ -267,9 +292,22 @@ impl OutputMessage {
     pub fn new(header: MessageHeader, layout: Arc<MessageLayout>, storage: Storage) -> Self {
         OutputMessage {
             header,
+            origin_ns: None,
             layout,
             storage,
         }
+    }
+
+    /// The origin time this message will carry (see [`Message::origin_ns`]);
+    /// `None` until the runtime stamps it when it is sent.
+    pub fn origin_ns(&self) -> Option<u64> {
+        self.origin_ns
+    }
+
+    /// Sets the origin time. The runtime does this on send; plugins have no
+    /// reason to.
+    pub fn set_origin_ns(&mut self, origin_ns: u64) {
+        self.origin_ns = Some(origin_ns);
     }
 
     /// Header to fill in; pre-set by the runtime from the triggering input.
@@ -327,6 +365,7 @@ impl OutputMessage {
         Message {
             inner: Arc::new(MessageInner {
                 header: self.header,
+                origin_ns: self.origin_ns,
                 layout: self.layout,
                 storage: self.storage,
             }),
