@@ -59,6 +59,29 @@ fn processes_mode_gives_the_same_outputs_as_threads_mode() {
             assert_eq!(e["sent"], 60, "{mode}: {e}");
             assert_eq!(e["dropped_full"], 0, "{mode}: {e}");
         }
+        // End-to-end ages: the source's send time travels with each frame
+        // (across two process hops in processes mode), so the sink's data
+        // is at least as old as the stage before it saw it.
+        let age = |node: usize, which: &str, p: &str| m["nodes"][node][which][p].as_f64().unwrap();
+        assert_eq!(m["nodes"][0]["completion_age"]["count"], 0, "{mode}");
+        for node in [1, 2] {
+            assert_eq!(m["nodes"][node]["completion_age"]["count"], 60, "{mode}");
+            assert!(age(node, "completion_age", "p50_us") > 0.0, "{mode}");
+            assert!(
+                age(node, "completion_age", "p50_us") >= age(node, "arrival_age", "p50_us"),
+                "{mode}"
+            );
+            // A generous bound: an unpaced 60-frame run on a loaded machine.
+            assert!(age(node, "completion_age", "max_us") < 30e6, "{mode}");
+        }
+        // Frame by frame the sink finishes after the stage before it began,
+        // so the order holds for the percentiles too.
+        for p in ["p50_us", "max_us"] {
+            assert!(
+                age(2, "completion_age", p) > age(1, "arrival_age", p),
+                "{mode}: {p}"
+            );
+        }
         outputs.push(std::fs::read_to_string(dir.path().join("stats.jsonl")).unwrap());
     }
     assert_eq!(sequences(&outputs[1]), (0..60).collect::<Vec<_>>());
