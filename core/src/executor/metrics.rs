@@ -306,4 +306,55 @@ mod tests {
         assert_eq!(s.mean_us, 50.5);
         assert_eq!(LatencySummary::from_ns(vec![]), LatencySummary::default());
     }
+
+    fn node(id: &str, ages_ms: Option<(f64, f64)>) -> NodeMetrics {
+        let age = |ms: f64| LatencySummary {
+            count: 1,
+            p50_us: ms * 1000.0,
+            p99_us: ms * 1000.0,
+            max_us: ms * 1000.0,
+            mean_us: ms * 1000.0,
+        };
+        NodeMetrics {
+            id: id.into(),
+            plugin: "p".into(),
+            outcome: NodeOutcome::Finished,
+            fired: 1,
+            sent: 1,
+            latency: LatencySummary::default(),
+            arrival_age: ages_ms.map(|a| age(a.0)).unwrap_or_default(),
+            completion_age: ages_ms.map(|a| age(a.1)).unwrap_or_default(),
+            throughput_hz: 0.0,
+            restarts: 0,
+            errors: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_report_lists_end_to_end_ages_of_consumers_only() {
+        let report = RunReport {
+            graph: "g".into(),
+            wall_s: 1.0,
+            interrupted: false,
+            nodes: vec![node("src", None), node("stage", Some((12.5, 20.25)))],
+            edges: Vec::new(),
+            failures: Vec::new(),
+        };
+        let text = report.to_string();
+        let ages: Vec<&str> = text
+            .lines()
+            .skip_while(|l| !l.contains("end-to-end age"))
+            .skip(1)
+            .take_while(|l| !l.contains("edge from"))
+            .collect();
+        assert_eq!(ages.len(), 1, "{text}");
+        let cols: Vec<&str> = ages[0].split_whitespace().collect();
+        assert_eq!(cols, ["stage", "12.50", "12.50", "20.25", "20.25", "20.25"]);
+        // Metrics files written before ages existed still load.
+        let old = r#"{"id":"a","plugin":"p","outcome":"finished","fired":0,"sent":0,
+            "latency":{"count":0,"p50_us":0,"p99_us":0,"max_us":0,"mean_us":0},
+            "throughput_hz":0,"restarts":0,"errors":[]}"#;
+        let m: NodeMetrics = serde_json::from_str(old).unwrap();
+        assert_eq!(m.completion_age, LatencySummary::default());
+    }
 }
