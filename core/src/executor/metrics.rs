@@ -6,7 +6,8 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::time::Duration;
 
-/// Latency percentiles of a node's `process` calls.
+/// Percentiles of a set of durations: a node's `process` calls, or the
+/// end-to-end ages of the data it worked on.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct LatencySummary {
     /// Calls measured.
@@ -85,6 +86,15 @@ pub struct NodeMetrics {
     pub sent: u64,
     /// `process` latency.
     pub latency: LatencySummary,
+    /// End-to-end age of the data when `process` starts: from the source
+    /// sending the frame (the oldest input's origin) to this node taking it
+    /// up, so upstream stages and queueing included. Empty for sources.
+    #[serde(default)]
+    pub arrival_age: LatencySummary,
+    /// End-to-end age when `process` returns: source send to this node's
+    /// outputs (or, for a sink, its result) existing. Empty for sources.
+    #[serde(default)]
+    pub completion_age: LatencySummary,
     /// Firings per second of active time (first to last firing).
     pub throughput_hz: f64,
     /// Restarts after failures.
@@ -220,6 +230,33 @@ impl fmt::Display for RunReport {
                 }
             )?;
         }
+        if self.nodes.iter().any(|n| n.completion_age.count > 0) {
+            // Ages: from the source sending the frame (oldest input) to the
+            // node starting ("in") and finishing ("done") its work on it.
+            writeln!(
+                f,
+                "  {:<18} {:>12} {:>12} {:>12} {:>12} {:>12}",
+                "end-to-end age",
+                "in p50 ms",
+                "in p99 ms",
+                "done p50 ms",
+                "done p99 ms",
+                "done max ms"
+            )?;
+            let ms = |us: f64| us / 1000.0;
+            for n in self.nodes.iter().filter(|n| n.completion_age.count > 0) {
+                writeln!(
+                    f,
+                    "  {:<18} {:>12.2} {:>12.2} {:>12.2} {:>12.2} {:>12.2}",
+                    n.id,
+                    ms(n.arrival_age.p50_us),
+                    ms(n.arrival_age.p99_us),
+                    ms(n.completion_age.p50_us),
+                    ms(n.completion_age.p99_us),
+                    ms(n.completion_age.max_us),
+                )?;
+            }
+        }
         writeln!(
             f,
             "  {:<28} {:<28} {:>8} {:>8} {:>9} {:>6} {:>10}",
@@ -268,5 +305,56 @@ mod tests {
         assert_eq!(s.max_us, 100.0);
         assert_eq!(s.mean_us, 50.5);
         assert_eq!(LatencySummary::from_ns(vec![]), LatencySummary::default());
+    }
+
+    fn node(id: &str, ages_ms: Option<(f64, f64)>) -> NodeMetrics {
+        let age = |ms: f64| LatencySummary {
+            count: 1,
+            p50_us: ms * 1000.0,
+            p99_us: ms * 1000.0,
+            max_us: ms * 1000.0,
+            mean_us: ms * 1000.0,
+        };
+        NodeMetrics {
+            id: id.into(),
+            plugin: "p".into(),
+            outcome: NodeOutcome::Finished,
+            fired: 1,
+            sent: 1,
+            latency: LatencySummary::default(),
+            arrival_age: ages_ms.map(|a| age(a.0)).unwrap_or_default(),
+            completion_age: ages_ms.map(|a| age(a.1)).unwrap_or_default(),
+            throughput_hz: 0.0,
+            restarts: 0,
+            errors: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_report_lists_end_to_end_ages_of_consumers_only() {
+        let report = RunReport {
+            graph: "g".into(),
+            wall_s: 1.0,
+            interrupted: false,
+            nodes: vec![node("src", None), node("stage", Some((12.5, 20.25)))],
+            edges: Vec::new(),
+            failures: Vec::new(),
+        };
+        let text = report.to_string();
+        let ages: Vec<&str> = text
+            .lines()
+            .skip_while(|l| !l.contains("end-to-end age"))
+            .skip(1)
+            .take_while(|l| !l.contains("edge from"))
+            .collect();
+        assert_eq!(ages.len(), 1, "{text}");
+        let cols: Vec<&str> = ages[0].split_whitespace().collect();
+        assert_eq!(cols, ["stage", "12.50", "12.50", "20.25", "20.25", "20.25"]);
+        // Metrics files written before ages existed still load.
+        let old = r#"{"id":"a","plugin":"p","outcome":"finished","fired":0,"sent":0,
+            "latency":{"count":0,"p50_us":0,"p99_us":0,"max_us":0,"mean_us":0},
+            "throughput_hz":0,"restarts":0,"errors":[]}"#;
+        let m: NodeMetrics = serde_json::from_str(old).unwrap();
+        assert_eq!(m.completion_age, LatencySummary::default());
     }
 }
