@@ -20,7 +20,9 @@ Two GTSAM set-ups per update:
   OrientedPlane3Factor takes a Gaussian noise model only). Its error uses GTSAM's plane metric, so only its time
   is comparable, as a reference for compiled factors on a graph of that size.
 
-usage: python3 benches/gtsam_plane_slam.py out/plane_slam/factor_graphs.jsonl [--json FILE]
+usage: python3 benches/gtsam_plane_slam.py out/plane_slam/factor_graphs.jsonl [--json FILE] [--native-only]
+(--native-only skips the slow Python-factor solve; the native solve is the
+median of 7)
 """
 
 import json
@@ -218,10 +220,15 @@ def solve_native(g):
             # The Python binding takes a Gaussian model only: no Huber here.
             nm = gtsam.noiseModel.Diagonal.Sigmas(sig)
             graph.add(gtsam.OrientedPlane3Factor(meas, nm, pose_key(f["pose"]), plane_key(f["plane"])))
-    start = time.perf_counter()
-    opt = gtsam.LevenbergMarquardtOptimizer(graph, v, lm_params())
-    result = opt.optimize()
-    seconds = time.perf_counter() - start
+    # Compiled factors take milliseconds: the median of 7 solves, as the
+    # Rust bench does (the Python-factor solve above runs once).
+    times = []
+    for _ in range(7):
+        start = time.perf_counter()
+        opt = gtsam.LevenbergMarquardtOptimizer(graph, v, lm_params())
+        result = opt.optimize()
+        times.append(time.perf_counter() - start)
+    seconds = sorted(times)[len(times) // 2]
     return seconds, graph.error(v), graph.error(result), opt.iterations()
 
 
@@ -232,7 +239,7 @@ def main():
     graphs = [json.loads(line) for line in open(sys.argv[1]) if line.strip()]
     rows = []
     for g in graphs:
-        same = solve_same(g)
+        same = solve_same(g) if "--native-only" not in sys.argv else (float("nan"),) * 4
         native = solve_native(g)
         ours = g["ours"]
         rows.append({

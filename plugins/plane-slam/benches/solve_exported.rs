@@ -1,17 +1,55 @@
 //! Re-solves every factor graph of a `factor_graphs.jsonl` export with our
-//! Levenberg-Marquardt, `REPEATS` times each, and prints the median time
-//! and the final error per update: the Rust side of
+//! Levenberg-Marquardt (and, built with `--features factrs`, with factrs'
+//! behind the same `GraphSolver` trait), `REPEATS` times each, and prints
+//! the median time and the final error per update: the Rust side of
 //! benches/gtsam_plane_slam.py, run on the same file in the same session.
 //!
 //! PLANE_SLAM_GRAPHS=out/plane_slam/factor_graphs.jsonl \
-//!     cargo bench -p radarflow-plugin-plane-slam --bench solve_exported
+//!     cargo bench -p radarflow-plugin-plane-slam --bench solve_exported [--features factrs]
+//!
+//! PLANE_SLAM_BENCH_JSON=path writes the rows as JSON too.
 
+use radarflow_plugin_plane_slam::factor::Values;
+use radarflow_plugin_plane_slam::factor_graph::FactorGraph;
 use radarflow_plugin_plane_slam::graph_export::import_graph;
 use radarflow_plugin_plane_slam::levenberg_marquardt::LevenbergMarquardt;
-use radarflow_plugin_plane_slam::solver::GraphSolver;
+use radarflow_plugin_plane_slam::solver::{GraphSolver, SolveError, SolveReport};
 use std::time::Instant;
 
 const REPEATS: usize = 7;
+
+/// Makes a fresh solver.
+type SolverMaker = fn() -> Box<dyn GraphSolver>;
+
+/// The solvers compared: a name and a maker of a fresh solver.
+fn solvers() -> Vec<(&'static str, SolverMaker)> {
+    #[allow(unused_mut)]
+    let mut list: Vec<(&'static str, SolverMaker)> =
+        vec![("ours", || Box::new(LevenbergMarquardt::default()))];
+    #[cfg(feature = "factrs")]
+    list.push(("factrs", || {
+        Box::new(radarflow_plugin_plane_slam::factrs_solver::FactrsLevenbergMarquardt::default())
+    }));
+    list
+}
+
+/// Median wall time in ms over `REPEATS` solves from `start`, and the last report.
+fn timed(
+    make: SolverMaker,
+    graph: &FactorGraph,
+    start: &Values,
+) -> (f64, Result<SolveReport, SolveError>) {
+    let mut times = Vec::new();
+    let mut last = Err(SolveError::EmptyGraph);
+    for _ in 0..REPEATS {
+        let mut values = start.clone();
+        let t = Instant::now();
+        last = make().solve(graph, &mut values);
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(f64::total_cmp);
+    (times[REPEATS / 2], last)
+}
 
 fn main() {
     let Ok(path) = std::env::var("PLANE_SLAM_GRAPHS") else {
@@ -25,7 +63,8 @@ fn main() {
             std::process::exit(1);
         }
     };
-    let mut total = 0.0;
+    let solvers = solvers();
+    let mut totals = vec![0.0; solvers.len()];
     let mut rows = Vec::new();
     for (n, line) in text.lines().filter(|l| !l.trim().is_empty()).enumerate() {
         let parsed = serde_json::from_str(line)
@@ -38,39 +77,39 @@ fn main() {
                 std::process::exit(1);
             }
         };
-        let mut times = Vec::new();
-        let mut last = None;
-        for _ in 0..REPEATS {
-            let mut values = start.clone();
-            let t = Instant::now();
-            let report = LevenbergMarquardt::default().solve(&graph, &mut values);
-            times.push(t.elapsed().as_secs_f64() * 1e3);
-            last = Some(report);
-        }
-        times.sort_by(f64::total_cmp);
-        let median = times[REPEATS / 2];
-        total += median;
-        match last {
-            Some(Ok(r)) => {
-                println!(
-                    "update {:3}: {:4} factors | ours {median:8.3} ms median of {REPEATS} | error {:.4} -> {:.4} ({} it)",
-                    v["update"],
-                    graph.factors.len(),
-                    r.initial_error,
-                    r.final_error,
-                    r.iterations
-                );
-                rows.push(serde_json::json!({"update": v["update"], "ms": median, "initial_error": r.initial_error,
-                    "final_error": r.final_error, "iterations": r.iterations}));
+        let mut row = serde_json::json!({"update": v["update"], "factors": graph.factors.len()});
+        let mut line = format!(
+            "update {:3}: {:4} factors",
+            v["update"],
+            graph.factors.len()
+        );
+        for (k, (name, make)) in solvers.iter().enumerate() {
+            let (median, report) = timed(*make, &graph, &start);
+            totals[k] += median;
+            match report {
+                Ok(r) => {
+                    line += &format!(
+                        " | {name} {median:8.3} ms, error {:.4} -> {:.7} ({} it)",
+                        r.initial_error, r.final_error, r.iterations
+                    );
+                    row[*name] = serde_json::json!({"ms": median, "initial_error": r.initial_error,
+                        "final_error": r.final_error, "iterations": r.iterations});
+                }
+                Err(e) => {
+                    eprintln!("update {}: {name}: {e}", v["update"]);
+                    std::process::exit(1);
+                }
             }
-            Some(Err(e)) => {
-                eprintln!("update {}: {e}", v["update"]);
-                std::process::exit(1);
-            }
-            None => {}
         }
+        println!("{line}");
+        rows.push(row);
     }
-    println!("total: ours {total:.2} ms over {} updates", rows.len());
+    for ((name, _), total) in solvers.iter().zip(&totals) {
+        println!(
+            "total: {name} {total:.2} ms over {} updates (median of {REPEATS} each)",
+            rows.len()
+        );
+    }
     if let Ok(out) = std::env::var("PLANE_SLAM_BENCH_JSON")
         && let Err(e) = std::fs::write(&out, serde_json::Value::Array(rows).to_string())
     {

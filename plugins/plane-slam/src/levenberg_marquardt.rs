@@ -1,18 +1,22 @@
 //! A compact Levenberg-Marquardt over dense normal equations: the graphs of
 //! keyframe plane SLAM have tens of poses and planes, where a dense Cholesky
-//! of `J^T W J + lambda diag` takes microseconds to milliseconds.
+//! of `J^T W J + lambda diag` takes microseconds to a millisecond.
 //!
 //! Per iteration: linearise every factor (analytic Jacobians, IRLS weights
-//! of the robust kernels), then try damped steps, raising `lambda` tenfold
+//! of the robust kernels) and assemble the normal equations block by block
+//! ([`crate::normal_equations`]), then try damped steps
+//! ([`crate::damped_cholesky`]), raising `lambda` tenfold
 //! on a rejected step and lowering it tenfold on an accepted one (GTSAM's
 //! default schedule), until the relative decrease of the error falls below
 //! `relative_tolerance`.
 
+use crate::damped_cholesky::DampedCholesky;
 use crate::factor::{Values, VarKey};
 use crate::factor_graph::FactorGraph;
 use crate::lie::retract_pose;
+use crate::normal_equations::{NormalEquations, VariableLayout};
 use crate::solver::{GraphSolver, SolveError, SolveReport};
-use nalgebra::{DMatrix, DVector, Vector3, Vector6};
+use nalgebra::{Vector3, Vector6};
 use std::time::Instant;
 
 /// Settings of the optimiser.
@@ -39,48 +43,18 @@ impl Default for LevenbergMarquardt {
     }
 }
 
-fn offset(values: &Values, key: VarKey) -> usize {
-    match key {
-        VarKey::Pose(i) => 6 * i,
-        VarKey::Plane(j) => 6 * values.poses.len() + 3 * j,
-    }
-}
-
-/// `J^T W J` and `J^T W r` of the whole graph at `values`.
-fn normal_equations(graph: &FactorGraph, values: &Values) -> (DMatrix<f64>, DVector<f64>) {
-    let n = 6 * values.poses.len() + 3 * values.planes.len();
-    let mut h = DMatrix::zeros(n, n);
-    let mut g = DVector::zeros(n);
-    for f in &graph.factors {
-        let lin = f.linearize(values);
-        let w = f.kernel.weight(lin.residual.norm());
-        for (ka, ja) in &lin.blocks {
-            let oa = offset(values, *ka);
-            g.rows_mut(oa, ja.ncols())
-                .gemv_tr(w, ja, &lin.residual, 1.0);
-            for (kb, jb) in &lin.blocks {
-                let ob = offset(values, *kb);
-                h.view_mut((oa, ob), (ja.ncols(), jb.ncols()))
-                    .gemm_tr(w, ja, jb, 1.0);
-            }
-        }
-    }
-    (h, g)
-}
-
-/// `values` moved by the stacked tangent step `dx`.
-fn retract(values: &Values, dx: &DVector<f64>) -> Values {
-    let np = values.poses.len();
+/// `values` moved by the stacked tangent step `dx` (layout:
+/// [`VariableLayout`]).
+fn retract(values: &Values, dx: &[f64]) -> Values {
+    let layout = VariableLayout::of(values);
     Values {
         poses: values
             .poses
             .iter()
             .enumerate()
             .map(|(i, p)| {
-                retract_pose(
-                    p,
-                    &Vector6::from_column_slice(&dx.as_slice()[6 * i..6 * i + 6]),
-                )
+                let o = layout.offset(VarKey::Pose(i));
+                retract_pose(p, &Vector6::from_column_slice(&dx[o..o + 6]))
             })
             .collect(),
         planes: values
@@ -88,8 +62,8 @@ fn retract(values: &Values, dx: &DVector<f64>) -> Values {
             .iter()
             .enumerate()
             .map(|(j, p)| {
-                let o = 6 * np + 3 * j;
-                p.retract(&Vector3::from_column_slice(&dx.as_slice()[o..o + 3]))
+                let o = layout.offset(VarKey::Plane(j));
+                p.retract(&Vector3::from_column_slice(&dx[o..o + 3]))
             })
             .collect(),
     }
@@ -116,23 +90,21 @@ impl GraphSolver for LevenbergMarquardt {
             return Err(SolveError::NotFinite);
         }
         let initial_error = error;
+        let layout = VariableLayout::of(values);
+        let mut equations = NormalEquations::zeros(layout);
+        let mut cholesky = DampedCholesky::new(layout.dim());
         let mut lambda = self.initial_lambda;
         let mut iterations = 0;
         while iterations < self.max_iterations && error > self.absolute_tolerance {
             iterations += 1;
-            let (h, g) = normal_equations(graph, values);
+            equations.assemble(graph, values);
             let mut improved = false;
             while lambda < 1e10 {
-                let mut a = h.clone();
-                for i in 0..a.nrows() {
-                    a[(i, i)] += lambda * h[(i, i)].max(1e-6);
-                }
-                let Some(chol) = a.cholesky() else {
+                let Some(dx) = cholesky.solve(&equations, lambda) else {
                     lambda *= 10.0;
                     continue;
                 };
-                let dx = -chol.solve(&g);
-                let candidate = retract(values, &dx);
+                let candidate = retract(values, dx);
                 let new_error = graph.error(&candidate);
                 if new_error.is_finite() && new_error < error {
                     let decrease = (error - new_error) / error.max(1e-300);

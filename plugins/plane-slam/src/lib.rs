@@ -3,12 +3,16 @@
 #![warn(missing_docs)]
 
 pub mod association;
+pub mod damped_cholesky;
 pub mod factor;
 pub mod factor_graph;
+#[cfg(feature = "factrs")]
+pub mod factrs_solver;
 pub mod graph_export;
 pub mod levenberg_marquardt;
 pub mod lie;
 pub mod local_map;
+pub mod normal_equations;
 pub mod plane;
 pub mod plane_extraction;
 pub mod plane_slam_system;

@@ -1,6 +1,6 @@
 //! Our small solver interface: the SLAM back end calls a [`GraphSolver`],
-//! so the optimiser behind it can be swapped (our dense Levenberg-Marquardt
-//! now; a sparse or external one later) without touching the front end.
+//! so the optimiser behind it can be swapped (our Levenberg-Marquardt, or
+//! factrs' behind the `factrs` feature) without touching the front end.
 
 use crate::factor::{Values, VarKey};
 use crate::factor_graph::FactorGraph;
@@ -30,6 +30,10 @@ pub enum SolveError {
     DanglingFactor(usize),
     /// The error became NaN or infinite.
     NotFinite,
+    /// Factor `0` has a number of sigmas other than its residual dimension.
+    SigmaCount(usize),
+    /// The graph has more variables than the optimiser can index.
+    TooManyVariables,
 }
 
 impl std::fmt::Display for SolveError {
@@ -39,6 +43,8 @@ impl std::fmt::Display for SolveError {
             Self::Unconstrained(k) => write!(f, "variable {k:?} has no factor"),
             Self::DanglingFactor(i) => write!(f, "factor {i} refers to a missing variable"),
             Self::NotFinite => f.write_str("the graph error is not finite"),
+            Self::SigmaCount(i) => write!(f, "factor {i} has the wrong number of sigmas"),
+            Self::TooManyVariables => f.write_str("too many variables for the optimiser"),
         }
     }
 }

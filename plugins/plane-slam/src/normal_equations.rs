@@ -1,0 +1,270 @@
+//! The Gauss-Newton normal equations `H dx = -g`, `H = J^T W J`,
+//! `g = J^T W r`, assembled block by block from each factor's
+//! [`Linearized`] output: only the blocks of variable pairs a factor couples
+//! are touched, and only the lower triangle of `H` (what a Cholesky reads).
+//!
+//! The assembly knows nothing about factor kinds: a new kind only has to
+//! return its Jacobian blocks from [`crate::factor::Factor::linearize`].
+
+use crate::factor::{Linearized, Values, VarKey};
+use crate::factor_graph::FactorGraph;
+use faer::Mat;
+
+/// Where each variable's tangent coordinates sit in the stacked step:
+/// all poses first (6 each), then all planes (3 each).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct VariableLayout {
+    /// Number of poses.
+    pub poses: usize,
+    /// Number of planes.
+    pub planes: usize,
+}
+
+impl VariableLayout {
+    /// The layout of `values`.
+    pub fn of(values: &Values) -> VariableLayout {
+        VariableLayout {
+            poses: values.poses.len(),
+            planes: values.planes.len(),
+        }
+    }
+
+    /// Length of the stacked tangent vector.
+    pub fn dim(&self) -> usize {
+        6 * self.poses + 3 * self.planes
+    }
+
+    /// First stacked coordinate of `key`.
+    pub fn offset(&self, key: VarKey) -> usize {
+        match key {
+            VarKey::Pose(i) => 6 * i,
+            VarKey::Plane(j) => 6 * self.poses + 3 * j,
+        }
+    }
+}
+
+/// `H` (lower triangle valid) and `g` of a graph at some values.
+#[derive(Clone, Debug)]
+pub struct NormalEquations {
+    /// `J^T W J`; only entries on or below the diagonal are filled.
+    pub hessian: Mat<f64>,
+    /// `J^T W r`.
+    pub gradient: Vec<f64>,
+}
+
+impl NormalEquations {
+    /// Zeroed equations for `layout`.
+    pub fn zeros(layout: VariableLayout) -> NormalEquations {
+        let n = layout.dim();
+        NormalEquations {
+            hessian: Mat::zeros(n, n),
+            gradient: vec![0.0; n],
+        }
+    }
+
+    /// Re-assembles `self` for `graph` linearised at `values` (IRLS weight of
+    /// each factor's robust kernel at its whitened residual norm). `self`
+    /// must have been made for `values`' layout.
+    pub fn assemble(&mut self, graph: &FactorGraph, values: &Values) {
+        let layout = VariableLayout::of(values);
+        debug_assert_eq!(self.gradient.len(), layout.dim());
+        self.hessian.fill(0.0);
+        self.gradient.fill(0.0);
+        for factor in &graph.factors {
+            let lin = factor.linearize(values);
+            let w = factor.kernel.weight(lin.residual.norm());
+            // Residual lengths of the factor kinds, unrolled at compile time.
+            match lin.residual.len() {
+                1 => self.accumulate::<1>(&layout, &lin, w),
+                3 => self.accumulate::<3>(&layout, &lin, w),
+                6 => self.accumulate::<6>(&layout, &lin, w),
+                _ => self.accumulate_any(&layout, &lin, w),
+            }
+        }
+    }
+
+    /// Adds `w J^T J` and `w J^T r` of a factor with `R` residual rows
+    /// (fixed-size column dot products the compiler unrolls).
+    fn accumulate<const R: usize>(&mut self, layout: &VariableLayout, lin: &Linearized, w: f64) {
+        let Ok(r) = <&[f64; R]>::try_from(lin.residual.as_slice()) else {
+            return self.accumulate_any(layout, lin, w);
+        };
+        let dot = |a: &[f64; R], b: &[f64; R]| (0..R).map(|i| a[i] * b[i]).sum::<f64>();
+        for (ka, ja) in &lin.blocks {
+            let oa = layout.offset(*ka);
+            let (ca, _) = ja.as_slice().as_chunks::<R>();
+            for (p, col) in ca.iter().enumerate() {
+                self.gradient[oa + p] += w * dot(col, r);
+            }
+            for (kb, jb) in &lin.blocks {
+                let ob = layout.offset(*kb);
+                if ob > oa {
+                    // Upper triangle: the Cholesky never reads it.
+                    continue;
+                }
+                let (cb, _) = jb.as_slice().as_chunks::<R>();
+                for (q, col_b) in cb.iter().enumerate() {
+                    let dest = &mut self.hessian.col_as_slice_mut(ob + q)[oa..oa + ca.len()];
+                    for (d, col_a) in dest.iter_mut().zip(ca) {
+                        *d += w * dot(col_a, col_b);
+                    }
+                }
+            }
+        }
+    }
+
+    /// [`Self::accumulate`] for any residual length.
+    fn accumulate_any(&mut self, layout: &VariableLayout, lin: &Linearized, w: f64) {
+        let r = lin.residual.as_slice();
+        let rows = r.len();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        for (ka, ja) in &lin.blocks {
+            let oa = layout.offset(*ka);
+            let ja = ja.as_slice();
+            for (p, col) in ja.chunks_exact(rows).enumerate() {
+                self.gradient[oa + p] += w * dot(col, r);
+            }
+            for (kb, jb) in &lin.blocks {
+                let ob = layout.offset(*kb);
+                if ob > oa {
+                    continue;
+                }
+                for (q, col_b) in jb.as_slice().chunks_exact(rows).enumerate() {
+                    let dest = self.hessian.col_as_slice_mut(ob + q);
+                    for (p, col_a) in ja.chunks_exact(rows).enumerate() {
+                        dest[oa + p] += w * dot(col_a, col_b);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factor::{Factor, FactorKind};
+    use crate::plane::Plane;
+    use crate::robust_kernel::RobustKernel;
+    use nalgebra::{DMatrix, DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
+
+    fn pose(x: f64, yaw: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(x, 0.1 * x, 0.5),
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.02, -0.01, yaw)),
+        )
+    }
+
+    /// The dense `J^T W J` and `J^T W r` from stacking every factor's rows.
+    fn stacked(graph: &FactorGraph, values: &Values) -> (DMatrix<f64>, DVector<f64>) {
+        let layout = VariableLayout::of(values);
+        let n = layout.dim();
+        let mut h = DMatrix::zeros(n, n);
+        let mut g = DVector::zeros(n);
+        for f in &graph.factors {
+            let lin = f.linearize(values);
+            let mut j = DMatrix::zeros(lin.residual.len(), n);
+            for (k, b) in &lin.blocks {
+                j.view_mut((0, layout.offset(*k)), b.shape()).copy_from(b);
+            }
+            let w = f.kernel.weight(lin.residual.norm());
+            h += w * j.transpose() * &j;
+            g += w * j.transpose() * &lin.residual;
+        }
+        (h, g)
+    }
+
+    #[test]
+    fn block_assembly_equals_the_stacked_jacobian_products() {
+        let values = Values {
+            poses: vec![pose(0.0, 0.1), pose(1.0, 0.3), pose(2.1, 0.2)],
+            planes: vec![
+                Plane::from_normal_distance(&Vector3::new(0.0, 1.0, 0.1), 1.2).unwrap(),
+                Plane::from_normal_distance(&Vector3::new(1.0, 0.05, 0.0), -4.0).unwrap(),
+            ],
+        };
+        let seen = |j: usize, from: usize, tilt: f64| {
+            let world = values.planes[j].transformed(&values.poses[0]);
+            let local = world.transformed(&values.poses[from].inverse());
+            local.retract(&Vector3::new(tilt, -tilt, 0.5 * tilt))
+        };
+        let mut graph = FactorGraph::default();
+        let mut add = |kind: FactorKind, dim: usize, kernel: RobustKernel| {
+            graph.add(Factor {
+                kind,
+                sigmas: (0..dim).map(|i| 0.05 + 0.01 * i as f64).collect(),
+                kernel,
+            })
+        };
+        add(
+            FactorKind::PosePrior {
+                pose: 0,
+                prior: pose(0.1, 0.0),
+            },
+            6,
+            RobustKernel::None,
+        );
+        for i in 1..3 {
+            add(
+                FactorKind::Odometry {
+                    from: i - 1,
+                    to: i,
+                    measured: pose(0.9, 0.15),
+                },
+                6,
+                RobustKernel::Huber(1.345),
+            );
+        }
+        for (plane, from) in [(0, 0), (0, 2), (1, 1), (1, 2)] {
+            add(
+                FactorKind::PlaneObservation {
+                    base: 0,
+                    pose: from,
+                    plane,
+                    measured: seen(plane, from, 0.02 * (from + 1) as f64),
+                },
+                3,
+                RobustKernel::Huber(0.5),
+            );
+        }
+        add(
+            FactorKind::Perpendicular {
+                a: (0, 0),
+                b: (1, 0),
+            },
+            1,
+            RobustKernel::Cauchy(1.0),
+        );
+        add(
+            FactorKind::Parallel {
+                a: (1, 0),
+                b: (0, 0),
+            },
+            3,
+            RobustKernel::None,
+        );
+
+        let (h, g) = stacked(&graph, &values);
+        let mut ne = NormalEquations::zeros(VariableLayout::of(&values));
+        ne.assemble(&graph, &values);
+        let n = h.nrows();
+        let scale = h.amax();
+        assert!(scale > 1.0, "the test graph is not trivial");
+        for c in 0..n {
+            for r in c..n {
+                assert!(
+                    (ne.hessian[(r, c)] - h[(r, c)]).abs() < 1e-9 * scale,
+                    "H[{r}, {c}]: {} vs {}",
+                    ne.hessian[(r, c)],
+                    h[(r, c)]
+                );
+            }
+        }
+        for (i, (a, b)) in ne.gradient.iter().zip(g.iter()).enumerate() {
+            assert!((a - b).abs() < 1e-9 * (1.0 + g.amax()), "g[{i}]");
+        }
+        // Re-assembly starts from zero.
+        ne.assemble(&graph, &values);
+        assert!((ne.hessian[(0, 0)] - h[(0, 0)]).abs() < 1e-9 * scale);
+    }
+}
