@@ -34,7 +34,7 @@ use factrs::optimizers::{
 };
 use factrs::residuals::{Residual1, Residual2, Residual3, Residual4};
 use factrs::robust::{Cauchy, Huber, L2};
-use factrs::variables::{SE3, SO3, Variable};
+use factrs::variables::{MatrixLieGroup, SE3, SO3, Variable};
 use nalgebra::{
     Const, Isometry3, Quaternion, SVector, Translation3, UnitQuaternion, Vector3, Vector4,
 };
@@ -42,7 +42,14 @@ use std::cell::RefCell;
 use std::rc::Rc;
 use std::time::Instant;
 
-factrs::assign_symbols!(X: SE3; P: SO3);
+/// factrs' typed keys: `X(i)` is pose `i`, `P(j)` plane `j`.
+mod symbols {
+    #![allow(missing_docs)]
+    use factrs::assign_symbols;
+    use factrs::variables::{SE3, SO3};
+    assign_symbols!(X: SE3; P: SO3);
+}
+use symbols::{P, X};
 
 /// Settings of the factrs Levenberg-Marquardt (the ones factrs exposes).
 #[derive(Clone, Debug, PartialEq)]
