@@ -222,14 +222,17 @@ def solve_native(g):
             graph.add(gtsam.OrientedPlane3Factor(meas, nm, pose_key(f["pose"]), plane_key(f["plane"])))
     # Compiled factors take milliseconds: the median of 7 solves, as the
     # Rust bench does (the Python-factor solve above runs once).
-    times = []
+    # thread_time: CPU time of this thread (GTSAM's wheel has no TBB: one
+    # thread), robust to a machine shared with other builds.
+    times, cpu = [], []
     for _ in range(7):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         opt = gtsam.LevenbergMarquardtOptimizer(graph, v, lm_params())
         result = opt.optimize()
         times.append(time.perf_counter() - start)
+        cpu.append(time.thread_time() - start_cpu)
     seconds = sorted(times)[len(times) // 2]
-    return seconds, graph.error(v), graph.error(result), opt.iterations()
+    return seconds, graph.error(v), graph.error(result), opt.iterations(), sorted(cpu)[len(cpu) // 2]
 
 
 def main():
@@ -246,16 +249,16 @@ def main():
             "update": g["update"], "poses": len(g["poses"]), "planes": len(g["planes"]), "factors": len(g["factors"]),
             "ours_ms": 1e3 * ours["seconds"], "ours_initial_error": ours["initial_error"], "ours_final_error": ours["final_error"], "ours_iterations": ours["iterations"],
             "gtsam_same_ms": 1e3 * same[0], "gtsam_same_initial_error": same[1], "gtsam_same_final_error": same[2], "gtsam_same_iterations": same[3],
-            "gtsam_native_ms": 1e3 * native[0], "gtsam_native_iterations": native[3],
+            "gtsam_native_ms": 1e3 * native[0], "gtsam_native_cpu_ms": 1e3 * native[4], "gtsam_native_iterations": native[3],
         })
         r = rows[-1]
         print(f"update {r['update']:3d}: {r['poses']:3d} poses {r['planes']:3d} planes {r['factors']:4d} factors | "
               f"ours {r['ours_ms']:8.2f} ms err {r['ours_final_error']:10.4f} ({r['ours_iterations']} it) | "
               f"gtsam-same {r['gtsam_same_ms']:8.2f} ms err {r['gtsam_same_final_error']:10.4f} ({r['gtsam_same_iterations']} it) "
               f"start {r['gtsam_same_initial_error']:10.4f} vs ours {r['ours_initial_error']:10.4f} | "
-              f"gtsam-native {r['gtsam_native_ms']:7.2f} ms ({r['gtsam_native_iterations']} it)")
+              f"gtsam-native {r['gtsam_native_ms']:7.2f} ms (cpu {r['gtsam_native_cpu_ms']:6.2f}) ({r['gtsam_native_iterations']} it)")
     tot = lambda k: sum(r[k] for r in rows)
-    print(f"total: ours {tot('ours_ms'):.1f} ms, gtsam-same {tot('gtsam_same_ms'):.1f} ms, gtsam-native {tot('gtsam_native_ms'):.1f} ms over {len(rows)} updates")
+    print(f"total: ours {tot('ours_ms'):.1f} ms, gtsam-same {tot('gtsam_same_ms'):.1f} ms, gtsam-native {tot('gtsam_native_ms'):.1f} ms wall, {tot('gtsam_native_cpu_ms'):.1f} ms thread CPU over {len(rows)} updates")
     if "--json" in sys.argv:
         with open(sys.argv[sys.argv.index("--json") + 1], "w") as fh:
             json.dump(rows, fh, indent=1)

@@ -16,6 +16,9 @@ use radarflow_plugin_plane_slam::levenberg_marquardt::LevenbergMarquardt;
 use radarflow_plugin_plane_slam::solver::{GraphSolver, SolveError, SolveReport};
 use std::time::Instant;
 
+#[path = "solve_exported/dense_nalgebra_lm.rs"]
+mod dense_nalgebra_lm;
+
 const REPEATS: usize = 7;
 
 /// Makes a fresh solver.
@@ -24,8 +27,14 @@ type SolverMaker = fn() -> Box<dyn GraphSolver>;
 /// The solvers compared: a name and a maker of a fresh solver.
 fn solvers() -> Vec<(&'static str, SolverMaker)> {
     #[allow(unused_mut)]
-    let mut list: Vec<(&'static str, SolverMaker)> =
-        vec![("ours", || Box::new(LevenbergMarquardt::default()))];
+    let mut list: Vec<(&'static str, SolverMaker)> = vec![
+        ("ours", || Box::new(LevenbergMarquardt::default())),
+        ("ours_before", || {
+            Box::new(dense_nalgebra_lm::DenseNalgebraLm(
+                LevenbergMarquardt::default(),
+            ))
+        }),
+    ];
     #[cfg(feature = "factrs")]
     list.push(("factrs", || {
         Box::new(radarflow_plugin_plane_slam::factrs_solver::FactrsLevenbergMarquardt::default())
@@ -33,22 +42,43 @@ fn solvers() -> Vec<(&'static str, SolverMaker)> {
     list
 }
 
-/// Median wall time in ms over `REPEATS` solves from `start`, and the last report.
+/// CPU time of the calling thread in ms (not advanced while the thread
+/// waits for a core: on a machine shared with other builds the wall clock
+/// is not).
+fn thread_cpu_ms() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_THREAD_CPUTIME_ID is
+    // supported on Linux, and on failure `ts` stays zero.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts);
+    }
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
+}
+
+/// Median wall and thread-CPU times in ms over `REPEATS` solves from
+/// `start`, and the last report.
 fn timed(
     make: SolverMaker,
     graph: &FactorGraph,
     start: &Values,
-) -> (f64, Result<SolveReport, SolveError>) {
-    let mut times = Vec::new();
+) -> (f64, f64, Result<SolveReport, SolveError>) {
+    let mut wall = Vec::new();
+    let mut cpu = Vec::new();
     let mut last = Err(SolveError::EmptyGraph);
     for _ in 0..REPEATS {
         let mut values = start.clone();
+        let c = thread_cpu_ms();
         let t = Instant::now();
         last = make().solve(graph, &mut values);
-        times.push(t.elapsed().as_secs_f64() * 1e3);
+        wall.push(t.elapsed().as_secs_f64() * 1e3);
+        cpu.push(thread_cpu_ms() - c);
     }
-    times.sort_by(f64::total_cmp);
-    (times[REPEATS / 2], last)
+    wall.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
+    (wall[REPEATS / 2], cpu[REPEATS / 2], last)
 }
 
 fn main() {
@@ -64,7 +94,7 @@ fn main() {
         }
     };
     let solvers = solvers();
-    let mut totals = vec![0.0; solvers.len()];
+    let mut totals = vec![(0.0, 0.0); solvers.len()];
     let mut rows = Vec::new();
     for (n, line) in text.lines().filter(|l| !l.trim().is_empty()).enumerate() {
         let parsed = serde_json::from_str(line)
@@ -84,15 +114,16 @@ fn main() {
             graph.factors.len()
         );
         for (k, (name, make)) in solvers.iter().enumerate() {
-            let (median, report) = timed(*make, &graph, &start);
-            totals[k] += median;
+            let (median, cpu, report) = timed(*make, &graph, &start);
+            totals[k].0 += median;
+            totals[k].1 += cpu;
             match report {
                 Ok(r) => {
                     line += &format!(
-                        " | {name} {median:8.3} ms, error {:.4} -> {:.7} ({} it)",
+                        " | {name} {median:8.3} ms (cpu {cpu:7.3}), error {:.4} -> {:.7} ({} it)",
                         r.initial_error, r.final_error, r.iterations
                     );
-                    row[*name] = serde_json::json!({"ms": median, "initial_error": r.initial_error,
+                    row[*name] = serde_json::json!({"ms": median, "cpu_ms": cpu, "initial_error": r.initial_error,
                         "final_error": r.final_error, "iterations": r.iterations});
                 }
                 Err(e) => {
@@ -104,9 +135,9 @@ fn main() {
         println!("{line}");
         rows.push(row);
     }
-    for ((name, _), total) in solvers.iter().zip(&totals) {
+    for ((name, _), (wall, cpu)) in solvers.iter().zip(&totals) {
         println!(
-            "total: {name} {total:.2} ms over {} updates (median of {REPEATS} each)",
+            "total: {name} {wall:.2} ms wall, {cpu:.2} ms thread CPU over {} updates (medians of {REPEATS} each)",
             rows.len()
         );
     }
