@@ -5,10 +5,10 @@
 //! The factorisation is faer's blocked, SIMD `L L^T` (pure Rust, the linear
 //! algebra factrs is built on), in place in a buffer kept between trials,
 //! so a rejected step costs one copy of the lower triangle and one
-//! factorisation, with no allocation. On the graphs of keyframe plane SLAM
-//! (a few hundred unknowns, most pose-pose blocks filled once the planes
-//! are eliminated) a dense factorisation is what a sparse one degenerates
-//! to; faer's is several times faster than nalgebra's unblocked one.
+//! factorisation, with no allocation. On the exported hallway graphs (up to
+//! ~200 unknowns) it takes about 2.4x less time than nalgebra's unblocked
+//! Cholesky did (profile of the `solve_exported` bench); a sparse
+//! factorisation was not tried (benches/README.md says why).
 
 use crate::normal_equations::NormalEquations;
 use faer::dyn_stack::{MemBuffer, MemStack};
