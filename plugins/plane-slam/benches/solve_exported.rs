@@ -7,7 +7,8 @@
 //! PLANE_SLAM_GRAPHS=out/plane_slam/factor_graphs.jsonl \
 //!     cargo bench -p radarflow-plugin-plane-slam --bench solve_exported [--features factrs]
 //!
-//! PLANE_SLAM_BENCH_JSON=path writes the rows as JSON too.
+//! PLANE_SLAM_BENCH_JSON=path writes the rows as JSON too;
+//! PLANE_SLAM_SOLVERS=ours,ours_before,factrs picks the columns.
 
 use radarflow_plugin_plane_slam::factor::Values;
 use radarflow_plugin_plane_slam::factor_graph::FactorGraph;
@@ -93,7 +94,16 @@ fn main() {
             std::process::exit(1);
         }
     };
-    let solvers = solvers();
+    // PLANE_SLAM_SOLVERS=ours,factrs keeps only the named columns.
+    let wanted = std::env::var("PLANE_SLAM_SOLVERS").ok();
+    let solvers: Vec<_> = solvers()
+        .into_iter()
+        .filter(|(name, _)| {
+            wanted
+                .as_deref()
+                .is_none_or(|w| w.split(',').any(|x| x.trim() == *name))
+        })
+        .collect();
     let mut totals = vec![(0.0, 0.0); solvers.len()];
     let mut rows = Vec::new();
     for (n, line) in text.lines().filter(|l| !l.trim().is_empty()).enumerate() {
