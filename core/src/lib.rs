@@ -8,6 +8,7 @@
 //! - [`abi`]: the versioned C ABI for plugins in shared libraries.
 //! - [`graph`]: the TOML graph file, its validation and diagnostics.
 //! - [`executor`]: running a graph, one thread per node.
+//! - [`results_file`]: result tables that several evaluators add rows to.
 //! - [`retained_heap`]: keeping freed memory for reuse (no page faults per frame).
 
 #![warn(missing_docs)]
@@ -21,6 +22,7 @@ pub mod node;
 pub mod params;
 pub mod plugin;
 pub mod registry;
+pub mod results_file;
 pub mod retained_heap;
 
 pub use message::Message;

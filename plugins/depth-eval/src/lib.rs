@@ -359,20 +359,6 @@ pub fn markdown_table(rows: &[Value]) -> String {
     s
 }
 
-/// Merges `row` into `existing` (the `rows` of an earlier output), replacing
-/// the row of the same method and sequence.
-pub fn merge_rows(existing: Option<Value>, row: Value) -> Vec<Value> {
-    let key = |r: &Value| (r["method"].clone(), r["sequence"].clone());
-    let mut rows: Vec<Value> = existing
-        .and_then(|v| v.get("rows").and_then(Value::as_array).cloned())
-        .unwrap_or_default();
-    match rows.iter_mut().find(|r| key(r) == key(&row)) {
-        Some(r) => *r = row,
-        None => rows.push(row),
-    }
-    rows
-}
-
 /// The `depth-eval` plugin.
 pub struct DepthEval {
     id: String,
@@ -437,10 +423,6 @@ impl Plugin for DepthEval {
     fn stop(&mut self) -> Result<(), PluginError> {
         let s = summarize(&self.frames);
         let row = row_json(&self.method, &self.sequence, &s, &self.frames);
-        let existing = std::fs::read_to_string(&self.output)
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok());
-        let rows = merge_rows(existing, row);
         let write = |p: &PathBuf, text: String| -> Result<(), PluginError> {
             if let Some(dir) = p.parent() {
                 std::fs::create_dir_all(dir).map_err(|e| {
@@ -450,14 +432,15 @@ impl Plugin for DepthEval {
             std::fs::write(p, text)
                 .map_err(|e| PluginError::new(format!("cannot write {}: {e}", p.display())))
         };
-        let doc = json!({ "rows": rows });
-        write(
-            &self.output,
-            serde_json::to_string_pretty(&doc).expect("JSON of values"),
-        )?;
-        if let Some(t) = &self.table {
-            write(t, markdown_table(&rows))?;
-        }
+        // Under the results file's lock: another evaluator writing the same file at the same
+        // moment neither loses its row nor overwrites the table with fewer rows.
+        radarflow_core::results_file::add_row(&self.output, row, &["method", "sequence"], |rows| {
+            match &self.table {
+                Some(t) => write(t, markdown_table(rows)),
+                None => Ok(()),
+            }
+        })
+        .map_err(|e| PluginError::new(e.to_string()))??;
         let m = s.metrics.map(|m| m.as_array());
         tracing::info!(node = %self.id, frames = s.frames, evaluated = s.evaluated_frames,
             "depth-eval: AbsRel/SqRel/RMSE/RMSE_log/d1/d2/d3 {:?}, coverage {:?}, F-score {}", m, s.coverage, s.f_score);
@@ -548,14 +531,13 @@ mod tests {
     }
 
     #[test]
-    fn rows_merge_and_render_as_a_table() {
+    fn rows_render_as_a_table() {
+        // (Merging rows into the results file is radarflow_core::results_file's, tested there.)
         let s = summarize(&[evaluate_frame(0, &[2.0], &[1], &[1.0], &[1])]);
-        let r1 = row_json("CFAR", "hallway", &s, &[]);
-        let r2 = row_json("CFAR", "lab", &s, &[]);
-        let rows = merge_rows(None, r1.clone());
-        let rows = merge_rows(Some(json!({ "rows": rows })), r2);
-        let rows = merge_rows(Some(json!({ "rows": rows })), r1);
-        assert_eq!(rows.len(), 2);
+        let rows = vec![
+            row_json("CFAR", "hallway", &s, &[]),
+            row_json("CFAR", "lab", &s, &[]),
+        ];
         let t = markdown_table(&rows);
         assert_eq!(t.lines().count(), 4, "{t}");
         assert!(t.contains("| CFAR | hallway | 1.000 | 1.000 | 1.000 | 0.693 | 0.000 | 0.000 | 0.000 | 1.000 | 1.000 |"), "{t}");

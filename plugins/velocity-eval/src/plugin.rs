@@ -1,11 +1,10 @@
 //! The `velocity-eval` sink plugin.
 
 use crate::plot::{scale_of, write_plot};
-use crate::report::{markdown_table, merge_rows, row_json};
+use crate::report::{markdown_table, row_json};
 use crate::rmse::FrameRecord;
 use radarflow_core::kinds::Velocity;
 use radarflow_core::prelude::*;
-use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
 /// The plugin: collects (estimate, truth) pairs, writes the report on stop.
@@ -91,20 +90,23 @@ impl Plugin for VelocityEval {
     fn stop(&mut self) -> Result<(), PluginError> {
         let scale = scale_of(&self.frames);
         let row = row_json(&self.method, &self.sequence, &self.frames, scale);
-        let existing: Option<Value> = std::fs::read_to_string(&self.output)
-            .ok()
-            .and_then(|s| serde_json::from_str(&s).ok());
-        let rows = merge_rows(existing, row.clone());
-        prepare(&self.output)?;
-        let doc = serde_json::to_string_pretty(&json!({ "rows": rows }))
-            .map_err(|e| PluginError::new(e.to_string()))?;
-        std::fs::write(&self.output, doc)
-            .map_err(|e| PluginError::new(format!("{}: {e}", self.output.display())))?;
-        if let Some(t) = &self.table {
-            prepare(t)?;
-            std::fs::write(t, markdown_table(&rows))
-                .map_err(|e| PluginError::new(format!("{}: {e}", t.display())))?;
-        }
+        // Under the results file's lock: another evaluator writing the same file at the same
+        // moment neither loses its row nor overwrites the table with fewer rows.
+        let table = self.table.clone();
+        radarflow_core::results_file::add_row(
+            &self.output,
+            row.clone(),
+            &["method", "sequence"],
+            |rows| match &table {
+                Some(t) => {
+                    prepare(t)?;
+                    std::fs::write(t, markdown_table(rows))
+                        .map_err(|e| PluginError::new(format!("{}: {e}", t.display())))
+                }
+                None => Ok(()),
+            },
+        )
+        .map_err(|e| PluginError::new(e.to_string()))??;
         if let Some(p) = &self.plot {
             prepare(p)?;
             write_plot(&self.frames, p).map_err(PluginError::new)?;

@@ -36,20 +36,6 @@ pub fn row_json(method: &str, sequence: &str, frames: &[FrameRecord], plot_scale
     })
 }
 
-/// Merges `row` into the `rows` of an earlier output (`existing`),
-/// replacing the row of the same method and sequence.
-pub fn merge_rows(existing: Option<Value>, row: Value) -> Vec<Value> {
-    let key = |r: &Value| (r["method"].clone(), r["sequence"].clone());
-    let mut rows: Vec<Value> = existing
-        .and_then(|v| v.get("rows").and_then(Value::as_array).cloned())
-        .unwrap_or_default();
-    match rows.iter_mut().find(|r| key(r) == key(&row)) {
-        Some(r) => *r = row,
-        None => rows.push(row),
-    }
-    rows
-}
-
 fn cell(v: &Value) -> String {
     v.as_f64()
         .map_or_else(|| "-".to_string(), |x| format!("{x:.4}"))
@@ -88,7 +74,8 @@ mod tests {
     use radarflow_core::kinds::VelocityQuality;
 
     #[test]
-    fn rows_merge_by_method_and_sequence_and_render() {
+    fn rows_render_as_a_table() {
+        // (Merging rows into the results file is radarflow_core::results_file's, tested there.)
         let f = [FrameRecord {
             time: 0.0,
             estimate: [0.1, 1.0, 0.0],
@@ -97,10 +84,7 @@ mod tests {
         }];
         let a = row_json("lsq", "hallway", &f, 1.5);
         let b = row_json("robust", "hallway", &f, 1.5);
-        let rows = merge_rows(None, a.clone());
-        let rows = merge_rows(Some(json!({ "rows": rows })), b);
-        let rows = merge_rows(Some(json!({ "rows": rows })), a);
-        assert_eq!(rows.len(), 2);
+        let rows = vec![a, b];
         assert!((rows[0]["rmse"]["vy"].as_f64().unwrap() - 0.2).abs() < 1e-12);
         assert_eq!(rows[0]["per_frame"][0]["quality"], "Good");
         let t = markdown_table(&rows);
