@@ -32,6 +32,29 @@ impl<'a> DepthImage<'a> {
         )
     }
 
+    /// Lends a depth-image message of `elevation.len() x azimuth.len()` pixels on `port`, with
+    /// `header` and the bin tables written: the producer fills `depth` and `valid`, then sends
+    /// it. Every depth stage (CFAR, LiDAR projection, the learned net, the classifier) starts its
+    /// output this way, so they agree on the layout by construction.
+    pub fn lend(
+        outputs: &mut crate::plugin::Outputs<'_>,
+        port: &str,
+        header: crate::message::MessageHeader,
+        azimuth: &[f32],
+        elevation: &[f32],
+    ) -> Result<crate::message::OutputMessage, crate::plugin::PluginError> {
+        let (ne, na) = (elevation.len(), azimuth.len());
+        let mut out = outputs.lend_shaped(port, &[&[ne, na], &[ne, na], &[na], &[ne]])?;
+        *out.header_mut() = header;
+        out.tensor_mut::<f32>("azimuth")?
+            .data_mut()
+            .copy_from_slice(azimuth);
+        out.tensor_mut::<f32>("elevation")?
+            .data_mut()
+            .copy_from_slice(elevation);
+        Ok(out)
+    }
+
     /// Views `msg` as a depth image, checking that its tensors agree.
     pub fn view(msg: &'a Message) -> Result<DepthImage<'a>, MessageError> {
         let depth = msg.tensor::<f32>("depth")?;

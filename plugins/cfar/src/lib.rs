@@ -152,20 +152,19 @@ impl Plugin for CfarNode {
             &mut self.depth,
             &mut self.valid,
         );
-        let mut out = outputs.lend_shaped("depth", &[&[ne, na], &[ne, na], &[na], &[ne]])?;
-        *out.header_mut() = *radar.header();
+        let mut out = DepthImage::lend(
+            outputs,
+            "depth",
+            *radar.header(),
+            vol.azimuth(),
+            vol.elevation(),
+        )?;
         out.tensor_mut::<f32>("depth")?
             .data_mut()
             .copy_from_slice(&self.depth);
         out.tensor_mut::<u8>("valid")?
             .data_mut()
             .copy_from_slice(&self.valid);
-        out.tensor_mut::<f32>("azimuth")?
-            .data_mut()
-            .copy_from_slice(vol.azimuth());
-        out.tensor_mut::<f32>("elevation")?
-            .data_mut()
-            .copy_from_slice(vol.elevation());
         outputs.send("depth", out)?;
 
         let n = self.hits.len();

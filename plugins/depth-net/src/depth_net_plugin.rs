@@ -108,8 +108,13 @@ impl Plugin for DepthNetNode {
         )
         .map_err(|e| PluginError::new(format!("depth-net inference: {e}")))?;
 
-        let mut out = outputs.lend_shaped("depth", &[&[ne, na], &[ne, na], &[na], &[ne]])?;
-        *out.header_mut() = *radar.header();
+        let mut out = DepthImage::lend(
+            outputs,
+            "depth",
+            *radar.header(),
+            vol.azimuth(),
+            vol.elevation(),
+        )?;
         self.mask.clear();
         self.mask.extend(
             self.result
@@ -129,12 +134,6 @@ impl Plugin for DepthNetNode {
         {
             *d = if v != 0 { x } else { self.empty };
         }
-        out.tensor_mut::<f32>("azimuth")?
-            .data_mut()
-            .copy_from_slice(vol.azimuth());
-        out.tensor_mut::<f32>("elevation")?
-            .data_mut()
-            .copy_from_slice(vol.elevation());
         outputs.send("depth", out)?;
 
         let mut out = outputs.lend_shaped("prob", &[&[nr, ne, na], &[nr], &[na], &[ne]])?;

@@ -113,8 +113,8 @@ impl Plugin for RangeClassifierNode {
                 Box::new(move |s| s < threshold)
             }
         };
-        let mut out = outputs.lend_shaped("depth", &[&[ne, na], &[ne, na], &[na], &[ne]])?;
-        *out.header_mut() = *dmsg.header();
+        let mut out =
+            DepthImage::lend(outputs, "depth", *dmsg.header(), d.azimuth(), d.elevation())?;
         {
             let mut valid = out.tensor_mut::<u8>("valid")?;
             for (v, &s) in valid.data_mut().iter_mut().zip(&self.score) {
@@ -127,12 +127,6 @@ impl Plugin for RangeClassifierNode {
                 *o = if in_range(s) { x } else { self.empty };
             }
         }
-        out.tensor_mut::<f32>("azimuth")?
-            .data_mut()
-            .copy_from_slice(d.azimuth());
-        out.tensor_mut::<f32>("elevation")?
-            .data_mut()
-            .copy_from_slice(d.elevation());
         outputs.send("depth", out)?;
         Ok(Flow::Continue)
     }

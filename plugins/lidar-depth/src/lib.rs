@@ -121,14 +121,13 @@ impl Plugin for LidarDepth {
         let cloud = PointCloud::view(lidar)?;
         let (ne, na, _) = vol.dims();
         let r_max = vol.range().last().copied().unwrap_or(0.0);
-        let mut out = outputs.lend_shaped("depth", &[&[ne, na], &[ne, na], &[na], &[ne]])?;
-        *out.header_mut() = *radar.header();
-        out.tensor_mut::<f32>("azimuth")?
-            .data_mut()
-            .copy_from_slice(vol.azimuth());
-        out.tensor_mut::<f32>("elevation")?
-            .data_mut()
-            .copy_from_slice(vol.elevation());
+        let mut out = DepthImage::lend(
+            outputs,
+            "depth",
+            *radar.header(),
+            vol.azimuth(),
+            vol.elevation(),
+        )?;
         // depth and valid are two tensors of one buffer: project into depth
         // with the mask in a scratch buffer, then copy the mask in.
         self.mask.resize(ne * na, 0);
