@@ -15,8 +15,8 @@ Two GTSAM set-ups per update:
   factors, not GTSAM's C++ factor speed.
 - `gtsam-native`: the nearest graph made of GTSAM's own C++ factors: Prior
   and Between on Pose3, OrientedPlane3Factor with planes as world landmarks
-  (initialised from the exported start), no structural factors (GTSAM has
-  none built in) and no robust kernel (its Python binding of
+  (initialised from the exported start), no structural and no Doppler
+  translation factors (GTSAM has neither built in) and no robust kernel (its Python binding of
   OrientedPlane3Factor takes a Gaussian noise model only). Its error uses GTSAM's plane metric, so only its time
   is comparable, as a reference for compiled factors on a graph of that size.
 
@@ -80,6 +80,11 @@ def residual(f, P, L):
         rz, ri, rj = z.rotation().matrix(), ti.rotation().matrix(), tj.rotation().matrix()
         rt = rz.T @ (ri.T @ (tj.translation() - ti.translation()) - z.translation())
         return np.concatenate([rt, so3_log(rz.T @ ri.T @ rj)])
+    if t == "doppler":
+        ti, tj = P(f["from"]), P(f["to"])
+        w = np.asarray(f["sqrt_information"], dtype=float).reshape(3, 3)
+        local = ti.rotation().matrix().T @ (tj.translation() - ti.translation())
+        return w @ (local - np.asarray(f["measured"], dtype=float))
     if t == "plane":
         pib = L(f["plane"])
         if f["base"] == f["pose"]:
@@ -116,7 +121,7 @@ def factor_keys(f):
     t = f["type"]
     if t == "prior":
         return [pose_key(f["pose"])], []
-    if t == "odometry":
+    if t in ("odometry", "doppler"):
         return [pose_key(f["from"]), pose_key(f["to"])], []
     if t == "plane":
         ps = [] if f["base"] == f["pose"] else sorted({f["base"], f["pose"]})

@@ -35,6 +35,7 @@ pub fn builtin_registry() -> PluginRegistry {
         .register::<radarflow_plugin_velocity_eval::PoseVelocity>()
         .register::<radarflow_plugin_noisy_odometry::NoisyOdometry>()
         .register::<radarflow_plugin_plane_slam::PlaneSlamPlugin>()
+        .register::<radarflow_plugin_plane_slam::PlaneDopplerSlamPlugin>()
         .register::<radarflow_plugin_trajectory_eval::TrajectoryEval>()
         .register::<radarflow_plugin_depth_net::DepthNetNode>()
         .register::<radarflow_plugin_depth_net::RangeClassifierNode>();

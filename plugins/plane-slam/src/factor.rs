@@ -11,6 +11,11 @@
 //! - [`FactorKind::Perpendicular`] / [`FactorKind::Parallel`]: structural
 //!   constraints (eq. 6.12-6.13) on the normals of two planes in their base
 //!   poses, `m = R1^T R2 n2`: `r = n1 . m` or `r = n1 x m`.
+//! - [`FactorKind::DopplerTranslation`]: the translation between two poses
+//!   measured by integrating the radar's Doppler ego velocity over the
+//!   frames between them, in the earlier pose's frame:
+//!   `r = L^T (Ri^T (tj - ti) - d)` with `L L^T` the information matrix
+//!   (the residual is whitened by the factor itself; its sigmas are 1).
 
 use crate::lie::{right_jacobian_inverse, skew, so3_log};
 use crate::plane::{Plane, right_matrix, s3_log_with_jacobian};
@@ -92,6 +97,21 @@ pub enum FactorKind {
         /// Second plane and its base pose.
         b: (usize, usize),
     },
+    /// Translation from pose `from` to pose `to`, in `from`'s frame, from
+    /// the integrated Doppler velocity (no rotation part: the velocity says
+    /// nothing about it).
+    DopplerTranslation {
+        /// Earlier pose.
+        from: usize,
+        /// Later pose.
+        to: usize,
+        /// Measured `R_from^T (t_to - t_from)`, m.
+        measured: Vector3<f64>,
+        /// Square-root information `W` (3x3, `W^T W = Sigma^-1`): the
+        /// residual is `W (R_from^T (t_to - t_from) - measured)`, so a full
+        /// covariance fits the solver's per-component sigmas (all 1).
+        sqrt_information: Matrix3<f64>,
+    },
 }
 
 /// A factor: measurement, per-component standard deviations, robust kernel.
@@ -172,7 +192,9 @@ impl Factor {
     pub fn dim(&self) -> usize {
         match self.kind {
             FactorKind::PosePrior { .. } | FactorKind::Odometry { .. } => 6,
-            FactorKind::PlaneObservation { .. } | FactorKind::Parallel { .. } => 3,
+            FactorKind::PlaneObservation { .. }
+            | FactorKind::Parallel { .. }
+            | FactorKind::DopplerTranslation { .. } => 3,
             FactorKind::Perpendicular { .. } => 1,
         }
     }
@@ -181,7 +203,10 @@ impl Factor {
     pub fn keys(&self) -> Vec<VarKey> {
         let mut k = match self.kind {
             FactorKind::PosePrior { pose, .. } => vec![VarKey::Pose(pose)],
-            FactorKind::Odometry { from, to, .. } => vec![VarKey::Pose(from), VarKey::Pose(to)],
+            FactorKind::Odometry { from, to, .. }
+            | FactorKind::DopplerTranslation { from, to, .. } => {
+                vec![VarKey::Pose(from), VarKey::Pose(to)]
+            }
             FactorKind::PlaneObservation {
                 base, pose, plane, ..
             } => vec![VarKey::Pose(base), VarKey::Pose(pose), VarKey::Plane(plane)],
@@ -261,6 +286,31 @@ impl Factor {
                 let mut r = DVector::zeros(6);
                 r.rows_mut(0, 3).copy_from(&rt);
                 r.rows_mut(3, 3).copy_from(&rr);
+                (r, blocks)
+            }
+            FactorKind::DopplerTranslation {
+                from,
+                to,
+                measured,
+                sqrt_information: w,
+            } => {
+                let (ti, tj) = (&v.poses[*from], &v.poses[*to]);
+                let ri = ti.rotation.to_rotation_matrix().into_inner();
+                let rj = tj.rotation.to_rotation_matrix().into_inner();
+                let local = ri.transpose() * (tj.translation.vector - ti.translation.vector);
+                let r = DVector::from_column_slice((w * (local - measured)).as_slice());
+                if !jacobians {
+                    return (r, blocks);
+                }
+                // t' = t + R rho, R' = R Exp(phi): d local = -rho_i +
+                // skew(local) phi_i + Ri^T Rj rho_j.
+                let mut j = DMatrix::zeros(3, 12);
+                j.view_mut((0, 0), (3, 3)).copy_from(&(-w));
+                j.view_mut((0, 3), (3, 3)).copy_from(&(w * skew(&local)));
+                j.view_mut((0, 6), (3, 3))
+                    .copy_from(&(w * ri.transpose() * rj));
+                push_block(&mut blocks, 3, VarKey::Pose(*from), &j, 0);
+                push_block(&mut blocks, 3, VarKey::Pose(*to), &j, 6);
                 (r, blocks)
             }
             FactorKind::PlaneObservation {
@@ -434,7 +484,7 @@ impl Factor {
 mod tests {
     use super::*;
     use crate::lie::retract_pose;
-    use nalgebra::{Translation3, UnitQuaternion, Vector6};
+    use nalgebra::{Point3, Translation3, UnitQuaternion, Vector6};
 
     fn pose(t: [f64; 3], r: [f64; 3]) -> Isometry3<f64> {
         Isometry3::from_parts(
@@ -574,6 +624,48 @@ mod tests {
             ),
             &v,
         );
+    }
+
+    #[test]
+    fn doppler_translation_jacobians_match_finite_differences() {
+        let v = values();
+        // A full (correlated) square-root information, as from a rotated
+        // covariance.
+        let w = Matrix3::new(8.0, 1.5, -0.7, 0.0, 5.0, 2.0, 0.0, 0.0, 12.0);
+        for (from, to) in [(0, 1), (2, 0), (1, 2)] {
+            let f = Factor {
+                kind: FactorKind::DopplerTranslation {
+                    from,
+                    to,
+                    measured: Vector3::new(1.2, 0.4, -0.1),
+                    sqrt_information: w,
+                },
+                sigmas: vec![1.0; 3],
+                kernel: RobustKernel::None,
+            };
+            check_jacobians(&f, &v);
+        }
+    }
+
+    #[test]
+    fn a_doppler_translation_is_exact_for_the_true_motion_and_ignores_rotation_of_the_later_pose() {
+        let mut v = values();
+        let local = v.poses[0].inverse() * Point3::from(v.poses[1].translation.vector);
+        let f = Factor {
+            kind: FactorKind::DopplerTranslation {
+                from: 0,
+                to: 1,
+                measured: local.coords,
+                sqrt_information: Matrix3::identity() * 10.0,
+            },
+            sigmas: vec![1.0; 3],
+            kernel: RobustKernel::None,
+        };
+        assert!(f.whitened_residual(&v).norm() < 1e-12);
+        v.poses[1].rotation = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.2, 1.0));
+        assert!(f.whitened_residual(&v).norm() < 1e-12);
+        v.poses[1].translation.vector.x += 0.1;
+        assert!(f.whitened_residual(&v).norm() > 0.5);
     }
 
     #[test]

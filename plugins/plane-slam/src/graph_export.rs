@@ -4,7 +4,8 @@
 //!
 //! One object per update (JSON lines): `poses` [[x, y, z, qx, qy, qz, qw]],
 //! `planes` [[a, b, c, d]] (each in its base pose's frame), and `factors`,
-//! each with `type` (prior, odometry, plane, perpendicular, parallel), its
+//! each with `type` (prior, odometry, plane, perpendicular, parallel,
+//! doppler: `measured` [x, y, z] and `sqrt_information` 3x3 row-major), its
 //! variables, measurement, `sigmas` and `kernel` ({"kind": "huber", "k": 1.345}),
 //! plus `ours`: our solver's report on it.
 
@@ -14,7 +15,7 @@ use crate::factor_graph::FactorGraph;
 use crate::plane::Plane;
 use crate::robust_kernel::RobustKernel;
 use crate::solver::SolveReport;
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector4};
+use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector4};
 use serde_json::{Value, json};
 
 /// Why an exported graph cannot be read back.
@@ -129,6 +130,16 @@ pub fn import_graph(v: &Value) -> Result<(FactorGraph, Values), GraphImportError
                 a: pair(&f["a"], &at("a"))?,
                 b: pair(&f["b"], &at("b"))?,
             },
+            "doppler" => {
+                let d = floats(&f["measured"], &at("measured"), 3)?;
+                let w = floats(&f["sqrt_information"], &at("sqrt_information"), 9)?;
+                FactorKind::DopplerTranslation {
+                    from: index(&f["from"], &at("from"))?,
+                    to: index(&f["to"], &at("to"))?,
+                    measured: Vector3::new(d[0], d[1], d[2]),
+                    sqrt_information: Matrix3::from_row_slice(&w),
+                }
+            }
             other => return Err(GraphImportError::UnknownFactor(other.to_string())),
         };
         let kernel: RobustKernel = serde_json::from_value(f["kernel"].clone())
@@ -189,6 +200,18 @@ pub fn export_graph(
                 FactorKind::Parallel { a, b } => {
                     json!({"type": "parallel", "a": [a.0, a.1], "b": [b.0, b.1]})
                 }
+                FactorKind::DopplerTranslation {
+                    from,
+                    to,
+                    measured,
+                    sqrt_information,
+                } => {
+                    let rows: Vec<f64> = (0..3)
+                        .flat_map(|r| (0..3).map(move |c| sqrt_information[(r, c)]))
+                        .collect();
+                    json!({"type": "doppler", "from": from, "to": to,
+                           "measured": measured.as_slice(), "sqrt_information": rows})
+                }
             };
             v["sigmas"] = json!(f.sigmas);
             v["kernel"] = json!(f.kernel);
@@ -207,7 +230,6 @@ pub fn export_graph(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Vector3;
 
     #[test]
     fn every_factor_kind_is_exported_with_its_noise() {
@@ -235,6 +257,12 @@ mod tests {
                 a: (0, 0),
                 b: (1, 1),
             },
+            FactorKind::DopplerTranslation {
+                from: 0,
+                to: 1,
+                measured: Vector3::new(1.0, 0.2, -0.1),
+                sqrt_information: Matrix3::new(9.0, 1.0, 0.0, 0.0, 7.0, -2.0, 0.0, 0.0, 11.0),
+            },
         ] {
             g.add(Factor {
                 kind,
@@ -255,7 +283,14 @@ mod tests {
             .collect();
         assert_eq!(
             types,
-            ["prior", "odometry", "plane", "perpendicular", "parallel"]
+            [
+                "prior",
+                "odometry",
+                "plane",
+                "perpendicular",
+                "parallel",
+                "doppler"
+            ]
         );
         assert_eq!(v["factors"][2]["kernel"]["kind"], "huber");
         assert_eq!(
@@ -263,6 +298,7 @@ mod tests {
             plane.coords()[3]
         );
         assert_eq!(v["poses"][1][6], 1.0);
+        assert_eq!(v["factors"][5]["sqrt_information"][5], -2.0, "row-major");
         assert_eq!(v["update"], 3);
         let (back, start) = import_graph(&v).unwrap();
         // Equal up to the renormalisation of planes on reading (an ulp).

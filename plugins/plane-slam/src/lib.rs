@@ -3,6 +3,7 @@
 #![warn(missing_docs)]
 
 pub mod association;
+pub mod doppler_integration;
 pub mod factor;
 pub mod factor_graph;
 pub mod graph_export;
@@ -16,4 +17,4 @@ pub mod plugin;
 pub mod robust_kernel;
 pub mod solver;
 
-pub use plugin::PlaneSlamPlugin;
+pub use plugin::{PlaneDopplerSlamPlugin, PlaneSlamPlugin};

@@ -8,8 +8,17 @@
 //! pose is its keyframe's optimised pose composed with the odometry from
 //! the keyframe to the frame; frames after the latest keyframe hang off it
 //! until their own submap closes.
+//!
+//! Frames added with [`PlaneSlam::add_frame_with_velocity`] also carry the
+//! radar's Doppler ego velocity; it is integrated between keyframes
+//! ([`crate::doppler_integration`]) into a translation factor beside the
+//! odometry factor, which constrains what planes cannot: motion along a
+//! hallway.
 
 use crate::association::{AssociationParams, PlaneWithCentre, associate, normal_angle};
+use crate::doppler_integration::{
+    DopplerIntegrator, IntegrationError, IntegrationParams, VelocitySample,
+};
 use crate::factor::{Factor, FactorKind, Values};
 use crate::factor_graph::FactorGraph;
 use crate::graph_export::export_graph;
@@ -51,6 +60,9 @@ pub struct SlamParams {
     pub solver: LevenbergMarquardt,
     /// Keep every update's graph for export.
     pub record_graphs: bool,
+    /// Integration of Doppler velocities into translation factors (used
+    /// by frames added with [`PlaneSlam::add_frame_with_velocity`]).
+    pub doppler: IntegrationParams,
 }
 
 impl Default for SlamParams {
@@ -69,6 +81,7 @@ impl Default for SlamParams {
             kernel: RobustKernel::Huber(1.345),
             solver: LevenbergMarquardt::default(),
             record_graphs: false,
+            doppler: IntegrationParams::default(),
         }
     }
 }
@@ -78,12 +91,15 @@ impl Default for SlamParams {
 pub enum SlamError {
     /// The optimiser failed.
     Solve(SolveError),
+    /// A frame's velocity could not be integrated.
+    Doppler(IntegrationError),
 }
 
 impl std::fmt::Display for SlamError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Solve(e) => write!(f, "optimisation failed: {e}"),
+            Self::Doppler(e) => write!(f, "Doppler integration: {e}"),
         }
     }
 }
@@ -118,6 +134,9 @@ pub struct UpdateRecord {
     pub planes: usize,
     /// Factors in the graph.
     pub factors: usize,
+    /// Whether a Doppler translation factor joined this keyframe to the
+    /// previous one.
+    pub doppler_factor: bool,
     /// The solve.
     pub solve: SolveReport,
 }
@@ -142,6 +161,10 @@ pub struct PlaneSlam {
     pending: usize,
     updates: Vec<UpdateRecord>,
     exported: Vec<serde_json::Value>,
+    /// Present once a frame came with a velocity.
+    doppler: Option<DopplerIntegrator>,
+    /// Whether the latest keyframe got a Doppler factor.
+    doppler_added: bool,
 }
 
 const POINTS_PER_SIGHTING: usize = 300;
@@ -167,6 +190,8 @@ impl PlaneSlam {
             pending: 0,
             updates: Vec::new(),
             exported: Vec::new(),
+            doppler: None,
+            doppler_added: false,
         }
     }
 
@@ -194,6 +219,26 @@ impl PlaneSlam {
             self.close_submap()?;
         }
         Ok(self.frame_pose(self.frames.len() - 1))
+    }
+
+    /// Adds one frame as [`PlaneSlam::add_frame`] does, with its stamp
+    /// (seconds, increasing) and the radar's ego velocity for it (sensor
+    /// frame; `None` where the estimate is unusable). Between keyframes the
+    /// velocities, rotated by the odometry's orientation, are integrated
+    /// into a Doppler translation factor.
+    pub fn add_frame_with_velocity(
+        &mut self,
+        odometry: Isometry3<f64>,
+        points: &[Point3<f64>],
+        stamp: f64,
+        velocity: Option<VelocitySample>,
+    ) -> Result<Isometry3<f64>, SlamError> {
+        let params = self.params.doppler;
+        self.doppler
+            .get_or_insert_with(|| DopplerIntegrator::new(params))
+            .add(stamp, odometry.rotation, velocity)
+            .map_err(SlamError::Doppler)?;
+        self.add_frame(odometry, points)
     }
 
     /// Ends the stream: a last partial submap of at least half the size is
@@ -324,6 +369,25 @@ impl PlaneSlam {
                 sigmas: vec![st, st, st, sr, sr, sr],
                 kernel: RobustKernel::None,
             });
+        }
+        // The interval since the previous keyframe (none before the first).
+        let integrated = self.doppler.as_mut().and_then(|d| d.take());
+        self.doppler_added = false;
+        if k > 0
+            && let Some(t) = integrated
+            && let Some(w) = t.sqrt_information()
+        {
+            self.graph.add(Factor {
+                kind: FactorKind::DopplerTranslation {
+                    from: k - 1,
+                    to: k,
+                    measured: t.displacement,
+                    sqrt_information: w,
+                },
+                sigmas: vec![1.0; 3],
+                kernel: RobustKernel::None,
+            });
+            self.doppler_added = true;
         }
         self.keyframe_odometry.push(anchor_odometry);
         self.keyframe_frame.push(self.frames.len() - 1);
@@ -459,6 +523,7 @@ impl PlaneSlam {
             poses: self.values.poses.len(),
             planes: self.values.planes.len(),
             factors: self.graph.factors.len(),
+            doppler_factor: self.doppler_added,
             solve,
         });
         Ok(())

@@ -3,15 +3,22 @@
 //! smoothed trajectory (TUM), a picture of the planes coloured by id with
 //! the trajectory, the per-update solve records and, on request, every
 //! update's factor graph (JSON lines, for benches/gtsam_plane_slam.py).
+//!
+//! `plane-doppler-slam` is the same plugin with a third input, `velocity`
+//! (the `doppler-velocity` radar-frame estimate with its covariance), whose
+//! per-frame velocities are integrated into a translation factor between
+//! consecutive keyframes. The graph language has no optional inputs, hence
+//! two registered names over one implementation.
 
 use crate::association::AssociationParams;
+use crate::doppler_integration::{IntegrationParams, VelocitySample};
 use crate::levenberg_marquardt::LevenbergMarquardt;
 use crate::plane_extraction::RansacParams;
 use crate::plane_slam_system::{PlaneSlam, SlamParams};
 use crate::robust_kernel::RobustKernel;
 use nalgebra::{Isometry3, Point3};
 use radarflow_core::kinds::pose_isometry::{isometry_of, pose_of};
-use radarflow_core::kinds::{DepthImage, PlaneSet, Pose};
+use radarflow_core::kinds::{DepthImage, PlaneSet, Pose, Velocity, VelocityQuality};
 use radarflow_core::prelude::*;
 use radarflow_plugin_trajectory_eval::canvas::{Canvas, palette};
 use radarflow_plugin_trajectory_eval::tum::write_tum;
@@ -21,14 +28,22 @@ use std::path::{Path, PathBuf};
 /// Most planes on the `planes` port.
 pub const MAX_PLANES: usize = 1024;
 
-/// The `plane-slam` plugin.
-pub struct PlaneSlamPlugin {
+/// The plane SLAM plugin; `DOPPLER` says whether it has the `velocity`
+/// input.
+pub struct PlaneSlamNode<const DOPPLER: bool> {
     id: String,
     slam: PlaneSlam,
     out_dir: Option<PathBuf>,
     export_graphs: bool,
     stamps: Vec<f64>,
+    /// Frames whose velocity was not usable (quality flag or values).
+    unusable_velocities: usize,
 }
+
+/// `plane-slam`: depth + odometry.
+pub type PlaneSlamPlugin = PlaneSlamNode<false>;
+/// `plane-doppler-slam`: depth + odometry + Doppler velocity.
+pub type PlaneDopplerSlamPlugin = PlaneSlamNode<true>;
 
 fn float(name: &str, default: f64, lo: f64, hi: f64, doc: &str) -> ParamSpec {
     ParamSpec::optional(name, ParamKind::Float, ParamValue::Float(default), doc).with_range(lo, hi)
@@ -69,16 +84,29 @@ fn slam_params(p: &Params) -> Result<SlamParams, PluginError> {
             ..d.solver
         },
         record_graphs: p.bool("export_graphs")?,
+        doppler: IntegrationParams {
+            covariance_scale: p.f64("velocity_covariance_scale")?,
+            heading_sigma: p.f64("velocity_heading_sigma")?,
+            floor_sigma: p.f64("velocity_floor_sigma")?,
+        },
     })
 }
 
-impl Plugin for PlaneSlamPlugin {
+impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
     fn descriptor() -> PluginDescriptor {
         let d = SlamParams::default();
-        PluginDescriptor::new(
-            "plane-slam",
-            "SLAM with infinite planes: submaps, RANSAC planes, relative S^3 plane factors, structural constraints, LM.",
-        )
+        let (name, summary) = if DOPPLER {
+            (
+                "plane-doppler-slam",
+                "Plane SLAM plus Doppler translation factors from the radar's ego velocity between keyframes.",
+            )
+        } else {
+            (
+                "plane-slam",
+                "SLAM with infinite planes: submaps, RANSAC planes, relative S^3 plane factors, structural constraints, LM.",
+            )
+        };
+        let desc = PluginDescriptor::new(name, summary)
         .version(env!("CARGO_PKG_VERSION"))
         .doc(
             "Thesis section 6.3. Every `submap_frames` frames, the depth points of those frames, \
@@ -93,7 +121,13 @@ impl Plugin for PlaneSlamPlugin {
              `planes`: the plane map in the world frame (n.x + d = 0, ids stable). With `out_dir`: \
              `slam.tum` (the smoothed trajectory after the last update), `planes.png` (top-down, \
              plane inliers coloured by id, trajectory black), `updates.json` (per-update sizes \
-             and solve times) and with `export_graphs` `factor_graphs.jsonl`.",
+             and solve times) and with `export_graphs` `factor_graphs.jsonl`. \
+             `plane-doppler-slam` adds input `velocity` (doppler-velocity's radar-frame `velocity`, \
+             same frames): its velocities, rotated by the odometry's orientation, are integrated \
+             (trapezoid) between keyframes into a translation factor with the propagated \
+             covariance (times `velocity_covariance_scale`, plus the heading error \
+             `velocity_heading_sigma` and a floor); frames flagged other than good or zero-velocity \
+             break the integration (no factor for the submaps next to them).",
         )
         .param(int("submap_frames", d.submap_frames as i64, 1.0, 1e4, "frames per submap"))
         .param(float("voxel_size", d.voxel_size, 0.01, 10.0, "submap voxel edge, m"))
@@ -119,10 +153,26 @@ impl Plugin for PlaneSlamPlugin {
         .param(int("seed", 0, 0.0, 9e15, "RANSAC seed"))
         .param(ParamSpec::optional("out_dir", ParamKind::String, ParamValue::String(String::new()), "folder of the end-of-stream files (empty: none)"))
         .param(ParamSpec::optional("export_graphs", ParamKind::Bool, ParamValue::Bool(false), "write every update's factor graph to out_dir/factor_graphs.jsonl"))
+        .param(float("velocity_covariance_scale", d.doppler.covariance_scale, 1e-6, 1e6, "plane-doppler-slam: multiplies each frame's velocity covariance"))
+        .param(float("velocity_heading_sigma", d.doppler.heading_sigma, 0.0, 10.0, "plane-doppler-slam: odometry heading error used to rotate the velocities, rad per metre"))
+        .param(float("velocity_floor_sigma", d.doppler.floor_sigma, 1e-6, 10.0, "plane-doppler-slam: sigma added to every axis of a Doppler translation, m"))
         .input(PortSpec::new("depth", DepthImage::schema(None, None), "depth image (lidar-depth, cfar or the learned net)"))
-        .input(PortSpec::new("odometry", Pose::schema(), "odometry T_odom<-sensor for the same frame"))
-        .output(PortSpec::new("pose", Pose::schema(), "the frame's pose estimate T_world<-sensor"))
-        .output(PortSpec::new("planes", PlaneSet::schema(Some(MAX_PLANES)), "plane map, world frame"))
+        .input(PortSpec::new("odometry", Pose::schema(), "odometry T_odom<-sensor for the same frame"));
+        let desc = if DOPPLER {
+            desc.input(PortSpec::new("velocity", Velocity::schema(), "the radar's ego velocity in its own frame (doppler-velocity `velocity`), same frame"))
+        } else {
+            desc
+        };
+        desc.output(PortSpec::new(
+            "pose",
+            Pose::schema(),
+            "the frame's pose estimate T_world<-sensor",
+        ))
+        .output(PortSpec::new(
+            "planes",
+            PlaneSet::schema(Some(MAX_PLANES)),
+            "plane map, world frame",
+        ))
     }
 
     fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
@@ -131,12 +181,13 @@ impl Plugin for PlaneSlamPlugin {
         if export_graphs && out.is_empty() {
             return Err(PluginError::new("param `export_graphs` needs `out_dir`"));
         }
-        Ok(PlaneSlamPlugin {
+        Ok(PlaneSlamNode {
             id: ctx.node_id.clone(),
             slam: PlaneSlam::new(slam_params(params)?),
             out_dir: (!out.is_empty()).then(|| ctx.resolve_path(out)),
             export_graphs,
             stamps: Vec::new(),
+            unusable_velocities: 0,
         })
     }
 
@@ -150,11 +201,20 @@ impl Plugin for PlaneSlamPlugin {
             .points()
             .map(|p| Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
             .collect();
-        let pose = self
-            .slam
-            .add_frame(odometry, &points)
-            .map_err(|e| PluginError::new(e.to_string()))?;
-        self.stamps.push(depth_msg.header().stamp_ns as f64 * 1e-9);
+        let stamp = depth_msg.header().stamp_ns as f64 * 1e-9;
+        let pose = if DOPPLER {
+            let v = Velocity::read(inputs.require("velocity")?)?;
+            let sample = usable_velocity(&v);
+            if sample.is_none() {
+                self.unusable_velocities += 1;
+            }
+            self.slam
+                .add_frame_with_velocity(odometry, &points, stamp, sample)
+        } else {
+            self.slam.add_frame(odometry, &points)
+        }
+        .map_err(|e| PluginError::new(e.to_string()))?;
+        self.stamps.push(stamp);
 
         let mut msg = outputs.lend("pose")?;
         *msg.header_mut() = *depth_msg.header();
@@ -199,6 +259,8 @@ impl Plugin for PlaneSlamPlugin {
             keyframes = self.slam.values().poses.len(),
             planes = self.slam.values().planes.len(),
             factors = self.slam.graph().factors.len(),
+            doppler_factors = updates.iter().filter(|u| u.doppler_factor).count(),
+            unusable_velocities = self.unusable_velocities,
             "plane-slam done: {} updates, solve {:.2} ms mean, {:.2} ms max",
             updates.len(),
             solve.iter().sum::<f64>() / solve.len().max(1) as f64,
@@ -212,7 +274,25 @@ impl Plugin for PlaneSlamPlugin {
     }
 }
 
-impl PlaneSlamPlugin {
+/// The sample of a velocity message, or `None` where the estimator flagged
+/// it (too few points, degenerate) or its values are not a velocity with a
+/// covariance.
+fn usable_velocity(v: &Velocity) -> Option<VelocitySample> {
+    if !matches!(
+        v.quality,
+        VelocityQuality::Good | VelocityQuality::ZeroVelocity
+    ) {
+        return None;
+    }
+    let c = &v.covariance;
+    VelocitySample::new(
+        nalgebra::Vector3::from(v.velocity),
+        nalgebra::Matrix3::from_fn(|r, k| c[r][k]),
+    )
+    .ok()
+}
+
+impl<const DOPPLER: bool> PlaneSlamNode<DOPPLER> {
     fn write_results(&self, dir: &Path) -> Result<(), Box<dyn std::error::Error>> {
         std::fs::create_dir_all(dir)?;
         let trajectory = self.slam.trajectory();
