@@ -9,12 +9,13 @@
 //!
 //! `--export` writes the factor graph of every update of the first sequence
 //! (for benches/gtsam_plane_slam.py). `PLANE_SLAM_SET="key=value,..."`
-//! overrides SLAM parameters (see `set`).
+//! overrides SLAM parameters (see `set`; `octree=1` builds the submaps in
+//! the occupancy octree).
 
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 use radarflow_plugin_lidar_depth::project;
 use radarflow_plugin_noisy_odometry::drift_model::{DriftParams, DriftingOdometry};
-use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
+use radarflow_plugin_plane_slam::plane_slam_system::{LocalMapKind, PlaneSlam, SlamParams};
 use radarflow_plugin_sim::simulator::{SimOptions, Simulator};
 use radarflow_plugin_trajectory_eval::report::{EvaluationReport, evaluate, markdown};
 
@@ -127,6 +128,13 @@ fn set(p: &mut SlamParams, kv: &str) -> Result<(), String> {
     match k {
         "submap_frames" => p.submap_frames = f as usize,
         "voxel_size" => p.voxel_size = f,
+        "octree" => {
+            p.local_map = if f != 0.0 {
+                LocalMapKind::Octree
+            } else {
+                LocalMapKind::VoxelPoints
+            }
+        }
         "max_range" => p.max_range = f,
         "ransac_threshold" => p.ransac.distance_threshold = f,
         "min_inliers" => p.ransac.min_inliers = f as usize,

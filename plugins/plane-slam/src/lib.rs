@@ -10,6 +10,7 @@ pub mod graph_export;
 pub mod levenberg_marquardt;
 pub mod lie;
 pub mod local_map;
+pub mod octree_local_map;
 pub mod plane;
 pub mod plane_extraction;
 pub mod plane_slam_system;

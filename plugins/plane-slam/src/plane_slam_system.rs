@@ -24,11 +24,36 @@ use crate::factor_graph::FactorGraph;
 use crate::graph_export::export_graph;
 use crate::levenberg_marquardt::LevenbergMarquardt;
 use crate::local_map::{LocalMap, VoxelPointMap};
+use crate::octree_local_map::OctreeLocalMap;
 use crate::plane_extraction::{RansacParams, extract_planes};
 use crate::robust_kernel::RobustKernel;
 use crate::solver::{GraphSolver, SolveError, SolveReport};
 use nalgebra::{Isometry3, Point3, Vector3};
+use radarflow_plugin_occupancy_mapper::SensorModel;
 use serde::Serialize;
+
+/// Which [`LocalMap`] the submaps are built in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LocalMapKind {
+    /// [`VoxelPointMap`]: the mean point of every hit voxel.
+    VoxelPoints,
+    /// [`OctreeLocalMap`]: occupied voxel centres of the mapper library's
+    /// occupancy octree (free space along the rays clears transients).
+    Octree,
+}
+
+impl std::str::FromStr for LocalMapKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "voxel" => Ok(Self::VoxelPoints),
+            "octree" => Ok(Self::Octree),
+            other => Err(format!(
+                "unknown local map `{other}` (expected voxel or octree)"
+            )),
+        }
+    }
+}
 
 /// Everything that can be tuned.
 #[derive(Clone, Debug, PartialEq)]
@@ -37,6 +62,8 @@ pub struct SlamParams {
     pub submap_frames: usize,
     /// Voxel edge of the submap, m.
     pub voxel_size: f64,
+    /// The submap's map.
+    pub local_map: LocalMapKind,
     /// Depth points farther than this are not used, m.
     pub max_range: f64,
     /// Plane extraction.
@@ -70,6 +97,7 @@ impl Default for SlamParams {
         SlamParams {
             submap_frames: 8,
             voxel_size: 0.1,
+            local_map: LocalMapKind::VoxelPoints,
             max_range: 7.5,
             ransac: RansacParams::default(),
             association: AssociationParams::default(),
@@ -170,9 +198,20 @@ pub struct PlaneSlam {
 const POINTS_PER_SIGHTING: usize = 300;
 
 impl PlaneSlam {
-    /// A system with the voxel submap.
+    /// A system with the submap `params.local_map` (an octree with a
+    /// voxel size it refuses falls back to the voxel point set; the plugin
+    /// checks the size first).
     pub fn new(params: SlamParams) -> PlaneSlam {
-        let map = Box::new(VoxelPointMap::new(params.voxel_size, 1));
+        let voxel: Box<dyn LocalMap + Send> = Box::new(VoxelPointMap::new(params.voxel_size, 1));
+        let map = match params.local_map {
+            LocalMapKind::VoxelPoints => voxel,
+            LocalMapKind::Octree => {
+                match OctreeLocalMap::new(params.voxel_size, SensorModel::default()) {
+                    Ok(m) => Box::new(m),
+                    Err(_) => voxel,
+                }
+            }
+        };
         PlaneSlam::with_map(params, map)
     }
 

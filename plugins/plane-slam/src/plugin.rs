@@ -14,7 +14,7 @@ use crate::association::AssociationParams;
 use crate::doppler_integration::{IntegrationParams, VelocitySample};
 use crate::levenberg_marquardt::LevenbergMarquardt;
 use crate::plane_extraction::RansacParams;
-use crate::plane_slam_system::{PlaneSlam, SlamParams};
+use crate::plane_slam_system::{LocalMapKind, PlaneSlam, SlamParams};
 use crate::robust_kernel::RobustKernel;
 use nalgebra::{Isometry3, Point3};
 use radarflow_core::kinds::pose_isometry::{isometry_of, pose_of};
@@ -60,6 +60,7 @@ fn slam_params(p: &Params) -> Result<SlamParams, PluginError> {
     Ok(SlamParams {
         submap_frames: p.usize("submap_frames")?,
         voxel_size: p.f64("voxel_size")?,
+        local_map: p.str("local_map")?.parse().map_err(PluginError::new)?,
         max_range: p.f64("max_range")?,
         ransac: RansacParams {
             distance_threshold: p.f64("ransac_threshold")?,
@@ -131,6 +132,10 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         )
         .param(int("submap_frames", d.submap_frames as i64, 1.0, 1e4, "frames per submap"))
         .param(float("voxel_size", d.voxel_size, 0.01, 10.0, "submap voxel edge, m"))
+        .param(
+            ParamSpec::optional("local_map", ParamKind::String, ParamValue::String(local_map_name(d.local_map).into()), "submap: voxel (mean point per hit voxel) or octree (occupied voxel centres of the occupancy octree)")
+                .with_choices(&["voxel", "octree"]),
+        )
         .param(float("max_range", d.max_range, 0.1, 1e3, "depth points farther are ignored, m"))
         .param(float("ransac_threshold", d.ransac.distance_threshold, 1e-4, 10.0, "RANSAC inlier distance, m"))
         .param(int("ransac_iterations", d.ransac.iterations as i64, 1.0, 1e6, "RANSAC hypotheses per plane"))
@@ -271,6 +276,13 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         };
         self.write_results(dir)
             .map_err(|e| PluginError::new(format!("{}: {e}", dir.display())))
+    }
+}
+
+fn local_map_name(k: LocalMapKind) -> &'static str {
+    match k {
+        LocalMapKind::VoxelPoints => "voxel",
+        LocalMapKind::Octree => "octree",
     }
 }
 
