@@ -1,0 +1,107 @@
+//! The ATE table of graphs/slam_ate_eval.toml runs: for each run folder
+//! (its `out/slam_ate`), each SLAM variant's sub-folder holds `truth.tum`,
+//! `odometry.tum`, `estimate.tum` (the online pose stream, written by
+//! trajectory-eval) and `slam.tum` (the smoothed trajectory, written by the
+//! SLAM node); this prints odometry, online and smoothed ATE (RMSE after
+//! SE(3) alignment) with the reductions, as Markdown. Synthetic data when
+//! the runs are.
+//!
+//! cargo run --release -p radarflow-plugin-plane-slam --example tum_ate -- NAME=DIR...
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use radarflow_plugin_trajectory_eval::report::evaluate;
+use std::path::Path;
+
+const VARIANTS: [(&str, &str); 4] = [
+    ("learned_planes", "learned, planes"),
+    ("learned_doppler", "learned, planes + Doppler"),
+    ("oracle_planes", "oracle, planes"),
+    ("oracle_doppler", "oracle, planes + Doppler"),
+];
+
+/// Reads a TUM file: stamps and poses.
+fn read_tum(path: &Path) -> Result<(Vec<f64>, Vec<Isometry3<f64>>), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut stamps = Vec::new();
+    let mut poses = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))?;
+        let [t, x, y, z, qx, qy, qz, qw] = v[..] else {
+            return Err(format!("{}:{}: expected 8 numbers", path.display(), i + 1));
+        };
+        stamps.push(t);
+        poses.push(Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz)),
+        ));
+    }
+    Ok((stamps, poses))
+}
+
+fn row(name: &str, dir: &Path, variant: &str, label: &str) -> Result<String, String> {
+    let d = dir.join(variant);
+    let (stamps, truth) = read_tum(&d.join("truth.tum"))?;
+    let (_, odometry) = read_tum(&d.join("odometry.tum"))?;
+    let (_, online) = read_tum(&d.join("estimate.tum"))?;
+    let (_, smoothed) = read_tum(&d.join("slam.tum"))?;
+    let n = truth
+        .len()
+        .min(odometry.len())
+        .min(online.len())
+        .min(smoothed.len());
+    let on = evaluate(
+        name,
+        &stamps[..n],
+        &truth[..n],
+        &odometry[..n],
+        &online[..n],
+        5,
+    );
+    let sm = evaluate(
+        name,
+        &stamps[..n],
+        &truth[..n],
+        &odometry[..n],
+        &smoothed[..n],
+        5,
+    );
+    Ok(format!(
+        "| {name} | {label} | {n} | {:.3} | {:.3} ({:+.0} %) | {:.3} ({:+.0} %) |",
+        on.odometry.ate_rmse,
+        on.estimate.ate_rmse,
+        -100.0 * on.ate_reduction,
+        sm.estimate.ate_rmse,
+        -100.0 * sm.ate_reduction
+    ))
+}
+
+fn main() {
+    let mut rows = vec![
+        "| sequence | depth, factors | frames | odometry ATE m | SLAM ATE online m | SLAM ATE smoothed m |"
+            .to_string(),
+        "|---|---|---|---|---|---|".to_string(),
+    ];
+    for arg in std::env::args().skip(1) {
+        let Some((name, dir)) = arg.split_once('=') else {
+            eprintln!("expected NAME=DIR, found `{arg}`");
+            std::process::exit(2);
+        };
+        for (variant, label) in VARIANTS {
+            match row(name, Path::new(dir), variant, label) {
+                Ok(r) => rows.push(r),
+                Err(e) => {
+                    eprintln!("{e}");
+                    std::process::exit(1);
+                }
+            }
+        }
+    }
+    println!("{}", rows.join("\n"));
+}
