@@ -1,5 +1,6 @@
 //! The ATE table of graphs/slam_ate_eval.toml runs: for each run folder
-//! (its `out/slam_ate`), each SLAM variant's sub-folder holds `truth.tum`,
+//! (its `out/slam_ate`), each SLAM variant's sub-folder (e.g.
+//! `learned_doppler`: learned depth, planes + Doppler) holds `truth.tum`,
 //! `odometry.tum`, `estimate.tum` (the online pose stream, written by
 //! trajectory-eval) and `slam.tum` (the smoothed trajectory, written by the
 //! SLAM node); this prints odometry, online and smoothed ATE (RMSE after
@@ -12,12 +13,17 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use radarflow_plugin_trajectory_eval::report::evaluate;
 use std::path::Path;
 
-const VARIANTS: [(&str, &str); 4] = [
-    ("learned_planes", "learned, planes"),
-    ("learned_doppler", "learned, planes + Doppler"),
-    ("oracle_planes", "oracle, planes"),
-    ("oracle_doppler", "oracle, planes + Doppler"),
-];
+/// The variant folders of a run (those with a `slam.tum`), sorted.
+fn variants(dir: &Path) -> Result<Vec<String>, String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().join("slam.tum").is_file())
+        .filter_map(|e| e.file_name().to_str().map(str::to_string))
+        .collect();
+    v.sort();
+    Ok(v)
+}
 
 /// Reads a TUM file: stamps and poses.
 fn read_tum(path: &Path) -> Result<(Vec<f64>, Vec<Isometry3<f64>>), String> {
@@ -45,7 +51,7 @@ fn read_tum(path: &Path) -> Result<(Vec<f64>, Vec<Isometry3<f64>>), String> {
     Ok((stamps, poses))
 }
 
-fn row(name: &str, dir: &Path, variant: &str, label: &str) -> Result<String, String> {
+fn row(name: &str, dir: &Path, variant: &str) -> Result<String, String> {
     let d = dir.join(variant);
     let (stamps, truth) = read_tum(&d.join("truth.tum"))?;
     let (_, odometry) = read_tum(&d.join("odometry.tum"))?;
@@ -73,7 +79,7 @@ fn row(name: &str, dir: &Path, variant: &str, label: &str) -> Result<String, Str
         5,
     );
     Ok(format!(
-        "| {name} | {label} | {n} | {:.3} | {:.3} ({:+.0} %) | {:.3} ({:+.0} %) |",
+        "| {name} | {variant} | {n} | {:.3} | {:.3} ({:+.0} %) | {:.3} ({:+.0} %) |",
         on.odometry.ate_rmse,
         on.estimate.ate_rmse,
         -100.0 * on.ate_reduction,
@@ -84,7 +90,7 @@ fn row(name: &str, dir: &Path, variant: &str, label: &str) -> Result<String, Str
 
 fn main() {
     let mut rows = vec![
-        "| sequence | depth, factors | frames | odometry ATE m | SLAM ATE online m | SLAM ATE smoothed m |"
+        "| sequence | depth_factors | frames | odometry ATE m | SLAM ATE online m | SLAM ATE smoothed m |"
             .to_string(),
         "|---|---|---|---|---|---|".to_string(),
     ];
@@ -93,8 +99,15 @@ fn main() {
             eprintln!("expected NAME=DIR, found `{arg}`");
             std::process::exit(2);
         };
-        for (variant, label) in VARIANTS {
-            match row(name, Path::new(dir), variant, label) {
+        let names = match variants(Path::new(dir)) {
+            Ok(v) => v,
+            Err(e) => {
+                eprintln!("{e}");
+                std::process::exit(1);
+            }
+        };
+        for variant in &names {
+            match row(name, Path::new(dir), variant) {
                 Ok(r) => rows.push(r),
                 Err(e) => {
                     eprintln!("{e}");
