@@ -1,6 +1,6 @@
-//! The local submap the planes are extracted from, behind a small trait so
-//! the voxel point set used now can be replaced by the occupancy octree of
-//! `radarflow-plugin-occupancy-mapper` (occupied leaf centres) once merged.
+//! The local submap the planes are extracted from, behind a small trait:
+//! the voxel point set here (the default) or the mapper library's
+//! occupancy octree ([`crate::octree_local_map::OctreeLocalMap`]).
 
 use nalgebra::{Isometry3, Point3};
 use std::collections::HashMap;
