@@ -4,6 +4,7 @@
 
 pub mod association;
 pub mod damped_cholesky;
+pub mod doppler_integration;
 pub mod factor;
 pub mod factor_graph;
 #[cfg(feature = "factrs")]
@@ -13,6 +14,7 @@ pub mod levenberg_marquardt;
 pub mod lie;
 pub mod local_map;
 pub mod normal_equations;
+pub mod octree_local_map;
 pub mod plane;
 pub mod plane_extraction;
 pub mod plane_slam_system;
@@ -20,4 +22,4 @@ pub mod plugin;
 pub mod robust_kernel;
 pub mod solver;
 
-pub use plugin::PlaneSlamPlugin;
+pub use plugin::{PlaneDopplerSlamPlugin, PlaneSlamPlugin};

@@ -8,18 +8,52 @@
 //! pose is its keyframe's optimised pose composed with the odometry from
 //! the keyframe to the frame; frames after the latest keyframe hang off it
 //! until their own submap closes.
+//!
+//! Frames added with [`PlaneSlam::add_frame_with_velocity`] also carry the
+//! radar's Doppler ego velocity; it is integrated between keyframes
+//! ([`crate::doppler_integration`]) into a translation factor beside the
+//! odometry factor, which constrains what planes cannot: motion along a
+//! hallway.
 
 use crate::association::{AssociationParams, PlaneWithCentre, associate, normal_angle};
+use crate::doppler_integration::{
+    DopplerIntegrator, IntegrationError, IntegrationParams, VelocitySample,
+};
 use crate::factor::{Factor, FactorKind, Values};
 use crate::factor_graph::FactorGraph;
 use crate::graph_export::export_graph;
 use crate::levenberg_marquardt::LevenbergMarquardt;
 use crate::local_map::{LocalMap, VoxelPointMap};
+use crate::octree_local_map::OctreeLocalMap;
 use crate::plane_extraction::{RansacParams, extract_planes};
 use crate::robust_kernel::RobustKernel;
 use crate::solver::{GraphSolver, SolveError, SolveReport};
 use nalgebra::{Isometry3, Point3, Vector3};
+use radarflow_plugin_occupancy_mapper::SensorModel;
 use serde::Serialize;
+
+/// Which [`LocalMap`] the submaps are built in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LocalMapKind {
+    /// [`VoxelPointMap`]: the mean point of every hit voxel.
+    VoxelPoints,
+    /// [`OctreeLocalMap`]: occupied voxel centres of the mapper library's
+    /// occupancy octree (free space along the rays clears transients).
+    Octree,
+}
+
+impl std::str::FromStr for LocalMapKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "voxel" => Ok(Self::VoxelPoints),
+            "octree" => Ok(Self::Octree),
+            other => Err(format!(
+                "unknown local map `{other}` (expected voxel or octree)"
+            )),
+        }
+    }
+}
 
 /// Everything that can be tuned.
 #[derive(Clone, Debug, PartialEq)]
@@ -28,6 +62,8 @@ pub struct SlamParams {
     pub submap_frames: usize,
     /// Voxel edge of the submap, m.
     pub voxel_size: f64,
+    /// The submap's map.
+    pub local_map: LocalMapKind,
     /// Depth points farther than this are not used, m.
     pub max_range: f64,
     /// Plane extraction.
@@ -51,6 +87,9 @@ pub struct SlamParams {
     pub solver: LevenbergMarquardt,
     /// Keep every update's graph for export.
     pub record_graphs: bool,
+    /// Integration of Doppler velocities into translation factors (used
+    /// by frames added with [`PlaneSlam::add_frame_with_velocity`]).
+    pub doppler: IntegrationParams,
 }
 
 impl Default for SlamParams {
@@ -58,6 +97,7 @@ impl Default for SlamParams {
         SlamParams {
             submap_frames: 8,
             voxel_size: 0.1,
+            local_map: LocalMapKind::VoxelPoints,
             max_range: 7.5,
             ransac: RansacParams::default(),
             association: AssociationParams::default(),
@@ -69,6 +109,7 @@ impl Default for SlamParams {
             kernel: RobustKernel::Huber(1.345),
             solver: LevenbergMarquardt::default(),
             record_graphs: false,
+            doppler: IntegrationParams::default(),
         }
     }
 }
@@ -78,12 +119,15 @@ impl Default for SlamParams {
 pub enum SlamError {
     /// The optimiser failed.
     Solve(SolveError),
+    /// A frame's velocity could not be integrated.
+    Doppler(IntegrationError),
 }
 
 impl std::fmt::Display for SlamError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Solve(e) => write!(f, "optimisation failed: {e}"),
+            Self::Doppler(e) => write!(f, "Doppler integration: {e}"),
         }
     }
 }
@@ -118,6 +162,9 @@ pub struct UpdateRecord {
     pub planes: usize,
     /// Factors in the graph.
     pub factors: usize,
+    /// Whether a Doppler translation factor joined this keyframe to the
+    /// previous one.
+    pub doppler_factor: bool,
     /// The solve.
     pub solve: SolveReport,
 }
@@ -142,14 +189,29 @@ pub struct PlaneSlam {
     pending: usize,
     updates: Vec<UpdateRecord>,
     exported: Vec<serde_json::Value>,
+    /// Present once a frame came with a velocity.
+    doppler: Option<DopplerIntegrator>,
+    /// Whether the latest keyframe got a Doppler factor.
+    doppler_added: bool,
 }
 
 const POINTS_PER_SIGHTING: usize = 300;
 
 impl PlaneSlam {
-    /// A system with the voxel submap.
+    /// A system with the submap `params.local_map` (an octree with a
+    /// voxel size it refuses falls back to the voxel point set; the plugin
+    /// checks the size first).
     pub fn new(params: SlamParams) -> PlaneSlam {
-        let map = Box::new(VoxelPointMap::new(params.voxel_size, 1));
+        let voxel: Box<dyn LocalMap + Send> = Box::new(VoxelPointMap::new(params.voxel_size, 1));
+        let map = match params.local_map {
+            LocalMapKind::VoxelPoints => voxel,
+            LocalMapKind::Octree => {
+                match OctreeLocalMap::new(params.voxel_size, SensorModel::default()) {
+                    Ok(m) => Box::new(m),
+                    Err(_) => voxel,
+                }
+            }
+        };
         PlaneSlam::with_map(params, map)
     }
 
@@ -167,6 +229,8 @@ impl PlaneSlam {
             pending: 0,
             updates: Vec::new(),
             exported: Vec::new(),
+            doppler: None,
+            doppler_added: false,
         }
     }
 
@@ -194,6 +258,26 @@ impl PlaneSlam {
             self.close_submap()?;
         }
         Ok(self.frame_pose(self.frames.len() - 1))
+    }
+
+    /// Adds one frame as [`PlaneSlam::add_frame`] does, with its stamp
+    /// (seconds, increasing) and the radar's ego velocity for it (sensor
+    /// frame; `None` where the estimate is unusable). Between keyframes the
+    /// velocities, rotated by the odometry's orientation, are integrated
+    /// into a Doppler translation factor.
+    pub fn add_frame_with_velocity(
+        &mut self,
+        odometry: Isometry3<f64>,
+        points: &[Point3<f64>],
+        stamp: f64,
+        velocity: Option<VelocitySample>,
+    ) -> Result<Isometry3<f64>, SlamError> {
+        let params = self.params.doppler;
+        self.doppler
+            .get_or_insert_with(|| DopplerIntegrator::new(params))
+            .add(stamp, odometry.rotation, velocity)
+            .map_err(SlamError::Doppler)?;
+        self.add_frame(odometry, points)
     }
 
     /// Ends the stream: a last partial submap of at least half the size is
@@ -324,6 +408,25 @@ impl PlaneSlam {
                 sigmas: vec![st, st, st, sr, sr, sr],
                 kernel: RobustKernel::None,
             });
+        }
+        // The interval since the previous keyframe (none before the first).
+        let integrated = self.doppler.as_mut().and_then(|d| d.take());
+        self.doppler_added = false;
+        if k > 0
+            && let Some(t) = integrated
+            && let Some(w) = t.sqrt_information()
+        {
+            self.graph.add(Factor {
+                kind: FactorKind::DopplerTranslation {
+                    from: k - 1,
+                    to: k,
+                    measured: t.displacement,
+                    sqrt_information: w,
+                },
+                sigmas: vec![1.0; 3],
+                kernel: RobustKernel::None,
+            });
+            self.doppler_added = true;
         }
         self.keyframe_odometry.push(anchor_odometry);
         self.keyframe_frame.push(self.frames.len() - 1);
@@ -459,6 +562,7 @@ impl PlaneSlam {
             poses: self.values.poses.len(),
             planes: self.values.planes.len(),
             factors: self.graph.factors.len(),
+            doppler_factor: self.doppler_added,
             solve,
         });
         Ok(())
