@@ -5,6 +5,11 @@
 #
 #   benches/radar_slam_latency.sh            # both modes, 150 frames each (~35 s each)
 #   FRAMES=50 MODES=threads benches/radar_slam_latency.sh
+#   GRAPH=graphs/radar_slam_replay.toml benches/radar_slam_latency.sh
+#       # the same pipeline fed by a recorded sequence at its recorded 5 Hz
+#       # (the source is not a simulator sharing the cores); write the
+#       # sequence first: radarflow simulate --scene hallway --seed 7 \
+#       #   --frames 150 --out target/replay_seq
 #
 # For each mode it writes a copy of the graph with `rate_hz = 5.0` on the
 # `radar` source (and `mode = "processes"` for processes mode) under
@@ -20,6 +25,7 @@ cd "$(dirname "$0")/.."
 FRAMES="${FRAMES:-150}"
 RATE_HZ="${RATE_HZ:-5.0}"
 MODES="${MODES:-threads processes}"
+GRAPH="${GRAPH:-graphs/radar_slam.toml}"
 WORK=target/radar_slam_latency
 BIN=target/release/radarflow
 
@@ -29,17 +35,22 @@ echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(n
     "AVX-512: $(grep -q avx512f /proc/cpuinfo && echo yes || echo no); load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
 
 for mode in $MODES; do
-    graph="$WORK/graphs/radar_slam_${mode}.toml"
+    graph="$WORK/graphs/$(basename "$GRAPH" .toml)_${mode}.toml"
     # Pace the source; pick the mode. Paths in the graph are relative to its
     # file (../out/radar_slam/...), so outputs go to $WORK/out/.
-    python3 - "$graph" "$mode" "$RATE_HZ" <<'EOF'
+    python3 - "$graph" "$mode" "$RATE_HZ" "$GRAPH" <<'EOF'
 import re, sys
-out, mode, rate = sys.argv[1], sys.argv[2], sys.argv[3]
-g = open("graphs/radar_slam.toml").read()
+out, mode, rate, src = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
+g = open(src).read()
 g, n = re.subn(r'(?m)^mode = "threads"$', f'mode = "{mode}"', g)
 assert n == 1, "the graph's [runtime] mode line moved"
-g, n = re.subn(r'(?m)^(id = "radar"\nplugin = "sim"\n)', rf'\1rate_hz = {rate}\n', g)
-assert n == 1, "the graph's radar source moved"
+if re.search(r'(?m)^id = "radar"\nplugin = "sim"\n', g):
+    g, n = re.subn(r'(?m)^(id = "radar"\nplugin = "sim"\n)', rf'\1rate_hz = {rate}\n', g)
+    assert n == 1, "the graph's radar source moved"
+else:
+    # A recorded source paces itself (rate = "recorded"); paths stay relative to the repository.
+    assert re.search(r'rate = "recorded"', g), "the graph's radar source is neither sim nor recorded"
+    g = g.replace('"../target/', '"../../../target/')
 open(out, "w").write(g)
 EOF
     echo "run: $mode, $FRAMES frames at $RATE_HZ Hz ..." >&2
