@@ -56,3 +56,40 @@ fn the_main_job_radar_slam_graph_runs_and_every_evaluator_writes_its_table() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
 }
+
+/// The same pipeline fed by a recorded sequence (`graphs/radar_slam_replay.toml`,
+/// the latency benchmark's source): the simulator writes a short ColoRadar-layout
+/// sequence, the graph replays it and every stage finishes.
+#[test]
+fn the_replay_graph_runs_the_pipeline_on_a_recorded_sequence() {
+    let dir = tempfile::tempdir().unwrap();
+    radarflow_plugin_sim::cli_simulate("hallway", 7, 6, &dir.path().join("seq"), true).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/graphs/radar_slam_replay.toml"
+    ))
+    .unwrap();
+    let seq = dir.path().join("seq/hallway_seed7");
+    let text = text
+        .replace(
+            "../target/replay_seq/hallway_seed7",
+            &seq.display().to_string(),
+        )
+        .replace("rate = \"recorded\"", "rate = \"fast\"");
+    assert!(text.contains("rate = \"fast\""), "the replay source moved");
+    std::fs::create_dir_all(dir.path().join("graphs")).unwrap();
+    let path = dir.path().join("graphs/radar_slam_replay.toml");
+    let mut registry = radarflow::builtin_registry();
+    let g = load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let report = executor::run(&g, StopSignal::new()).unwrap();
+    assert!(report.succeeded(), "{report}");
+    let radar = report.nodes.iter().find(|n| n.id == "radar").unwrap();
+    assert_eq!(radar.fired, 6, "{report}");
+    for n in &report.nodes {
+        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
+    }
+    let table = dir.path().join("out/radar_slam_replay/depth_eval.json");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&table).unwrap()).unwrap();
+    assert_eq!(doc["rows"][0]["frames"], 6, "{doc}");
+}
