@@ -120,6 +120,13 @@ pub struct IntegrationParams {
     /// Standard deviation added on every axis of the result, m (keeps the
     /// information finite when the sensor stands still).
     pub floor_sigma: f64,
+    /// Multiplies every velocity (and its standard deviations): a Doppler
+    /// speed scale calibrated on sequences with ground truth (1: none).
+    pub velocity_scale: f64,
+    /// Standard deviation added to each *sensor-frame* axis of every frame's
+    /// velocity, m/s: what the estimator's covariance misses, such as the bias
+    /// of the vertical component of a radar with a narrow elevation aperture.
+    pub sensor_sigma_floor: [f64; 3],
 }
 
 impl Default for IntegrationParams {
@@ -128,6 +135,8 @@ impl Default for IntegrationParams {
             covariance_scale: 1.0,
             heading_sigma: 0.02,
             floor_sigma: 0.005,
+            velocity_scale: 1.0,
+            sensor_sigma_floor: [0.0; 3],
         }
     }
 }
@@ -177,11 +186,13 @@ impl DopplerIntegrator {
         match frame.sample {
             Some(s) => {
                 let r = frame.rotation.to_rotation_matrix().into_inner();
-                self.displacement += frame.weight * (r * s.velocity);
-                self.covariance += frame.weight
-                    * frame.weight
-                    * self.params.covariance_scale
-                    * (r * s.covariance * r.transpose());
+                let k = self.params.velocity_scale;
+                let floor = Matrix3::from_diagonal(&Vector3::from(
+                    self.params.sensor_sigma_floor.map(|x| x * x),
+                ));
+                let cov = self.params.covariance_scale * k * k * s.covariance + floor;
+                self.displacement += frame.weight * (r * (k * s.velocity));
+                self.covariance += frame.weight * frame.weight * (r * cov * r.transpose());
                 self.frames += 1;
             }
             None if frame.weight > 0.0 => self.broken = true,
@@ -319,6 +330,30 @@ mod tests {
         it.add(1.0, yaw, sample([2.0, 0.0, 0.0], 0.1)).unwrap();
         let t2 = it.take().unwrap();
         assert!((t2.displacement.x - 0.5 * 0.2 * (1.0 + 2.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_speed_scale_and_the_sensor_axis_floor_apply_per_frame() {
+        // Yawed 90 deg: the sensor's y is the world's -x, its z stays vertical.
+        let yaw = UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        let mut it = DopplerIntegrator::new(IntegrationParams {
+            velocity_scale: 1.5,
+            sensor_sigma_floor: [0.0, 0.0, 0.3],
+            ..no_heading_error()
+        });
+        for k in 0..3 {
+            it.add(0.5 * k as f64, yaw, sample([1.0, 0.0, 0.2], 0.1))
+                .unwrap();
+        }
+        let t = it.take().unwrap();
+        // 1 s at 1.5 x (1, 0, 0.2) m/s, in the first frame (same yaw).
+        assert!((t.displacement - Vector3::new(1.5, 0.0, 0.3)).norm() < 1e-12);
+        // Weights 0.25, 0.5, 0.25 (sum of squares 0.375): x and y get the
+        // scaled estimator variance, z also the floor's 0.09.
+        let scaled = 1.5f64 * 1.5 * 0.01 * 0.375;
+        assert!((t.covariance[(0, 0)] - scaled).abs() < 1e-12);
+        assert!((t.covariance[(1, 1)] - scaled).abs() < 1e-12);
+        assert!((t.covariance[(2, 2)] - (scaled + 0.09 * 0.375)).abs() < 1e-12);
     }
 
     #[test]

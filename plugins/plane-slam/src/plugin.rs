@@ -53,6 +53,17 @@ fn int(name: &str, default: i64, lo: f64, hi: f64, doc: &str) -> ParamSpec {
     ParamSpec::optional(name, ParamKind::Int, ParamValue::Int(default), doc).with_range(lo, hi)
 }
 
+/// `velocity_sigma_floor`: three non-negative m/s.
+fn velocity_sigma_floor(p: &Params) -> Result<[f64; 3], PluginError> {
+    let v = p.f64_list("velocity_sigma_floor")?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|s| s.is_finite() && *s >= 0.0) => Ok([x, y, z]),
+        _ => Err(PluginError::new(format!(
+            "velocity_sigma_floor must be three non-negative numbers [x, y, z] (m/s), got {v:?}"
+        ))),
+    }
+}
+
 fn slam_params(p: &Params) -> Result<SlamParams, PluginError> {
     let d = SlamParams::default();
     let kernel = RobustKernel::parse(p.str("robust_kernel")?, p.f64("robust_threshold")?)
@@ -89,6 +100,8 @@ fn slam_params(p: &Params) -> Result<SlamParams, PluginError> {
             covariance_scale: p.f64("velocity_covariance_scale")?,
             heading_sigma: p.f64("velocity_heading_sigma")?,
             floor_sigma: p.f64("velocity_floor_sigma")?,
+            velocity_scale: p.f64("velocity_scale")?,
+            sensor_sigma_floor: velocity_sigma_floor(p)?,
         },
     })
 }
@@ -161,6 +174,8 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         .param(float("velocity_covariance_scale", d.doppler.covariance_scale, 1e-6, 1e6, "plane-doppler-slam: multiplies each frame's velocity covariance"))
         .param(float("velocity_heading_sigma", d.doppler.heading_sigma, 0.0, 10.0, "plane-doppler-slam: odometry heading error used to rotate the velocities, rad per metre"))
         .param(float("velocity_floor_sigma", d.doppler.floor_sigma, 1e-6, 10.0, "plane-doppler-slam: sigma added to every axis of a Doppler translation, m"))
+        .param(float("velocity_scale", d.doppler.velocity_scale, 0.5, 2.0, "plane-doppler-slam: multiplies each velocity (a Doppler speed scale calibrated against ground truth)"))
+        .param(ParamSpec::optional("velocity_sigma_floor", ParamKind::FloatList, ParamValue::List(d.doppler.sensor_sigma_floor.iter().map(|&x| ParamValue::Float(x)).collect()), "plane-doppler-slam: [x, y, z] m/s added to each frame's velocity sigma in the sensor frame (down-weights a poorly observed axis)"))
         .input(PortSpec::new("depth", DepthImage::schema(None, None), "depth image (lidar-depth, cfar or the learned net)"))
         .input(PortSpec::new("odometry", Pose::schema(), "odometry T_odom<-sensor for the same frame"));
         let desc = if DOPPLER {
