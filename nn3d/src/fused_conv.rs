@@ -100,18 +100,14 @@ pub fn conv3d_affine(
 ) -> candle_core::Result<Tensor> {
     check_operands(input, weight)?;
     let g = ConvGeometry::for_conv(input.dims(), weight.dims(), cfg)?;
-    let (scale, shift) = per_channel(scale, shift, g.out_channels)?;
-    let op = FusedConv {
+    fused(
+        input,
+        weight,
         g,
-        pass: Pass::Conv,
-        scale,
-        shift,
-        relu,
-    };
-    input
-        .detach()
-        .contiguous()?
-        .apply_op2_no_bwd(&weight.detach().contiguous()?, &op)
+        Pass::Conv,
+        g.out_channels,
+        (scale, shift, relu),
+    )
 }
 
 /// [`conv3d_affine`] for the transposed convolution: `conv_transpose3d(input, weight)` then the
@@ -126,10 +122,30 @@ pub fn conv_transpose3d_affine(
 ) -> candle_core::Result<Tensor> {
     check_operands(input, weight)?;
     let g = ConvGeometry::for_conv_transpose(input.dims(), weight.dims(), cfg)?;
-    let (scale, shift) = per_channel(scale, shift, g.in_channels)?;
+    // The transposed convolution's output channels are the matching convolution's inputs.
+    fused(
+        input,
+        weight,
+        g,
+        Pass::Transpose,
+        g.in_channels,
+        (scale, shift, relu),
+    )
+}
+
+/// Runs `pass` of `g` with the epilogue `(scale, shift, relu)` over `channels` output channels.
+fn fused(
+    input: &Tensor,
+    weight: &Tensor,
+    g: ConvGeometry,
+    pass: Pass,
+    channels: usize,
+    (scale, shift, relu): (&Tensor, &Tensor, bool),
+) -> candle_core::Result<Tensor> {
+    let (scale, shift) = per_channel(scale, shift, channels)?;
     let op = FusedConv {
         g,
-        pass: Pass::Transpose,
+        pass,
         scale,
         shift,
         relu,
