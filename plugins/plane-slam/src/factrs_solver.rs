@@ -36,7 +36,7 @@ use factrs::residuals::{Residual1, Residual2, Residual3, Residual4};
 use factrs::robust::{Cauchy, Huber, L2};
 use factrs::variables::{MatrixLieGroup, SE3, SO3, Variable};
 use nalgebra::{
-    Const, Isometry3, Quaternion, SVector, Translation3, UnitQuaternion, Vector3, Vector4,
+    Const, Isometry3, Matrix3, Quaternion, SVector, Translation3, UnitQuaternion, Vector3, Vector4,
 };
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -180,6 +180,34 @@ impl Residual2 for OdometryResidual {
         let rt = rz_inv.apply((local - z.xyz()).as_view());
         let rr = vec3(&rz_inv.compose(&ri_inv).compose(to.rot()).log());
         stack6(&rt, &rr)
+    }
+}
+
+/// Translation between two poses in the earlier pose's frame from the
+/// integrated Doppler velocity, whitened by its square-root information:
+/// `W (R_from^T (t_to - t_from) - d)` (its noise model is then unit).
+#[derive(Clone, Debug)]
+struct DopplerTranslationResidual {
+    measured: Vector3<f64>,
+    sqrt_information: Matrix3<f64>,
+}
+
+#[factrs::mark]
+impl Residual2 for DopplerTranslationResidual {
+    type Differ = ForwardProp<Const<12>>;
+    type V1 = SE3;
+    type V2 = SE3;
+    type DimIn = Const<12>;
+    type DimOut = Const<3>;
+
+    fn residual2<T: Numeric>(&self, from: SE3<T>, to: SE3<T>) -> VectorX<T> {
+        let local = from
+            .rot()
+            .inverse()
+            .apply((to.xyz() - from.xyz()).as_view());
+        let w = self.sqrt_information.map(T::from);
+        let r = w * (local - self.measured.map(T::from));
+        VectorX::from_vec(vec![r[0], r[1], r[2]])
     }
 }
 
@@ -387,6 +415,23 @@ pub fn factrs_graph(graph: &FactorGraph) -> Result<Graph, FactrsGraphError> {
                 FactorBuilder::new2(
                     OdometryResidual {
                         measured: se3_of(measured),
+                    },
+                    x(*from)?,
+                    x(*to)?,
+                ),
+                s,
+                k,
+            ),
+            FactorKind::DopplerTranslation {
+                from,
+                to,
+                measured,
+                sqrt_information,
+            } => finish(
+                FactorBuilder::new2(
+                    DopplerTranslationResidual {
+                        measured: *measured,
+                        sqrt_information: *sqrt_information,
                     },
                     x(*from)?,
                     x(*to)?,
@@ -618,6 +663,22 @@ mod tests {
                     kernel: huber,
                 });
             }
+        }
+        // Doppler translations between every other pose, true motion, a
+        // correlated square-root information.
+        let w = Matrix3::new(20.0, 3.0, 0.0, 0.0, 15.0, -2.0, 0.0, 0.0, 30.0);
+        for i in 2..truth.len() {
+            let d = truth[i - 2].inverse() * nalgebra::Point3::from(truth[i].translation.vector);
+            graph.add(Factor {
+                kind: FactorKind::DopplerTranslation {
+                    from: i - 2,
+                    to: i,
+                    measured: d.coords,
+                    sqrt_information: w,
+                },
+                sigmas: vec![1.0; 3],
+                kernel: huber,
+            });
         }
         for (kind, dim) in [
             (
