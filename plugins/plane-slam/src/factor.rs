@@ -21,7 +21,8 @@ use crate::lie::{right_jacobian_inverse, skew, so3_log};
 use crate::plane::{Plane, right_matrix, s3_log_with_jacobian};
 use crate::robust_kernel::RobustKernel;
 use nalgebra::{
-    DMatrix, DVector, Isometry3, Matrix3, Matrix3x4, Matrix4, Matrix4x3, SMatrix, Vector3, Vector4,
+    DMatrix, DVector, Isometry3, Matrix3, Matrix3x4, Matrix4, Matrix4x3, SMatrix, SVector, Vector3,
+    Vector4,
 };
 use serde::{Deserialize, Serialize};
 
@@ -125,29 +126,111 @@ pub struct Factor {
     pub kernel: RobustKernel,
 }
 
+/// Most residual rows of any factor kind (pose prior and odometry: 6).
+pub const MAX_RESIDUAL_ROWS: usize = 6;
+
+/// Most distinct variables of any factor kind (a structural factor: two
+/// planes and their two base poses).
+pub const MAX_FACTOR_VARIABLES: usize = 4;
+
+/// A whitened Jacobian block in fixed storage: the factor's residual rows
+/// fill the first rows, the variable's tangent coordinates the first
+/// `key.dim()` columns, the rest is zero (column-major, stride 6).
+pub type JacobianBlock = SMatrix<f64, MAX_RESIDUAL_ROWS, 6>;
+
+/// A factor linearised at the current values in fixed-size storage (no
+/// heap allocation, so the solver can linearise every factor of every
+/// iteration into one reused buffer): whitened residual and whitened
+/// Jacobian blocks, one per distinct variable.
+#[derive(Clone, Copy, Debug)]
+pub struct FixedLinearized {
+    rows: usize,
+    residual: SVector<f64, MAX_RESIDUAL_ROWS>,
+    count: usize,
+    keys: [VarKey; MAX_FACTOR_VARIABLES],
+    blocks: [JacobianBlock; MAX_FACTOR_VARIABLES],
+}
+
+impl Default for FixedLinearized {
+    fn default() -> Self {
+        FixedLinearized {
+            rows: 0,
+            residual: SVector::zeros(),
+            count: 0,
+            keys: [VarKey::Pose(0); MAX_FACTOR_VARIABLES],
+            blocks: [JacobianBlock::zeros(); MAX_FACTOR_VARIABLES],
+        }
+    }
+}
+
+impl FixedLinearized {
+    /// Number of residual rows.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// The whitened residual (`rows` entries).
+    pub fn residual(&self) -> &[f64] {
+        &self.residual.as_slice()[..self.rows]
+    }
+
+    /// The variables and their whitened Jacobian blocks (valid in the first
+    /// `rows` rows and `key.dim()` columns).
+    pub fn blocks(&self) -> impl Iterator<Item = (VarKey, &JacobianBlock)> {
+        self.keys[..self.count]
+            .iter()
+            .copied()
+            .zip(&self.blocks[..self.count])
+    }
+
+    /// Starts an evaluation with `rows` residual rows and no blocks.
+    fn reset(&mut self, rows: usize) {
+        self.rows = rows;
+        self.count = 0;
+    }
+
+    /// Adds `block` (top-left aligned) to the block of `key`, creating it
+    /// (zero elsewhere) when `key` is new.
+    fn add_block<const R: usize, const C: usize>(
+        &mut self,
+        key: VarKey,
+        block: &SMatrix<f64, R, C>,
+    ) {
+        let i = match self.keys[..self.count].iter().position(|k| *k == key) {
+            Some(i) => i,
+            None => {
+                let i = self.count;
+                self.count += 1;
+                self.keys[i] = key;
+                self.blocks[i] = JacobianBlock::zeros();
+                i
+            }
+        };
+        let mut dest = self.blocks[i].fixed_view_mut::<R, C>(0, 0);
+        dest += block;
+    }
+
+    /// The same factor in heap-allocated storage ([`Linearized`]).
+    pub fn to_dynamic(&self) -> Linearized {
+        Linearized {
+            residual: DVector::from_column_slice(self.residual()),
+            blocks: self
+                .blocks()
+                .map(|(k, b)| (k, b.view((0, 0), (self.rows, k.dim())).into_owned()))
+                .collect(),
+        }
+    }
+}
+
 /// A factor linearised at the current values: whitened residual and
-/// whitened Jacobian blocks, one per distinct variable.
+/// whitened Jacobian blocks, one per distinct variable (heap storage; the
+/// solver uses [`FixedLinearized`], this is for tests and tools).
 #[derive(Clone, Debug)]
 pub struct Linearized {
     /// Whitened residual.
     pub residual: DVector<f64>,
     /// Whitened Jacobian block of each variable.
     pub blocks: Vec<(VarKey, DMatrix<f64>)>,
-}
-
-fn push_block(
-    blocks: &mut Vec<(VarKey, DMatrix<f64>)>,
-    rows: usize,
-    key: VarKey,
-    block: &DMatrix<f64>,
-    col_offset: usize,
-) {
-    let cols = key.dim();
-    let part = block.view((0, col_offset), (rows, cols)).into_owned();
-    match blocks.iter_mut().find(|(k, _)| *k == key) {
-        Some((_, m)) => *m += part,
-        None => blocks.push((key, part)),
-    }
 }
 
 /// Jacobian of the normalised plane direction `pi / |pi|` in `pi`.
@@ -183,8 +266,26 @@ fn normal_with_jacobian(plane: &Plane) -> (Vector3<f64>, Matrix3<f64>) {
     (n, dn_dv * dpi.fixed_rows::<3>(0))
 }
 
-fn to_dynamic<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
-    DMatrix::from_column_slice(R, C, m.as_slice())
+/// A residual in fixed storage: the first `rows` entries are valid.
+type FixedResidual = SVector<f64, MAX_RESIDUAL_ROWS>;
+
+fn stacked(rt: &Vector3<f64>, rr: &Vector3<f64>) -> FixedResidual {
+    FixedResidual::new(rt.x, rt.y, rt.z, rr.x, rr.y, rr.z)
+}
+
+fn padded(r: &Vector3<f64>) -> FixedResidual {
+    FixedResidual::new(r.x, r.y, r.z, 0.0, 0.0, 0.0)
+}
+
+/// A pose Jacobian block `[d/d rho | d/d phi]` from its two 3-column halves.
+fn pose_block<const R: usize>(
+    d_rho: &SMatrix<f64, R, 3>,
+    d_phi: &SMatrix<f64, R, 3>,
+) -> SMatrix<f64, R, 6> {
+    let mut j = SMatrix::<f64, R, 6>::zeros();
+    j.fixed_view_mut::<R, 3>(0, 0).copy_from(d_rho);
+    j.fixed_view_mut::<R, 3>(0, 3).copy_from(d_phi);
+    j
 }
 
 impl Factor {
@@ -228,32 +329,27 @@ impl Factor {
         k
     }
 
-    /// Unwhitened residual and Jacobians (columns: the variables in the
-    /// order of `layout`, each `dim` wide).
-    fn evaluate(&self, v: &Values, jacobians: bool) -> (DVector<f64>, Vec<(VarKey, DMatrix<f64>)>) {
-        let mut blocks = Vec::new();
-        let stacked = |rt: &Vector3<f64>, rr: &Vector3<f64>| {
-            DVector::from_iterator(6, rt.iter().chain(rr.iter()).copied())
-        };
+    /// Unwhitened residual (first [`Self::dim`] entries) and, with `jac`,
+    /// its Jacobian blocks written into `jac` (one per distinct variable).
+    fn evaluate(&self, v: &Values, mut jac: Option<&mut FixedLinearized>) -> FixedResidual {
+        if let Some(j) = jac.as_deref_mut() {
+            j.reset(self.dim());
+        }
         match &self.kind {
             FactorKind::PosePrior { pose, prior } => {
                 let t = &v.poses[*pose];
                 let r0t = prior.rotation.inverse();
                 let rt = r0t * (t.translation.vector - prior.translation.vector);
                 let rr = so3_log(&(r0t * t.rotation));
-                if !jacobians {
-                    return (stacked(&rt, &rr), blocks);
+                if let Some(jac) = jac {
+                    let d_rho = (r0t * t.rotation).to_rotation_matrix().into_inner();
+                    let mut j = SMatrix::<f64, 6, 6>::zeros();
+                    j.fixed_view_mut::<3, 3>(0, 0).copy_from(&d_rho);
+                    j.fixed_view_mut::<3, 3>(3, 3)
+                        .copy_from(&right_jacobian_inverse(&rr));
+                    jac.add_block(VarKey::Pose(*pose), &j);
                 }
-                let mut j = DMatrix::zeros(6, 6);
-                j.view_mut((0, 0), (3, 3))
-                    .copy_from(&(r0t * t.rotation).to_rotation_matrix().into_inner());
-                j.view_mut((3, 3), (3, 3))
-                    .copy_from(&right_jacobian_inverse(&rr));
-                push_block(&mut blocks, 6, VarKey::Pose(*pose), &j, 0);
-                let mut r = DVector::zeros(6);
-                r.rows_mut(0, 3).copy_from(&rt);
-                r.rows_mut(3, 3).copy_from(&rr);
-                (r, blocks)
+                stacked(&rt, &rr)
             }
             FactorKind::Odometry { from, to, measured } => {
                 let (ti, tj) = (&v.poses[*from], &v.poses[*to]);
@@ -269,24 +365,24 @@ impl Factor {
                 let rt = rz_t * (local - measured.translation.vector);
                 let rr =
                     so3_log(&(measured.rotation.inverse() * ti.rotation.inverse() * tj.rotation));
-                if !jacobians {
-                    return (stacked(&rt, &rr), blocks);
+                if let Some(jac) = jac {
+                    let jr = right_jacobian_inverse(&rr);
+                    let mut j_from = SMatrix::<f64, 6, 6>::zeros();
+                    j_from.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-rz_t));
+                    j_from
+                        .fixed_view_mut::<3, 3>(0, 3)
+                        .copy_from(&(rz_t * skew(&local)));
+                    j_from
+                        .fixed_view_mut::<3, 3>(3, 3)
+                        .copy_from(&(-jr * rj.transpose() * ri));
+                    let mut j_to = SMatrix::<f64, 6, 6>::zeros();
+                    j_to.fixed_view_mut::<3, 3>(0, 0)
+                        .copy_from(&(rz_t * ri.transpose() * rj));
+                    j_to.fixed_view_mut::<3, 3>(3, 3).copy_from(&jr);
+                    jac.add_block(VarKey::Pose(*from), &j_from);
+                    jac.add_block(VarKey::Pose(*to), &j_to);
                 }
-                let jr = right_jacobian_inverse(&rr);
-                let mut j = DMatrix::zeros(6, 12);
-                j.view_mut((0, 0), (3, 3)).copy_from(&(-rz_t));
-                j.view_mut((0, 3), (3, 3)).copy_from(&(rz_t * skew(&local)));
-                j.view_mut((3, 3), (3, 3))
-                    .copy_from(&(-jr * rj.transpose() * ri));
-                j.view_mut((0, 6), (3, 3))
-                    .copy_from(&(rz_t * ri.transpose() * rj));
-                j.view_mut((3, 9), (3, 3)).copy_from(&jr);
-                push_block(&mut blocks, 6, VarKey::Pose(*from), &j, 0);
-                push_block(&mut blocks, 6, VarKey::Pose(*to), &j, 6);
-                let mut r = DVector::zeros(6);
-                r.rows_mut(0, 3).copy_from(&rt);
-                r.rows_mut(3, 3).copy_from(&rr);
-                (r, blocks)
+                stacked(&rt, &rr)
             }
             FactorKind::DopplerTranslation {
                 from,
@@ -298,20 +394,16 @@ impl Factor {
                 let ri = ti.rotation.to_rotation_matrix().into_inner();
                 let rj = tj.rotation.to_rotation_matrix().into_inner();
                 let local = ri.transpose() * (tj.translation.vector - ti.translation.vector);
-                let r = DVector::from_column_slice((w * (local - measured)).as_slice());
-                if !jacobians {
-                    return (r, blocks);
+                if let Some(jac) = jac {
+                    // t' = t + R rho, R' = R Exp(phi): d local = -rho_i +
+                    // skew(local) phi_i + Ri^T Rj rho_j.
+                    jac.add_block(VarKey::Pose(*from), &pose_block(&(-w), &(w * skew(&local))));
+                    jac.add_block(
+                        VarKey::Pose(*to),
+                        &pose_block(&(w * ri.transpose() * rj), &Matrix3::zeros()),
+                    );
                 }
-                // t' = t + R rho, R' = R Exp(phi): d local = -rho_i +
-                // skew(local) phi_i + Ri^T Rj rho_j.
-                let mut j = DMatrix::zeros(3, 12);
-                j.view_mut((0, 0), (3, 3)).copy_from(&(-w));
-                j.view_mut((0, 3), (3, 3)).copy_from(&(w * skew(&local)));
-                j.view_mut((0, 6), (3, 3))
-                    .copy_from(&(w * ri.transpose() * rj));
-                push_block(&mut blocks, 3, VarKey::Pose(*from), &j, 0);
-                push_block(&mut blocks, 3, VarKey::Pose(*to), &j, 6);
-                (r, blocks)
+                padded(&(w * (local - measured)))
             }
             FactorKind::PlaneObservation {
                 base,
@@ -323,12 +415,10 @@ impl Factor {
                 let pib = *pi.coords();
                 if base == pose {
                     let (r, de) = plane_error(&pib, measured);
-                    if !jacobians {
-                        return (DVector::from_column_slice(r.as_slice()), blocks);
+                    if let Some(jac) = jac {
+                        jac.add_block(VarKey::Plane(*plane), &(de * pi.retract_jacobian()));
                     }
-                    let j = de * pi.retract_jacobian();
-                    push_block(&mut blocks, 3, VarKey::Plane(*plane), &to_dynamic(&j), 0);
-                    return (DVector::from_column_slice(r.as_slice()), blocks);
+                    return padded(&r);
                 }
                 let t_bc = v.poses[*base].inverse() * v.poses[*pose];
                 let r_bc = t_bc.rotation.to_rotation_matrix().into_inner();
@@ -340,47 +430,28 @@ impl Factor {
                 m[(3, 3)] = 1.0;
                 let pred = m * pib;
                 let (r, de) = plane_error(&pred, measured);
-                if !jacobians {
-                    return (DVector::from_column_slice(r.as_slice()), blocks);
+                if let Some(jac) = jac {
+                    let nc = pred.fixed_rows::<3>(0).into_owned();
+                    let nb = pib.fixed_rows::<3>(0).into_owned();
+                    // Observing pose, T_bc Exp(xi): pred' = Exp(xi)^T pred.
+                    let mut dc = SMatrix::<f64, 4, 6>::zeros();
+                    dc.fixed_view_mut::<1, 3>(3, 0).copy_from(&nc.transpose());
+                    dc.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&nc));
+                    // Base pose, Exp(-xi) T_bc: pred' = M Exp(-xi)^T pi_b.
+                    let mut db_inner = SMatrix::<f64, 4, 6>::zeros();
+                    db_inner
+                        .fixed_view_mut::<1, 3>(3, 0)
+                        .copy_from(&(-nb.transpose()));
+                    db_inner
+                        .fixed_view_mut::<3, 3>(0, 3)
+                        .copy_from(&(-skew(&nb)));
+                    let db = m * db_inner;
+                    let dpi = m * pi.retract_jacobian();
+                    jac.add_block(VarKey::Pose(*base), &(de * db));
+                    jac.add_block(VarKey::Pose(*pose), &(de * dc));
+                    jac.add_block(VarKey::Plane(*plane), &(de * dpi));
                 }
-                let nc = pred.fixed_rows::<3>(0).into_owned();
-                let nb = pib.fixed_rows::<3>(0).into_owned();
-                // Observing pose, T_bc Exp(xi): pred' = Exp(xi)^T pred.
-                let mut dc = SMatrix::<f64, 4, 6>::zeros();
-                dc.fixed_view_mut::<1, 3>(3, 0).copy_from(&nc.transpose());
-                dc.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&nc));
-                // Base pose, Exp(-xi) T_bc: pred' = M Exp(-xi)^T pi_b.
-                let mut db_inner = SMatrix::<f64, 4, 6>::zeros();
-                db_inner
-                    .fixed_view_mut::<1, 3>(3, 0)
-                    .copy_from(&(-nb.transpose()));
-                db_inner
-                    .fixed_view_mut::<3, 3>(0, 3)
-                    .copy_from(&(-skew(&nb)));
-                let db = m * db_inner;
-                let dpi = m * pi.retract_jacobian();
-                push_block(
-                    &mut blocks,
-                    3,
-                    VarKey::Pose(*base),
-                    &to_dynamic(&(de * db)),
-                    0,
-                );
-                push_block(
-                    &mut blocks,
-                    3,
-                    VarKey::Pose(*pose),
-                    &to_dynamic(&(de * dc)),
-                    0,
-                );
-                push_block(
-                    &mut blocks,
-                    3,
-                    VarKey::Plane(*plane),
-                    &to_dynamic(&(de * dpi)),
-                    0,
-                );
-                (DVector::from_column_slice(r.as_slice()), blocks)
+                padded(&r)
             }
             FactorKind::Perpendicular { a, b } | FactorKind::Parallel { a, b } => {
                 let perpendicular = matches!(self.kind, FactorKind::Perpendicular { .. });
@@ -390,93 +461,74 @@ impl Factor {
                 let r2 = v.poses[b.1].rotation.to_rotation_matrix().into_inner();
                 let r12 = r1.transpose() * r2;
                 let m = r12 * n2;
-                let dm_dphi1 = skew(&m);
-                let dm_dphi2 = -r12 * skew(&n2);
-                let dm_ddelta2 = r12 * dn2;
-                let (r, dr_dn1, dr_dm): (DVector<f64>, DMatrix<f64>, DMatrix<f64>) =
-                    if perpendicular {
-                        (
-                            DVector::from_element(1, n1.dot(&m)),
-                            to_dynamic(&m.transpose()),
-                            to_dynamic(&n1.transpose()),
-                        )
-                    } else {
-                        (
-                            DVector::from_column_slice(n1.cross(&m).as_slice()),
-                            to_dynamic(&(-skew(&m))),
-                            to_dynamic(&skew(&n1)),
-                        )
-                    };
-                if !jacobians {
-                    return (r, blocks);
-                }
-                let rows = r.len();
-                let pose_block = |dphi: &Matrix3<f64>| {
-                    let mut j = DMatrix::zeros(rows, 6);
-                    j.view_mut((0, 3), (rows, 3))
-                        .copy_from(&(&dr_dm * to_dynamic(dphi)));
-                    j
+                // The perpendicular residual is one row: row 0 of these
+                // 3-row derivatives, the other rows zero.
+                let (r, dr_dn1, dr_dm) = if perpendicular {
+                    let mut dr_dn1 = Matrix3::zeros();
+                    dr_dn1.set_row(0, &m.transpose());
+                    let mut dr_dm = Matrix3::zeros();
+                    dr_dm.set_row(0, &n1.transpose());
+                    (Vector3::new(n1.dot(&m), 0.0, 0.0), dr_dn1, dr_dm)
+                } else {
+                    (n1.cross(&m), -skew(&m), skew(&n1))
                 };
-                push_block(
-                    &mut blocks,
-                    rows,
-                    VarKey::Plane(a.0),
-                    &(&dr_dn1 * to_dynamic(&dn1)),
-                    0,
-                );
-                push_block(
-                    &mut blocks,
-                    rows,
-                    VarKey::Plane(b.0),
-                    &(&dr_dm * to_dynamic(&dm_ddelta2)),
-                    0,
-                );
-                push_block(
-                    &mut blocks,
-                    rows,
-                    VarKey::Pose(a.1),
-                    &pose_block(&dm_dphi1),
-                    0,
-                );
-                push_block(
-                    &mut blocks,
-                    rows,
-                    VarKey::Pose(b.1),
-                    &pose_block(&dm_dphi2),
-                    0,
-                );
-                (r, blocks)
+                if let Some(jac) = jac {
+                    let dm_dphi1 = skew(&m);
+                    let dm_dphi2 = -r12 * skew(&n2);
+                    let dm_ddelta2 = r12 * dn2;
+                    let zero = Matrix3::zeros();
+                    jac.add_block(VarKey::Plane(a.0), &(dr_dn1 * dn1));
+                    jac.add_block(VarKey::Plane(b.0), &(dr_dm * dm_ddelta2));
+                    jac.add_block(VarKey::Pose(a.1), &pose_block(&zero, &(dr_dm * dm_dphi1)));
+                    jac.add_block(VarKey::Pose(b.1), &pose_block(&zero, &(dr_dm * dm_dphi2)));
+                }
+                padded(&r)
             }
         }
     }
 
-    /// The whitened residual only.
-    pub fn whitened_residual(&self, v: &Values) -> DVector<f64> {
-        let (mut r, _) = self.evaluate(v, false);
+    /// The whitened residual in fixed storage (first [`Self::dim`] entries;
+    /// no allocation).
+    fn whitened_residual_fixed(&self, v: &Values) -> FixedResidual {
+        let mut r = self.evaluate(v, None);
         for (x, s) in r.iter_mut().zip(&self.sigmas) {
             *x /= s;
         }
         r
     }
 
-    /// Robust loss at `v` (the factor's share of the graph error).
-    pub fn error(&self, v: &Values) -> f64 {
-        self.kernel.loss(self.whitened_residual(v).norm())
+    /// The whitened residual only.
+    pub fn whitened_residual(&self, v: &Values) -> DVector<f64> {
+        let r = self.whitened_residual_fixed(v);
+        DVector::from_column_slice(&r.as_slice()[..self.dim()])
     }
 
-    /// Whitened residual and Jacobian blocks at `v` (no robust weight).
-    pub fn linearize(&self, v: &Values) -> Linearized {
-        let (mut r, mut blocks) = self.evaluate(v, true);
-        for (i, s) in self.sigmas.iter().enumerate() {
-            r[i] /= s;
-            for (_, j) in blocks.iter_mut() {
+    /// Robust loss at `v` (the factor's share of the graph error).
+    pub fn error(&self, v: &Values) -> f64 {
+        // Entries past `dim` are zero: the norm of all six is the norm of
+        // the residual.
+        self.kernel.loss(self.whitened_residual_fixed(v).norm())
+    }
+
+    /// Whitened residual and Jacobian blocks at `v` (no robust weight),
+    /// written into `out` (no allocation).
+    pub fn linearize_into(&self, v: &Values, out: &mut FixedLinearized) {
+        let r = self.evaluate(v, Some(out));
+        out.residual = r;
+        for (i, s) in self.sigmas.iter().enumerate().take(out.rows) {
+            out.residual[i] /= s;
+            for j in out.blocks[..out.count].iter_mut() {
                 j.row_mut(i).scale_mut(1.0 / s);
             }
         }
-        Linearized {
-            residual: r,
-            blocks,
-        }
+    }
+
+    /// Whitened residual and Jacobian blocks at `v` (no robust weight), in
+    /// heap storage.
+    pub fn linearize(&self, v: &Values) -> Linearized {
+        let mut out = FixedLinearized::default();
+        self.linearize_into(v, &mut out);
+        out.to_dynamic()
     }
 }
 

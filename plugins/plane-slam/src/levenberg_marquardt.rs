@@ -44,29 +44,22 @@ impl Default for LevenbergMarquardt {
 }
 
 /// `values` moved by the stacked tangent step `dx` (layout:
-/// [`VariableLayout`]).
-fn retract(values: &Values, dx: &[f64]) -> Values {
+/// [`VariableLayout`]), written into `out` (same sizes as `values`: its
+/// storage is reused across trial steps).
+fn retract_into(values: &Values, dx: &[f64], out: &mut Values) {
     let layout = VariableLayout::of(values);
-    Values {
-        poses: values
-            .poses
-            .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                let o = layout.offset(VarKey::Pose(i));
-                retract_pose(p, &Vector6::from_column_slice(&dx[o..o + 6]))
-            })
-            .collect(),
-        planes: values
-            .planes
-            .iter()
-            .enumerate()
-            .map(|(j, p)| {
-                let o = layout.offset(VarKey::Plane(j));
-                p.retract(&Vector3::from_column_slice(&dx[o..o + 3]))
-            })
-            .collect(),
-    }
+    out.poses.clear();
+    out.poses
+        .extend(values.poses.iter().enumerate().map(|(i, p)| {
+            let o = layout.offset(VarKey::Pose(i));
+            retract_pose(p, &Vector6::from_column_slice(&dx[o..o + 6]))
+        }));
+    out.planes.clear();
+    out.planes
+        .extend(values.planes.iter().enumerate().map(|(j, p)| {
+            let o = layout.offset(VarKey::Plane(j));
+            p.retract(&Vector3::from_column_slice(&dx[o..o + 3]))
+        }));
 }
 
 impl GraphSolver for LevenbergMarquardt {
@@ -93,6 +86,7 @@ impl GraphSolver for LevenbergMarquardt {
         let layout = VariableLayout::of(values);
         let mut equations = NormalEquations::zeros(layout);
         let mut cholesky = DampedCholesky::new(layout.dim());
+        let mut candidate = values.clone();
         let mut lambda = self.initial_lambda;
         let mut iterations = 0;
         while iterations < self.max_iterations && error > self.absolute_tolerance {
@@ -104,11 +98,11 @@ impl GraphSolver for LevenbergMarquardt {
                     lambda *= 10.0;
                     continue;
                 };
-                let candidate = retract(values, dx);
+                retract_into(values, dx, &mut candidate);
                 let new_error = graph.error(&candidate);
                 if new_error.is_finite() && new_error < error {
                     let decrease = (error - new_error) / error.max(1e-300);
-                    *values = candidate;
+                    std::mem::swap(values, &mut candidate);
                     error = new_error;
                     lambda = (lambda / 10.0).max(1e-12);
                     improved = decrease >= self.relative_tolerance;

@@ -1,12 +1,12 @@
 //! The Gauss-Newton normal equations `H dx = -g`, `H = J^T W J`,
 //! `g = J^T W r`, assembled block by block from each factor's
-//! [`Linearized`] output: only the blocks of variable pairs a factor couples
+//! [`FixedLinearized`] output: only the blocks of variable pairs a factor couples
 //! are touched, and only the lower triangle of `H` (what a Cholesky reads).
 //!
 //! The assembly knows nothing about factor kinds: a new kind only has to
-//! return its Jacobian blocks from [`crate::factor::Factor::linearize`].
+//! return its Jacobian blocks from [`crate::factor::Factor::linearize_into`].
 
-use crate::factor::{Linearized, Values, VarKey};
+use crate::factor::{FixedLinearized, MAX_RESIDUAL_ROWS, Values, VarKey};
 use crate::factor_graph::FactorGraph;
 use faer::Mat;
 
@@ -64,75 +64,61 @@ impl NormalEquations {
 
     /// Re-assembles `self` for `graph` linearised at `values` (IRLS weight of
     /// each factor's robust kernel at its whitened residual norm). `self`
-    /// must have been made for `values`' layout.
+    /// must have been made for `values`' layout. Every factor is linearised
+    /// into one fixed-size buffer ([`FixedLinearized`]): no allocation.
     pub fn assemble(&mut self, graph: &FactorGraph, values: &Values) {
         let layout = VariableLayout::of(values);
         debug_assert_eq!(self.gradient.len(), layout.dim());
         self.hessian.fill(0.0);
         self.gradient.fill(0.0);
+        let mut lin = FixedLinearized::default();
         for factor in &graph.factors {
-            let lin = factor.linearize(values);
-            let w = factor.kernel.weight(lin.residual.norm());
+            factor.linearize_into(values, &mut lin);
+            let norm = lin.residual().iter().map(|x| x * x).sum::<f64>().sqrt();
+            let w = factor.kernel.weight(norm);
             // Residual lengths of the factor kinds, unrolled at compile time.
-            match lin.residual.len() {
+            match lin.rows() {
                 1 => self.accumulate::<1>(&layout, &lin, w),
                 3 => self.accumulate::<3>(&layout, &lin, w),
-                6 => self.accumulate::<6>(&layout, &lin, w),
-                _ => self.accumulate_any(&layout, &lin, w),
+                _ => self.accumulate::<MAX_RESIDUAL_ROWS>(&layout, &lin, w),
             }
         }
     }
 
     /// Adds `w J^T J` and `w J^T r` of a factor with `R` residual rows
-    /// (fixed-size column dot products the compiler unrolls).
-    fn accumulate<const R: usize>(&mut self, layout: &VariableLayout, lin: &Linearized, w: f64) {
-        let Ok(r) = <&[f64; R]>::try_from(lin.residual.as_slice()) else {
-            return self.accumulate_any(layout, lin, w);
-        };
-        let dot = |a: &[f64; R], b: &[f64; R]| (0..R).map(|i| a[i] * b[i]).sum::<f64>();
-        for (ka, ja) in &lin.blocks {
-            let oa = layout.offset(*ka);
-            let (ca, _) = ja.as_slice().as_chunks::<R>();
+    /// (fixed-size column dot products the compiler unrolls; the blocks'
+    /// rows past `R` are zero and skipped).
+    fn accumulate<const R: usize>(
+        &mut self,
+        layout: &VariableLayout,
+        lin: &FixedLinearized,
+        w: f64,
+    ) {
+        debug_assert!(lin.rows() <= R);
+        let mut r = [0.0; R];
+        r[..lin.rows()].copy_from_slice(lin.residual());
+        let dot =
+            |a: &[f64; MAX_RESIDUAL_ROWS], b: &[f64; R]| (0..R).map(|i| a[i] * b[i]).sum::<f64>();
+        let head = |c: &[f64; MAX_RESIDUAL_ROWS]| -> [f64; R] { std::array::from_fn(|i| c[i]) };
+        for (ka, ja) in lin.blocks() {
+            let oa = layout.offset(ka);
+            let (ca, _) = ja.as_slice().as_chunks::<MAX_RESIDUAL_ROWS>();
+            let ca = &ca[..ka.dim()];
             for (p, col) in ca.iter().enumerate() {
-                self.gradient[oa + p] += w * dot(col, r);
+                self.gradient[oa + p] += w * dot(col, &r);
             }
-            for (kb, jb) in &lin.blocks {
-                let ob = layout.offset(*kb);
+            for (kb, jb) in lin.blocks() {
+                let ob = layout.offset(kb);
                 if ob > oa {
                     // Upper triangle: the Cholesky never reads it.
                     continue;
                 }
-                let (cb, _) = jb.as_slice().as_chunks::<R>();
-                for (q, col_b) in cb.iter().enumerate() {
+                let (cb, _) = jb.as_slice().as_chunks::<MAX_RESIDUAL_ROWS>();
+                for (q, col_b) in cb[..kb.dim()].iter().enumerate() {
+                    let col_b = head(col_b);
                     let dest = &mut self.hessian.col_as_slice_mut(ob + q)[oa..oa + ca.len()];
                     for (d, col_a) in dest.iter_mut().zip(ca) {
-                        *d += w * dot(col_a, col_b);
-                    }
-                }
-            }
-        }
-    }
-
-    /// [`Self::accumulate`] for any residual length.
-    fn accumulate_any(&mut self, layout: &VariableLayout, lin: &Linearized, w: f64) {
-        let r = lin.residual.as_slice();
-        let rows = r.len();
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-        for (ka, ja) in &lin.blocks {
-            let oa = layout.offset(*ka);
-            let ja = ja.as_slice();
-            for (p, col) in ja.chunks_exact(rows).enumerate() {
-                self.gradient[oa + p] += w * dot(col, r);
-            }
-            for (kb, jb) in &lin.blocks {
-                let ob = layout.offset(*kb);
-                if ob > oa {
-                    continue;
-                }
-                for (q, col_b) in jb.as_slice().chunks_exact(rows).enumerate() {
-                    let dest = self.hessian.col_as_slice_mut(ob + q);
-                    for (p, col_a) in ja.chunks_exact(rows).enumerate() {
-                        dest[oa + p] += w * dot(col_a, col_b);
+                        *d += w * dot(col_a, &col_b);
                     }
                 }
             }
