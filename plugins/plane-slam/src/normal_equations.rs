@@ -6,9 +6,10 @@
 //! The assembly knows nothing about factor kinds: a new kind only has to
 //! return its Jacobian blocks from [`crate::factor::Factor::linearize_into`].
 
-use crate::factor::{FixedLinearized, MAX_RESIDUAL_ROWS, Values, VarKey};
+use crate::factor::{FixedLinearized, JacobianBlock, MAX_RESIDUAL_ROWS, Values, VarKey};
 use crate::factor_graph::FactorGraph;
 use faer::Mat;
+use nalgebra::{SMatrix, SVector};
 
 /// Where each variable's tangent coordinates sit in the stacked step:
 /// all poses first (6 each), then all planes (3 each).
@@ -85,9 +86,9 @@ impl NormalEquations {
         }
     }
 
-    /// Adds `w J^T J` and `w J^T r` of a factor with `R` residual rows
-    /// (fixed-size column dot products the compiler unrolls; the blocks'
-    /// rows past `R` are zero and skipped).
+    /// Adds `w J^T J` and `w J^T r` of a factor with `R` residual rows: per
+    /// pair of its variables one fixed-size block product (sizes known at
+    /// compile time, so unrolled and vectorised), lower triangle only.
     fn accumulate<const R: usize>(
         &mut self,
         layout: &VariableLayout,
@@ -95,17 +96,12 @@ impl NormalEquations {
         w: f64,
     ) {
         debug_assert!(lin.rows() <= R);
-        let mut r = [0.0; R];
-        r[..lin.rows()].copy_from_slice(lin.residual());
-        let dot =
-            |a: &[f64; MAX_RESIDUAL_ROWS], b: &[f64; R]| (0..R).map(|i| a[i] * b[i]).sum::<f64>();
-        let head = |c: &[f64; MAX_RESIDUAL_ROWS]| -> [f64; R] { std::array::from_fn(|i| c[i]) };
+        let r = SVector::<f64, R>::from_fn(|i, _| lin.residual().get(i).copied().unwrap_or(0.0));
         for (ka, ja) in lin.blocks() {
             let oa = layout.offset(ka);
-            let (ca, _) = ja.as_slice().as_chunks::<MAX_RESIDUAL_ROWS>();
-            let ca = &ca[..ka.dim()];
-            for (p, col) in ca.iter().enumerate() {
-                self.gradient[oa + p] += w * dot(col, &r);
+            match ka.dim() {
+                6 => self.add_gradient::<R, 6>(oa, ja, &r, w),
+                _ => self.add_gradient::<R, 3>(oa, ja, &r, w),
             }
             for (kb, jb) in lin.blocks() {
                 let ob = layout.offset(kb);
@@ -113,14 +109,48 @@ impl NormalEquations {
                     // Upper triangle: the Cholesky never reads it.
                     continue;
                 }
-                let (cb, _) = jb.as_slice().as_chunks::<MAX_RESIDUAL_ROWS>();
-                for (q, col_b) in cb[..kb.dim()].iter().enumerate() {
-                    let col_b = head(col_b);
-                    let dest = &mut self.hessian.col_as_slice_mut(ob + q)[oa..oa + ca.len()];
-                    for (d, col_a) in dest.iter_mut().zip(ca) {
-                        *d += w * dot(col_a, &col_b);
-                    }
+                match (ka.dim(), kb.dim()) {
+                    (6, 6) => self.add_block_product::<R, 6, 6>(oa, ob, ja, jb, w),
+                    (6, _) => self.add_block_product::<R, 6, 3>(oa, ob, ja, jb, w),
+                    (_, 6) => self.add_block_product::<R, 3, 6>(oa, ob, ja, jb, w),
+                    _ => self.add_block_product::<R, 3, 3>(oa, ob, ja, jb, w),
                 }
+            }
+        }
+    }
+
+    /// `g[oa..oa + DA] += w J_a^T r` (`J_a`: the first `R` rows, `DA`
+    /// columns of `ja`).
+    fn add_gradient<const R: usize, const DA: usize>(
+        &mut self,
+        oa: usize,
+        ja: &JacobianBlock,
+        r: &SVector<f64, R>,
+        w: f64,
+    ) {
+        let g: SVector<f64, DA> = ja.fixed_view::<R, DA>(0, 0).tr_mul(r);
+        for (d, x) in self.gradient[oa..oa + DA].iter_mut().zip(g.iter()) {
+            *d += w * x;
+        }
+    }
+
+    /// `H[oa.., ob..] += w J_a^T J_b` for the `DA x DB` block at rows `oa`,
+    /// columns `ob` (`oa >= ob`: on or below the diagonal).
+    fn add_block_product<const R: usize, const DA: usize, const DB: usize>(
+        &mut self,
+        oa: usize,
+        ob: usize,
+        ja: &JacobianBlock,
+        jb: &JacobianBlock,
+        w: f64,
+    ) {
+        let p: SMatrix<f64, DA, DB> = ja
+            .fixed_view::<R, DA>(0, 0)
+            .tr_mul(&jb.fixed_view::<R, DB>(0, 0));
+        for (q, col) in p.column_iter().enumerate() {
+            let dest = &mut self.hessian.col_as_slice_mut(ob + q)[oa..oa + DA];
+            for (d, x) in dest.iter_mut().zip(col.iter()) {
+                *d += w * x;
             }
         }
     }
