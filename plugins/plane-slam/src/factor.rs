@@ -18,7 +18,7 @@
 //!   (the residual is whitened by the factor itself; its sigmas are 1).
 
 use crate::lie::{right_jacobian_inverse, skew, so3_log};
-use crate::plane::{Plane, right_matrix, s3_log_with_jacobian};
+use crate::plane::{Plane, right_matrix, s3_log, s3_log_with_jacobian};
 use crate::robust_kernel::RobustKernel;
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Matrix3x4, Matrix4, Matrix4x3, SMatrix, SVector, Vector3,
@@ -240,9 +240,10 @@ fn normalise_jacobian(pi: &Vector4<f64>) -> Matrix4<f64> {
     (Matrix4::identity() - u * u.transpose()) / n
 }
 
-/// Residual of a predicted (not necessarily unit) plane against a
-/// measurement, with its Jacobian in the predicted 4-vector.
-fn plane_error(pred: &Vector4<f64>, measured: &Plane) -> (Vector3<f64>, Matrix3x4<f64>) {
+/// The sign-aligned error quaternion `conj(p) * m` of a predicted plane
+/// direction `p = pred / |pred|` against a measurement `m`, as the matrix
+/// `A` with `conj(p) * m = A p`, and `p`.
+fn plane_error_quaternion(pred: &Vector4<f64>, measured: &Plane) -> (Matrix4<f64>, Vector4<f64>) {
     let p = pred.normalize();
     let m = if p.dot(measured.coords()) < 0.0 {
         -measured.coords()
@@ -251,9 +252,27 @@ fn plane_error(pred: &Vector4<f64>, measured: &Plane) -> (Vector3<f64>, Matrix3x
     };
     // conj(p) * m = right_matrix(m) * conj(p) = right_matrix(m) * C * p.
     let c = Matrix4::from_diagonal(&Vector4::new(-1.0, -1.0, -1.0, 1.0));
-    let a = right_matrix(&m) * c;
+    (right_matrix(&m) * c, p)
+}
+
+/// Residual of a predicted (not necessarily unit) plane against a
+/// measurement, with its Jacobian in the predicted 4-vector.
+fn plane_error(pred: &Vector4<f64>, measured: &Plane) -> (Vector3<f64>, Matrix3x4<f64>) {
+    let (a, p) = plane_error_quaternion(pred, measured);
     let (r, dlog) = s3_log_with_jacobian(&(a * p));
     (r, dlog * a * normalise_jacobian(pred))
+}
+
+/// [`plane_error`]'s residual alone (no Jacobian work, same value).
+fn plane_residual(pred: &Vector4<f64>, measured: &Plane) -> Vector3<f64> {
+    let (a, p) = plane_error_quaternion(pred, measured);
+    s3_log(&(a * p))
+}
+
+/// Unit normal of a plane.
+fn unit_normal(plane: &Plane) -> Vector3<f64> {
+    let v = plane.coords().fixed_rows::<3>(0).into_owned();
+    v / v.norm()
 }
 
 /// Unit normal of a plane and its Jacobian in the plane's tangent step.
@@ -311,6 +330,11 @@ impl Factor {
             FactorKind::PlaneObservation {
                 base, pose, plane, ..
             } => vec![VarKey::Pose(base), VarKey::Pose(pose), VarKey::Plane(plane)],
+            // Two planes in one base pose: the factor is binary on the
+            // planes (the pose cancels out of R1^T R2).
+            FactorKind::Perpendicular { a, b } | FactorKind::Parallel { a, b } if a.1 == b.1 => {
+                vec![VarKey::Plane(a.0), VarKey::Plane(b.0)]
+            }
             FactorKind::Perpendicular { a, b } | FactorKind::Parallel { a, b } => vec![
                 VarKey::Plane(a.0),
                 VarKey::Pose(a.1),
@@ -414,10 +438,11 @@ impl Factor {
                 let pi = &v.planes[*plane];
                 let pib = *pi.coords();
                 if base == pose {
+                    let Some(jac) = jac else {
+                        return padded(&plane_residual(&pib, measured));
+                    };
                     let (r, de) = plane_error(&pib, measured);
-                    if let Some(jac) = jac {
-                        jac.add_block(VarKey::Plane(*plane), &(de * pi.retract_jacobian()));
-                    }
+                    jac.add_block(VarKey::Plane(*plane), &(de * pi.retract_jacobian()));
                     return padded(&r);
                 }
                 let t_bc = v.poses[*base].inverse() * v.poses[*pose];
@@ -429,60 +454,82 @@ impl Factor {
                     .copy_from(&t_bc.translation.vector.transpose());
                 m[(3, 3)] = 1.0;
                 let pred = m * pib;
+                let Some(jac) = jac else {
+                    return padded(&plane_residual(&pred, measured));
+                };
                 let (r, de) = plane_error(&pred, measured);
-                if let Some(jac) = jac {
-                    let nc = pred.fixed_rows::<3>(0).into_owned();
-                    let nb = pib.fixed_rows::<3>(0).into_owned();
-                    // Observing pose, T_bc Exp(xi): pred' = Exp(xi)^T pred.
-                    let mut dc = SMatrix::<f64, 4, 6>::zeros();
-                    dc.fixed_view_mut::<1, 3>(3, 0).copy_from(&nc.transpose());
-                    dc.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&nc));
-                    // Base pose, Exp(-xi) T_bc: pred' = M Exp(-xi)^T pi_b.
-                    let mut db_inner = SMatrix::<f64, 4, 6>::zeros();
-                    db_inner
-                        .fixed_view_mut::<1, 3>(3, 0)
-                        .copy_from(&(-nb.transpose()));
-                    db_inner
-                        .fixed_view_mut::<3, 3>(0, 3)
-                        .copy_from(&(-skew(&nb)));
-                    let db = m * db_inner;
-                    let dpi = m * pi.retract_jacobian();
-                    jac.add_block(VarKey::Pose(*base), &(de * db));
-                    jac.add_block(VarKey::Pose(*pose), &(de * dc));
-                    jac.add_block(VarKey::Plane(*plane), &(de * dpi));
-                }
+                let nc = pred.fixed_rows::<3>(0).into_owned();
+                let nb = pib.fixed_rows::<3>(0).into_owned();
+                // Observing pose, T_bc Exp(xi): pred' = Exp(xi)^T pred.
+                let mut dc = SMatrix::<f64, 4, 6>::zeros();
+                dc.fixed_view_mut::<1, 3>(3, 0).copy_from(&nc.transpose());
+                dc.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&nc));
+                // Base pose, Exp(-xi) T_bc: pred' = M Exp(-xi)^T pi_b.
+                let mut db_inner = SMatrix::<f64, 4, 6>::zeros();
+                db_inner
+                    .fixed_view_mut::<1, 3>(3, 0)
+                    .copy_from(&(-nb.transpose()));
+                db_inner
+                    .fixed_view_mut::<3, 3>(0, 3)
+                    .copy_from(&(-skew(&nb)));
+                let db = m * db_inner;
+                let dpi = m * pi.retract_jacobian();
+                jac.add_block(VarKey::Pose(*base), &(de * db));
+                jac.add_block(VarKey::Pose(*pose), &(de * dc));
+                jac.add_block(VarKey::Plane(*plane), &(de * dpi));
                 padded(&r)
             }
             FactorKind::Perpendicular { a, b } | FactorKind::Parallel { a, b } => {
                 let perpendicular = matches!(self.kind, FactorKind::Perpendicular { .. });
+                let same_base = a.1 == b.1;
+                // m = R1^T R2 n2; with one base pose R1^T R2 = I and the
+                // factor does not depend on the pose (its pose Jacobians,
+                // skew(m) - R12 skew(n2), cancel).
+                let r12 = if same_base {
+                    Matrix3::identity()
+                } else {
+                    let r1 = v.poses[a.1].rotation.to_rotation_matrix().into_inner();
+                    let r2 = v.poses[b.1].rotation.to_rotation_matrix().into_inner();
+                    r1.transpose() * r2
+                };
+                let structural_residual = |n1: &Vector3<f64>, m: &Vector3<f64>| {
+                    if perpendicular {
+                        Vector3::new(n1.dot(m), 0.0, 0.0)
+                    } else {
+                        n1.cross(m)
+                    }
+                };
+                let Some(jac) = jac else {
+                    let n1 = unit_normal(&v.planes[a.0]);
+                    let n2 = unit_normal(&v.planes[b.0]);
+                    let m = if same_base { n2 } else { r12 * n2 };
+                    return padded(&structural_residual(&n1, &m));
+                };
                 let (n1, dn1) = normal_with_jacobian(&v.planes[a.0]);
                 let (n2, dn2) = normal_with_jacobian(&v.planes[b.0]);
-                let r1 = v.poses[a.1].rotation.to_rotation_matrix().into_inner();
-                let r2 = v.poses[b.1].rotation.to_rotation_matrix().into_inner();
-                let r12 = r1.transpose() * r2;
-                let m = r12 * n2;
+                let m = if same_base { n2 } else { r12 * n2 };
                 // The perpendicular residual is one row: row 0 of these
                 // 3-row derivatives, the other rows zero.
-                let (r, dr_dn1, dr_dm) = if perpendicular {
+                let (dr_dn1, dr_dm) = if perpendicular {
                     let mut dr_dn1 = Matrix3::zeros();
                     dr_dn1.set_row(0, &m.transpose());
                     let mut dr_dm = Matrix3::zeros();
                     dr_dm.set_row(0, &n1.transpose());
-                    (Vector3::new(n1.dot(&m), 0.0, 0.0), dr_dn1, dr_dm)
+                    (dr_dn1, dr_dm)
                 } else {
-                    (n1.cross(&m), -skew(&m), skew(&n1))
+                    (-skew(&m), skew(&n1))
                 };
-                if let Some(jac) = jac {
+                jac.add_block(VarKey::Plane(a.0), &(dr_dn1 * dn1));
+                let dm_ddelta2 = if same_base { dn2 } else { r12 * dn2 };
+                jac.add_block(VarKey::Plane(b.0), &(dr_dm * dm_ddelta2));
+                if !same_base {
                     let dm_dphi1 = skew(&m);
                     let dm_dphi2 = -r12 * skew(&n2);
-                    let dm_ddelta2 = r12 * dn2;
                     let zero = Matrix3::zeros();
-                    jac.add_block(VarKey::Plane(a.0), &(dr_dn1 * dn1));
-                    jac.add_block(VarKey::Plane(b.0), &(dr_dm * dm_ddelta2));
                     jac.add_block(VarKey::Pose(a.1), &pose_block(&zero, &(dr_dm * dm_dphi1)));
                     jac.add_block(VarKey::Pose(b.1), &pose_block(&zero, &(dr_dm * dm_dphi2)));
                 }
-                padded(&r)
+                padded(&structural_residual(&n1, &m))
             }
         }
     }
@@ -718,6 +765,77 @@ mod tests {
         assert!(f.whitened_residual(&v).norm() < 1e-12);
         v.poses[1].translation.vector.x += 0.1;
         assert!(f.whitened_residual(&v).norm() > 0.5);
+    }
+
+    #[test]
+    fn the_error_only_residual_equals_the_linearized_residual() {
+        let v = values();
+        let measured = Plane::from_normal_distance(&Vector3::new(0.2, 0.95, -0.1), 1.1).unwrap();
+        let kinds = [
+            (
+                FactorKind::PlaneObservation {
+                    base: 0,
+                    pose: 2,
+                    plane: 1,
+                    measured,
+                },
+                3,
+            ),
+            (
+                FactorKind::PlaneObservation {
+                    base: 1,
+                    pose: 1,
+                    plane: 0,
+                    measured,
+                },
+                3,
+            ),
+            (
+                FactorKind::Perpendicular {
+                    a: (0, 0),
+                    b: (1, 2),
+                },
+                1,
+            ),
+            (
+                FactorKind::Parallel {
+                    a: (0, 1),
+                    b: (2, 1),
+                },
+                3,
+            ),
+            (
+                FactorKind::Odometry {
+                    from: 0,
+                    to: 1,
+                    measured: pose([1.1, 0.3, -0.1], [0.05, 0.02, 0.45]),
+                },
+                6,
+            ),
+        ];
+        for (kind, dim) in kinds {
+            let f = factor(kind, dim);
+            let lin = f.linearize(&v);
+            assert_eq!(f.whitened_residual(&v), lin.residual, "{:?}", f.kind);
+            assert_eq!(lin.residual.len(), dim);
+        }
+    }
+
+    #[test]
+    fn structural_factors_in_one_base_pose_do_not_depend_on_it() {
+        let mut v = values();
+        let f = factor(
+            FactorKind::Perpendicular {
+                a: (0, 1),
+                b: (2, 1),
+            },
+            1,
+        );
+        assert_eq!(f.keys(), vec![VarKey::Plane(0), VarKey::Plane(2)]);
+        let before = f.whitened_residual(&v);
+        assert!(before.norm() > 1e-3);
+        v.poses[1].rotation = UnitQuaternion::from_scaled_axis(Vector3::new(0.4, -0.3, 2.0));
+        assert!((f.whitened_residual(&v) - before).norm() < 1e-15);
     }
 
     #[test]

@@ -69,6 +69,17 @@ pub fn s3_exp(delta: &Vector3<f64>) -> Vector4<f64> {
 }
 
 /// The S^3 logarithm of a unit quaternion with `w >= 0` (the caller aligns
+/// signs): the residual part of [`s3_log_with_jacobian`], without the
+/// Jacobian (same value, bit for bit), for error-only evaluations.
+pub fn s3_log(e: &Vector4<f64>) -> Vector3<f64> {
+    let v = Vector3::new(e[0], e[1], e[2]);
+    let w = e[3];
+    let s = v.norm();
+    let k = if s < 1e-9 { 1.0 / w } else { s.atan2(w) / s };
+    k * v
+}
+
+/// The S^3 logarithm of a unit quaternion with `w >= 0` (the caller aligns
 /// signs), and its 3x4 Jacobian.
 pub fn s3_log_with_jacobian(e: &Vector4<f64>) -> (Vector3<f64>, Matrix3x4<f64>) {
     let v = Vector3::new(e[0], e[1], e[2]);
