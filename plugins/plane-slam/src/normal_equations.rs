@@ -47,7 +47,8 @@ impl VariableLayout {
 /// `H` (lower triangle valid) and `g` of a graph at some values.
 #[derive(Clone, Debug)]
 pub struct NormalEquations {
-    /// `J^T W J`; only entries on or below the diagonal are filled.
+    /// `J^T W J`; only entries on or below the diagonal are valid (above
+    /// it, zeros or leftovers of earlier assemblies).
     pub hessian: Mat<f64>,
     /// `J^T W r`.
     pub gradient: Vec<f64>,
@@ -70,7 +71,10 @@ impl NormalEquations {
     pub fn assemble(&mut self, graph: &FactorGraph, values: &Values) {
         let layout = VariableLayout::of(values);
         debug_assert_eq!(self.gradient.len(), layout.dim());
-        self.hessian.fill(0.0);
+        // Only the lower triangle is read (by the Cholesky): zero just that.
+        for c in 0..self.hessian.ncols() {
+            self.hessian.col_as_slice_mut(c)[c..].fill(0.0);
+        }
         self.gradient.fill(0.0);
         let mut lin = FixedLinearized::default();
         for factor in &graph.factors {
