@@ -8,7 +8,8 @@
 //!     cargo bench -p radarflow-plugin-plane-slam --bench solve_exported [--features factrs]
 //!
 //! PLANE_SLAM_BENCH_JSON=path writes the rows as JSON too;
-//! PLANE_SLAM_SOLVERS=ours,ours_before,factrs picks the columns.
+//! PLANE_SLAM_SOLVERS=ours,ours_no_extrapolation,ours_before,factrs picks
+//! the columns.
 
 use radarflow_plugin_plane_slam::factor::Values;
 use radarflow_plugin_plane_slam::factor_graph::FactorGraph;
@@ -30,6 +31,12 @@ fn solvers() -> Vec<(&'static str, SolverMaker)> {
     #[allow(unused_mut)]
     let mut list: Vec<(&'static str, SolverMaker)> = vec![
         ("ours", || Box::new(LevenbergMarquardt::default())),
+        ("ours_no_extrapolation", || {
+            Box::new(LevenbergMarquardt {
+                max_step_extrapolation: 1.0,
+                ..LevenbergMarquardt::default()
+            })
+        }),
         ("ours_before", || {
             Box::new(dense_nalgebra_lm::DenseNalgebraLm(
                 LevenbergMarquardt::default(),

@@ -9,6 +9,16 @@
 //! on a rejected step and lowering it tenfold on an accepted one (GTSAM's
 //! default schedule), until the relative decrease of the error falls below
 //! `relative_tolerance`.
+//!
+//! Step extrapolation: after an accepted step `dx`, the steps `2 dx`,
+//! `4 dx`, ... up to `max_step_extrapolation` times `dx` are tried (one
+//! error evaluation each, no new linearisation or factorisation) while the
+//! error keeps falling, and the best is kept. On the exported hallway
+//! graphs the LM runs as Gauss-Newton (lambda falls to its floor) and
+//! converges linearly, the error shrinking by a near-constant factor per
+//! iteration (IRLS of the Huber kernel); the longer step cuts the
+//! iterations from 166 to 119 in total at the same or a lower final error
+//! (benches/README.md). Set it to 1 for the plain LM.
 
 use crate::damped_cholesky::DampedCholesky;
 use crate::factor::{Values, VarKey};
@@ -30,6 +40,9 @@ pub struct LevenbergMarquardt {
     pub absolute_tolerance: f64,
     /// Initial damping.
     pub initial_lambda: f64,
+    /// Longest extrapolated step tried after an accepted one, as a multiple
+    /// of it (doubling from 2; 1 or less: no extrapolation).
+    pub max_step_extrapolation: f64,
 }
 
 impl Default for LevenbergMarquardt {
@@ -39,6 +52,7 @@ impl Default for LevenbergMarquardt {
             relative_tolerance: 1e-6,
             absolute_tolerance: 1e-10,
             initial_lambda: 1e-5,
+            max_step_extrapolation: 8.0,
         }
     }
 }
@@ -87,6 +101,8 @@ impl GraphSolver for LevenbergMarquardt {
         let mut equations = NormalEquations::zeros(layout);
         let mut cholesky = DampedCholesky::new(layout.dim());
         let mut candidate = values.clone();
+        let mut extrapolated = values.clone();
+        let mut longer_step = vec![0.0; layout.dim()];
         let mut lambda = self.initial_lambda;
         let mut iterations = 0;
         while iterations < self.max_iterations && error > self.absolute_tolerance {
@@ -99,8 +115,22 @@ impl GraphSolver for LevenbergMarquardt {
                     continue;
                 };
                 retract_into(values, dx, &mut candidate);
-                let new_error = graph.error(&candidate);
+                let mut new_error = graph.error(&candidate);
                 if new_error.is_finite() && new_error < error {
+                    let mut scale = 2.0;
+                    while scale <= self.max_step_extrapolation {
+                        for (l, d) in longer_step.iter_mut().zip(dx) {
+                            *l = scale * d;
+                        }
+                        retract_into(values, &longer_step, &mut extrapolated);
+                        let longer_error = graph.error(&extrapolated);
+                        if !(longer_error.is_finite() && longer_error < new_error) {
+                            break;
+                        }
+                        new_error = longer_error;
+                        std::mem::swap(&mut candidate, &mut extrapolated);
+                        scale *= 2.0;
+                    }
                     let decrease = (error - new_error) / error.max(1e-300);
                     std::mem::swap(values, &mut candidate);
                     error = new_error;
@@ -264,27 +294,34 @@ mod tests {
             planes: init_planes.clone(),
         };
         assert!(g.error(&exact) < 1e-20, "the truth has zero error");
-        let mut values = Values {
+        let drifted = Values {
             poses: start,
             planes: init_planes,
         };
-        let before = values.poses.last().unwrap().translation.vector - poses[9].translation.vector;
+        let before = drifted.poses.last().unwrap().translation.vector - poses[9].translation.vector;
         assert!(before.norm() > 0.3);
-        let report = LevenbergMarquardt::default()
+        // With the default step extrapolation and without it.
+        for max_step_extrapolation in [8.0, 1.0] {
+            let mut values = drifted.clone();
+            let report = LevenbergMarquardt {
+                max_step_extrapolation,
+                ..LevenbergMarquardt::default()
+            }
             .solve(&g, &mut values)
             .unwrap();
-        assert!(
-            report.final_error < 1e-6 * report.initial_error,
-            "{report:?}"
-        );
-        for (est, tru) in values.poses.iter().zip(&poses) {
-            let d = est.inverse() * tru;
-            assert!(d.translation.vector.norm() < 1e-4, "{d}");
-            assert!(d.rotation.angle() < 1e-5);
-        }
-        for (j, (est, tru)) in values.planes.iter().zip(&planes).enumerate() {
-            let world = est.transformed(&values.poses[base[j]]);
-            assert!(world.local(tru).norm() < 1e-5, "plane {j}");
+            assert!(
+                report.final_error < 1e-6 * report.initial_error,
+                "{max_step_extrapolation}: {report:?}"
+            );
+            for (est, tru) in values.poses.iter().zip(&poses) {
+                let d = est.inverse() * tru;
+                assert!(d.translation.vector.norm() < 1e-4, "{d}");
+                assert!(d.rotation.angle() < 1e-5);
+            }
+            for (j, (est, tru)) in values.planes.iter().zip(&planes).enumerate() {
+                let world = est.transformed(&values.poses[base[j]]);
+                assert!(world.local(tru).norm() < 1e-5, "plane {j}");
+            }
         }
     }
 
