@@ -1,14 +1,15 @@
 //! The Gauss-Newton normal equations `H dx = -g`, `H = J^T W J`,
 //! `g = J^T W r`, assembled block by block from each factor's
-//! [`Linearized`] output: only the blocks of variable pairs a factor couples
+//! [`FixedLinearized`] output: only the blocks of variable pairs a factor couples
 //! are touched, and only the lower triangle of `H` (what a Cholesky reads).
 //!
 //! The assembly knows nothing about factor kinds: a new kind only has to
-//! return its Jacobian blocks from [`crate::factor::Factor::linearize`].
+//! return its Jacobian blocks from [`crate::factor::Factor::linearize_into`].
 
-use crate::factor::{Linearized, Values, VarKey};
+use crate::factor::{FixedLinearized, JacobianBlock, MAX_RESIDUAL_ROWS, Values, VarKey};
 use crate::factor_graph::FactorGraph;
 use faer::Mat;
+use nalgebra::{SMatrix, SVector};
 
 /// Where each variable's tangent coordinates sit in the stacked step:
 /// all poses first (6 each), then all planes (3 each).
@@ -46,7 +47,8 @@ impl VariableLayout {
 /// `H` (lower triangle valid) and `g` of a graph at some values.
 #[derive(Clone, Debug)]
 pub struct NormalEquations {
-    /// `J^T W J`; only entries on or below the diagonal are filled.
+    /// `J^T W J`; only entries on or below the diagonal are valid (above
+    /// it, zeros or leftovers of earlier assemblies).
     pub hessian: Mat<f64>,
     /// `J^T W r`.
     pub gradient: Vec<f64>,
@@ -64,77 +66,95 @@ impl NormalEquations {
 
     /// Re-assembles `self` for `graph` linearised at `values` (IRLS weight of
     /// each factor's robust kernel at its whitened residual norm). `self`
-    /// must have been made for `values`' layout.
+    /// must have been made for `values`' layout. Every factor is linearised
+    /// into one fixed-size buffer ([`FixedLinearized`]): no allocation.
     pub fn assemble(&mut self, graph: &FactorGraph, values: &Values) {
         let layout = VariableLayout::of(values);
         debug_assert_eq!(self.gradient.len(), layout.dim());
-        self.hessian.fill(0.0);
+        // Only the lower triangle is read (by the Cholesky): zero just that.
+        for c in 0..self.hessian.ncols() {
+            self.hessian.col_as_slice_mut(c)[c..].fill(0.0);
+        }
         self.gradient.fill(0.0);
+        let mut lin = FixedLinearized::default();
         for factor in &graph.factors {
-            let lin = factor.linearize(values);
-            let w = factor.kernel.weight(lin.residual.norm());
+            factor.linearize_into(values, &mut lin);
+            let norm = lin.residual().iter().map(|x| x * x).sum::<f64>().sqrt();
+            let w = factor.kernel.weight(norm);
             // Residual lengths of the factor kinds, unrolled at compile time.
-            match lin.residual.len() {
+            match lin.rows() {
                 1 => self.accumulate::<1>(&layout, &lin, w),
                 3 => self.accumulate::<3>(&layout, &lin, w),
-                6 => self.accumulate::<6>(&layout, &lin, w),
-                _ => self.accumulate_any(&layout, &lin, w),
+                _ => self.accumulate::<MAX_RESIDUAL_ROWS>(&layout, &lin, w),
             }
         }
     }
 
-    /// Adds `w J^T J` and `w J^T r` of a factor with `R` residual rows
-    /// (fixed-size column dot products the compiler unrolls).
-    fn accumulate<const R: usize>(&mut self, layout: &VariableLayout, lin: &Linearized, w: f64) {
-        let Ok(r) = <&[f64; R]>::try_from(lin.residual.as_slice()) else {
-            return self.accumulate_any(layout, lin, w);
-        };
-        let dot = |a: &[f64; R], b: &[f64; R]| (0..R).map(|i| a[i] * b[i]).sum::<f64>();
-        for (ka, ja) in &lin.blocks {
-            let oa = layout.offset(*ka);
-            let (ca, _) = ja.as_slice().as_chunks::<R>();
-            for (p, col) in ca.iter().enumerate() {
-                self.gradient[oa + p] += w * dot(col, r);
+    /// Adds `w J^T J` and `w J^T r` of a factor with `R` residual rows: per
+    /// pair of its variables one fixed-size block product (sizes known at
+    /// compile time, so unrolled and vectorised), lower triangle only.
+    fn accumulate<const R: usize>(
+        &mut self,
+        layout: &VariableLayout,
+        lin: &FixedLinearized,
+        w: f64,
+    ) {
+        debug_assert!(lin.rows() <= R);
+        let r = SVector::<f64, R>::from_fn(|i, _| lin.residual().get(i).copied().unwrap_or(0.0));
+        for (ka, ja) in lin.blocks() {
+            let oa = layout.offset(ka);
+            match ka.dim() {
+                6 => self.add_gradient::<R, 6>(oa, ja, &r, w),
+                _ => self.add_gradient::<R, 3>(oa, ja, &r, w),
             }
-            for (kb, jb) in &lin.blocks {
-                let ob = layout.offset(*kb);
+            for (kb, jb) in lin.blocks() {
+                let ob = layout.offset(kb);
                 if ob > oa {
                     // Upper triangle: the Cholesky never reads it.
                     continue;
                 }
-                let (cb, _) = jb.as_slice().as_chunks::<R>();
-                for (q, col_b) in cb.iter().enumerate() {
-                    let dest = &mut self.hessian.col_as_slice_mut(ob + q)[oa..oa + ca.len()];
-                    for (d, col_a) in dest.iter_mut().zip(ca) {
-                        *d += w * dot(col_a, col_b);
-                    }
+                match (ka.dim(), kb.dim()) {
+                    (6, 6) => self.add_block_product::<R, 6, 6>(oa, ob, ja, jb, w),
+                    (6, _) => self.add_block_product::<R, 6, 3>(oa, ob, ja, jb, w),
+                    (_, 6) => self.add_block_product::<R, 3, 6>(oa, ob, ja, jb, w),
+                    _ => self.add_block_product::<R, 3, 3>(oa, ob, ja, jb, w),
                 }
             }
         }
     }
 
-    /// [`Self::accumulate`] for any residual length.
-    fn accumulate_any(&mut self, layout: &VariableLayout, lin: &Linearized, w: f64) {
-        let r = lin.residual.as_slice();
-        let rows = r.len();
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-        for (ka, ja) in &lin.blocks {
-            let oa = layout.offset(*ka);
-            let ja = ja.as_slice();
-            for (p, col) in ja.chunks_exact(rows).enumerate() {
-                self.gradient[oa + p] += w * dot(col, r);
-            }
-            for (kb, jb) in &lin.blocks {
-                let ob = layout.offset(*kb);
-                if ob > oa {
-                    continue;
-                }
-                for (q, col_b) in jb.as_slice().chunks_exact(rows).enumerate() {
-                    let dest = self.hessian.col_as_slice_mut(ob + q);
-                    for (p, col_a) in ja.chunks_exact(rows).enumerate() {
-                        dest[oa + p] += w * dot(col_a, col_b);
-                    }
-                }
+    /// `g[oa..oa + DA] += w J_a^T r` (`J_a`: the first `R` rows, `DA`
+    /// columns of `ja`).
+    fn add_gradient<const R: usize, const DA: usize>(
+        &mut self,
+        oa: usize,
+        ja: &JacobianBlock,
+        r: &SVector<f64, R>,
+        w: f64,
+    ) {
+        let g: SVector<f64, DA> = ja.fixed_view::<R, DA>(0, 0).tr_mul(r);
+        for (d, x) in self.gradient[oa..oa + DA].iter_mut().zip(g.iter()) {
+            *d += w * x;
+        }
+    }
+
+    /// `H[oa.., ob..] += w J_a^T J_b` for the `DA x DB` block at rows `oa`,
+    /// columns `ob` (`oa >= ob`: on or below the diagonal).
+    fn add_block_product<const R: usize, const DA: usize, const DB: usize>(
+        &mut self,
+        oa: usize,
+        ob: usize,
+        ja: &JacobianBlock,
+        jb: &JacobianBlock,
+        w: f64,
+    ) {
+        let p: SMatrix<f64, DA, DB> = ja
+            .fixed_view::<R, DA>(0, 0)
+            .tr_mul(&jb.fixed_view::<R, DB>(0, 0));
+        for (q, col) in p.column_iter().enumerate() {
+            let dest = &mut self.hessian.col_as_slice_mut(ob + q)[oa..oa + DA];
+            for (d, x) in dest.iter_mut().zip(col.iter()) {
+                *d += w * x;
             }
         }
     }
