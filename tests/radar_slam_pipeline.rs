@@ -49,6 +49,7 @@ fn the_main_job_radar_slam_graph_runs_and_every_evaluator_writes_its_table() {
     assert!(map["f_score"].as_f64().unwrap() > 0.0, "{map}");
     for f in [
         "trajectory_eval.md",
+        "doppler/trajectory_eval.md",
         "slam.tum",
         "velocity.png",
         "map_learned.bt",
