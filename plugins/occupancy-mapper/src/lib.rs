@@ -27,6 +27,7 @@ pub mod block;
 pub mod bt;
 pub mod compare;
 pub mod export;
+pub mod insertion_params;
 pub mod key;
 pub mod map;
 pub mod map_eval;

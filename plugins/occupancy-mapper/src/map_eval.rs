@@ -13,6 +13,9 @@
 use crate::bt::save_bt;
 use crate::compare::{MapComparison, compare_maps, markdown_table};
 use crate::export::{ExportError, top_down, write_png};
+use crate::insertion_params::{
+    extrinsics, extrinsics_param, file_stem, max_range, max_range_param, resolution_param,
+};
 use crate::map::OccupancyMap;
 use crate::plugin::{DepthPixels, pixels_to_world};
 use crate::scan::ScanIntegrator;
@@ -109,27 +112,9 @@ impl Plugin for MapEval {
              <name>_eval.json (voxel precision, recall, F-score of the occupied voxels, Chamfer \
              distance), <name>.bt and <name>_topdown.png of the estimate's map, and logs the scores.",
         )
-        .param(
-            ParamSpec::optional("resolution", ParamKind::Float, ParamValue::Float(0.1), "voxel edge, m")
-                .with_range(1e-3, 100.0),
-        )
-        .param(ParamSpec::optional(
-            "max_range",
-            ParamKind::Float,
-            ParamValue::Float(7.59),
-            "rays longer than this are truncated and clear free space only, m (<= 0: no limit)",
-        ))
-        .param(ParamSpec::optional(
-            "extrinsics",
-            ParamKind::FloatList,
-            ParamValue::List(
-                [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
-                    .into_iter()
-                    .map(ParamValue::Float)
-                    .collect(),
-            ),
-            "T_cascade<-sensor as [x, y, z, qx, qy, qz, qw]",
-        ))
+        .param(resolution_param())
+        .param(max_range_param())
+        .param(extrinsics_param())
         .param(
             ParamSpec::optional("threads", ParamKind::Int, ParamValue::Int(2), "ray-casting threads")
                 .with_range(1.0, 64.0),
@@ -187,30 +172,15 @@ impl Plugin for MapEval {
             OccupancyMap::new(res, SensorModel::default())
                 .map_err(|e| PluginError::new(e.to_string()))
         };
-        let e = params.f64_list("extrinsics")?;
-        let extrinsics = <[f64; 7]>::try_from(e.as_slice())
-            .ok()
-            .and_then(Rigid::from_array)
-            .ok_or_else(|| {
-                PluginError::new(format!(
-                    "param `extrinsics` must be 7 finite numbers [x, y, z, qx, qy, qz, qw] with a \
-                     non-zero quaternion, found {e:?}"
-                ))
-            })?;
-        let name = params.str("name")?.to_string();
-        if name.is_empty() || name.contains(['/', '\\']) {
-            return Err(PluginError::new(format!(
-                "param `name` must be a plain file stem, found {name:?}"
-            )));
-        }
-        let r = params.f64("max_range")?;
+        let extrinsics = extrinsics(params)?;
+        let name = file_stem(params)?;
         Ok(MapEval {
             id: ctx.node_id.clone(),
             estimate: map()?,
             reference: map()?,
             integrator: ScanIntegrator::new(params.usize("threads")?),
             extrinsics,
-            max_range: (r > 0.0).then_some(r),
+            max_range: max_range(params)?,
             out_dir: ctx.resolve_path(params.str("out_dir")?),
             name,
             method: params.str("method")?.to_string(),

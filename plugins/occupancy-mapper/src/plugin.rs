@@ -14,6 +14,9 @@
 
 use crate::bt::save_bt;
 use crate::export::{top_down, write_ply, write_png};
+use crate::insertion_params::{
+    extrinsics, extrinsics_param, file_stem, max_range, max_range_param, resolution_param,
+};
 use crate::map::OccupancyMap;
 use crate::scan::ScanIntegrator;
 use crate::sensor_model::SensorModel;
@@ -161,32 +164,14 @@ impl Plugin for OccupancyMapper {
              memory_bytes, insert_ms]. At end of stream, with `out_dir` set: <name>.bt (opens in \
              octovis), <name>.ply, <name>_topdown.png.",
         )
-        .param(
-            ParamSpec::optional("resolution", ParamKind::Float, ParamValue::Float(0.1), "voxel edge, m")
-                .with_range(1e-4, 100.0),
-        )
-        .param(ParamSpec::optional(
-            "max_range",
-            ParamKind::Float,
-            ParamValue::Float(7.59),
-            "rays longer than this are truncated and clear free space only, m (<= 0: no limit)",
-        ))
+        .param(resolution_param())
+        .param(max_range_param())
         .param(prob("prob_hit", 0.7, "probability of a hit (OctoMap default 0.7)"))
         .param(prob("prob_miss", 0.4, "probability of a miss (OctoMap default 0.4)"))
         .param(prob("clamp_min", 0.1192, "lower clamping probability (OctoMap default)"))
         .param(prob("clamp_max", 0.971, "upper clamping probability (OctoMap default)"))
         .param(prob("occupancy_threshold", 0.5, "occupied at or above this probability"))
-        .param(ParamSpec::optional(
-            "extrinsics",
-            ParamKind::FloatList,
-            ParamValue::List(
-                [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
-                    .into_iter()
-                    .map(ParamValue::Float)
-                    .collect(),
-            ),
-            "T_cascade<-sensor as [x, y, z, qx, qy, qz, qw]",
-        ))
+        .param(extrinsics_param())
         .param(ParamSpec::optional(
             "clear_invalid",
             ParamKind::Bool,
@@ -244,29 +229,14 @@ impl Plugin for OccupancyMapper {
         .map_err(|e| PluginError::new(e.to_string()))?;
         let map = OccupancyMap::new(params.f64("resolution")?, model)
             .map_err(|e| PluginError::new(e.to_string()))?;
-        let e = params.f64_list("extrinsics")?;
-        let extrinsics = <[f64; 7]>::try_from(e.as_slice())
-            .ok()
-            .and_then(Rigid::from_array)
-            .ok_or_else(|| {
-                PluginError::new(format!(
-                    "param `extrinsics` must be 7 finite numbers [x, y, z, qx, qy, qz, qw] with a \
-                     non-zero quaternion, found {e:?}"
-                ))
-            })?;
-        let r = params.f64("max_range")?;
+        let extrinsics = extrinsics(params)?;
         let out = params.str("out_dir")?;
-        let name = params.str("name")?.to_string();
-        if name.is_empty() || name.contains(['/', '\\']) {
-            return Err(PluginError::new(format!(
-                "param `name` must be a plain file stem, found {name:?}"
-            )));
-        }
+        let name = file_stem(params)?;
         Ok(OccupancyMapper {
             map,
             integrator: ScanIntegrator::new(params.usize("threads")?),
             extrinsics,
-            max_range: (r > 0.0).then_some(r),
+            max_range: max_range(params)?,
             clear_invalid: params.bool("clear_invalid")?,
             out_dir: (!out.is_empty()).then(|| ctx.resolve_path(out)),
             name,
