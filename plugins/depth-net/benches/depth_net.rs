@@ -47,15 +47,14 @@ fn heat() -> Vec<f32> {
 
 fn benches(c: &mut Criterion) {
     // As the `radarflow` binary runs plugins: freed frame buffers stay in the process.
-    let heap = if std::env::var_os("RADARFLOW_BENCH_DEFAULT_HEAP").is_some() {
-        Err(radarflow_core::retained_heap::HeapTuningError::Unsupported)
+    if std::env::var_os("RADARFLOW_BENCH_DEFAULT_HEAP").is_some() {
+        eprintln!("heap: glibc defaults (RADARFLOW_BENCH_DEFAULT_HEAP is set)");
     } else {
-        radarflow_core::retained_heap::retain_freed_heap_memory()
-    };
-    eprintln!(
-        "heap: {}",
-        heap.map_or_else(|e| e.to_string(), |()| "freed memory retained".into())
-    );
+        match radarflow_core::retained_heap::retain_freed_heap_memory() {
+            Ok(()) => eprintln!("heap: freed memory retained"),
+            Err(e) => eprintln!("heap: left at its defaults: {e}"),
+        }
+    }
     let (net, varmap) = DepthNet::for_training(meta(), 1).unwrap();
     let heat = heat();
     let range = meta().range;
