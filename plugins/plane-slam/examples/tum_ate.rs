@@ -9,8 +9,8 @@
 //!
 //! cargo run --release -p radarflow-plugin-plane-slam --example tum_ate -- NAME=DIR...
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use radarflow_plugin_trajectory_eval::report::evaluate;
+use radarflow_plugin_trajectory_eval::tum::read_tum;
 use std::path::Path;
 
 /// The variant folders of a run (those with a `slam.tum`), sorted.
@@ -23,32 +23,6 @@ fn variants(dir: &Path) -> Result<Vec<String>, String> {
         .collect();
     v.sort();
     Ok(v)
-}
-
-/// Reads a TUM file: stamps and poses.
-fn read_tum(path: &Path) -> Result<(Vec<f64>, Vec<Isometry3<f64>>), String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut stamps = Vec::new();
-    let mut poses = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        if line.trim().is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let v: Vec<f64> = line
-            .split_whitespace()
-            .map(str::parse)
-            .collect::<Result<_, _>>()
-            .map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))?;
-        let [t, x, y, z, qx, qy, qz, qw] = v[..] else {
-            return Err(format!("{}:{}: expected 8 numbers", path.display(), i + 1));
-        };
-        stamps.push(t);
-        poses.push(Isometry3::from_parts(
-            Translation3::new(x, y, z),
-            UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz)),
-        ));
-    }
-    Ok((stamps, poses))
 }
 
 fn row(name: &str, dir: &Path, variant: &str) -> Result<String, String> {
