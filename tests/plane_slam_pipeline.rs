@@ -6,6 +6,9 @@
 
 use radarflow_core::executor::{self, NodeOutcome, StopSignal};
 use radarflow_core::graph::load_graph_str;
+use radarflow_plugin_plane_slam::input_log::read_input_log;
+use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
+use radarflow_plugin_trajectory_eval::tum::tum_text;
 
 #[test]
 fn the_plane_slam_graph_runs_end_to_end() {
@@ -34,7 +37,7 @@ params = { seed = 1 }
 id = "slam"
 plugin = "plane-slam"
 inputs = { depth = "label/depth", odometry = "odometry/pose" }
-params = { out_dir = "out", submap_frames = 4, export_graphs = true }
+params = { out_dir = "out", submap_frames = 4, export_graphs = true, input_log = "out/inputs.rfslam" }
 
 [[node]]
 id = "eval"
@@ -79,4 +82,25 @@ params = { out_dir = "out", sequence = "lab_seed2_short" }
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
+
+    // The recorded inputs replayed through the SLAM system with the node's
+    // params give the node's smoothed trajectory to the last printed digit.
+    let log = read_input_log(&out.join("inputs.rfslam")).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!log.with_velocity);
+    assert_eq!(log.frames.len(), 16);
+    let mut slam = PlaneSlam::new(SlamParams {
+        submap_frames: 4,
+        ..SlamParams::default()
+    });
+    for f in &log.frames {
+        slam.add_frame(f.odometry, &f.points_f64()).unwrap();
+    }
+    slam.finish().unwrap();
+    let replayed: Vec<_> = log
+        .frames
+        .iter()
+        .map(|f| f.stamp)
+        .zip(slam.trajectory())
+        .collect();
+    assert_eq!(tum_text(&replayed), tum);
 }

@@ -12,10 +12,13 @@
 //! overrides SLAM parameters (see `set`; `octree=1` builds the submaps in
 //! the occupancy octree).
 
+#[path = "common/slam_overrides.rs"]
+mod slam_overrides;
+
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 use radarflow_plugin_lidar_depth::project;
 use radarflow_plugin_noisy_odometry::drift_model::{DriftParams, DriftingOdometry};
-use radarflow_plugin_plane_slam::plane_slam_system::{LocalMapKind, PlaneSlam, SlamParams};
+use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
 use radarflow_plugin_sim::simulator::{SimOptions, Simulator};
 use radarflow_plugin_trajectory_eval::report::{EvaluationReport, evaluate, markdown};
 
@@ -119,41 +122,6 @@ fn run(
     ))
 }
 
-/// Applies one `key=value` override (PLANE_SLAM_SET="k=v,k=v").
-fn set(p: &mut SlamParams, kv: &str) -> Result<(), String> {
-    let (k, v) = kv
-        .split_once('=')
-        .ok_or_else(|| format!("expected key=value, found `{kv}`"))?;
-    let f: f64 = v.parse().map_err(|_| format!("`{v}` is not a number"))?;
-    match k {
-        "submap_frames" => p.submap_frames = f as usize,
-        "voxel_size" => p.voxel_size = f,
-        "octree" => {
-            p.local_map = if f != 0.0 {
-                LocalMapKind::Octree
-            } else {
-                LocalMapKind::VoxelPoints
-            }
-        }
-        "max_range" => p.max_range = f,
-        "ransac_threshold" => p.ransac.distance_threshold = f,
-        "min_inliers" => p.ransac.min_inliers = f as usize,
-        "min_extent" => p.ransac.min_extent = f,
-        "max_planes" => p.ransac.max_planes = f as usize,
-        "association_angle_deg" => p.association.max_angle = f.to_radians(),
-        "association_distance" => p.association.max_distance = f,
-        "structural_angle_deg" => p.structural_angle = f.to_radians(),
-        "plane_sigma" => p.plane_sigma = f,
-        "structural_sigma" => p.structural_sigma = f,
-        "odometry_translation_sigma" => p.odometry_translation_sigma = f,
-        "odometry_rotation_sigma" => p.odometry_rotation_sigma = f,
-        "huber" => p.kernel = radarflow_plugin_plane_slam::robust_kernel::RobustKernel::Huber(f),
-        "cauchy" => p.kernel = radarflow_plugin_plane_slam::robust_kernel::RobustKernel::Cauchy(f),
-        _ => return Err(format!("unknown key `{k}`")),
-    }
-    Ok(())
-}
-
 fn main() {
     let mut args = std::env::args().skip(1);
     let (mut frames, mut odo_seed, mut out, mut seqs) = (150u64, 1u64, None, vec![]);
@@ -170,15 +138,12 @@ fn main() {
         }
     }
     let mut params = SlamParams::default();
-    for kv in std::env::var("PLANE_SLAM_SET")
-        .unwrap_or_default()
-        .split(',')
-        .filter(|s| !s.is_empty())
-    {
-        if let Err(e) = set(&mut params, kv) {
-            eprintln!("PLANE_SLAM_SET: {e}");
-            std::process::exit(2);
-        }
+    if let Err(e) = slam_overrides::apply(
+        &mut params,
+        &std::env::var("PLANE_SLAM_SET").unwrap_or_default(),
+    ) {
+        eprintln!("PLANE_SLAM_SET: {e}");
+        std::process::exit(2);
     }
     let mut reports = Vec::new();
     for s in &seqs {

@@ -10,6 +10,7 @@ pub mod factor_graph;
 #[cfg(feature = "factrs")]
 pub mod factrs_solver;
 pub mod graph_export;
+pub mod input_log;
 pub mod levenberg_marquardt;
 pub mod lie;
 pub mod local_map;

@@ -12,6 +12,7 @@
 
 use crate::association::AssociationParams;
 use crate::doppler_integration::{IntegrationParams, VelocitySample};
+use crate::input_log::InputLogWriter;
 use crate::levenberg_marquardt::LevenbergMarquardt;
 use crate::plane_extraction::RansacParams;
 use crate::plane_slam_system::{LocalMapKind, PlaneSlam, SlamParams};
@@ -38,6 +39,8 @@ pub struct PlaneSlamNode<const DOPPLER: bool> {
     stamps: Vec<f64>,
     /// Frames whose velocity was not usable (quality flag or values).
     unusable_velocities: usize,
+    /// Where the inputs are recorded (param `input_log`).
+    input_log: Option<InputLogWriter>,
 }
 
 /// `plane-slam`: depth + odometry.
@@ -158,7 +161,7 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         .param(float("association_angle_deg", d.association.max_angle.to_degrees(), 0.0, 90.0, "largest normal angle of a match, deg"))
         .param(float("association_distance", d.association.max_distance, 0.0, 100.0, "largest average centre-to-plane distance of a match, m"))
         .param(float("structural_angle_deg", d.structural_angle.to_degrees(), 0.0, 45.0, "tolerance of parallel / perpendicular, deg (0: no structural factors)"))
-        .param(float("plane_sigma", d.plane_sigma, 1e-6, 10.0, "plane observation sigma (S^3 tangent)"))
+        .param(float("plane_sigma", d.plane_sigma, 1e-6, 10.0, "plane observation sigma (S^3 tangent); depends on the depth source: 0.01 LiDAR, 0.046 learned radar depth (plane_noise example)"))
         .param(float("structural_sigma", d.structural_sigma, 1e-6, 10.0, "structural factor sigma"))
         .param(float("odometry_translation_sigma", d.odometry_translation_sigma, 1e-6, 10.0, "odometry translation sigma per metre"))
         .param(float("odometry_rotation_sigma", d.odometry_rotation_sigma, 1e-6, 10.0, "odometry rotation sigma per metre, rad"))
@@ -170,6 +173,7 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         .param(int("max_iterations", d.solver.max_iterations as i64, 1.0, 1e4, "LM iterations per update"))
         .param(int("seed", 0, 0.0, 9e15, "RANSAC seed"))
         .param(ParamSpec::optional("out_dir", ParamKind::String, ParamValue::String(String::new()), "folder of the end-of-stream files (empty: none)"))
+        .param(ParamSpec::optional("input_log", ParamKind::String, ParamValue::String(String::new()), "record every frame's SLAM input (stamp, odometry, depth points, velocity) to this file, for replaying with the plane-slam `input_replay` example (empty: none)"))
         .param(ParamSpec::optional("export_graphs", ParamKind::Bool, ParamValue::Bool(false), "write every update's factor graph to out_dir/factor_graphs.jsonl"))
         .param(float("velocity_covariance_scale", d.doppler.covariance_scale, 1e-6, 1e6, "plane-doppler-slam: multiplies each frame's velocity covariance"))
         .param(float("velocity_heading_sigma", d.doppler.heading_sigma, 0.0, 10.0, "plane-doppler-slam: odometry heading error used to rotate the velocities, rad per metre"))
@@ -201,6 +205,15 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         if export_graphs && out.is_empty() {
             return Err(PluginError::new("param `export_graphs` needs `out_dir`"));
         }
+        let log = params.str("input_log")?;
+        let input_log = if log.is_empty() {
+            None
+        } else {
+            Some(
+                InputLogWriter::create(&ctx.resolve_path(log), DOPPLER)
+                    .map_err(|e| PluginError::new(format!("param `input_log`: {e}")))?,
+            )
+        };
         Ok(PlaneSlamNode {
             id: ctx.node_id.clone(),
             slam: PlaneSlam::new(slam_params(params)?),
@@ -208,6 +221,7 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
             export_graphs,
             stamps: Vec::new(),
             unusable_velocities: 0,
+            input_log,
         })
     }
 
@@ -222,12 +236,23 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
             .map(|p| Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
             .collect();
         let stamp = depth_msg.header().stamp_ns as f64 * 1e-9;
-        let pose = if DOPPLER {
+        let sample = if DOPPLER {
             let v = Velocity::read(inputs.require("velocity")?)?;
             let sample = usable_velocity(&v);
             if sample.is_none() {
                 self.unusable_velocities += 1;
             }
+            sample
+        } else {
+            None
+        };
+        if let Some(log) = &mut self.input_log {
+            // The f64 points are widened f32s: narrowing gives them back exactly.
+            let narrow = points.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]);
+            log.write(stamp, &odometry, narrow, sample.as_ref())
+                .map_err(|e| PluginError::new(format!("param `input_log`: {e}")))?;
+        }
+        let pose = if DOPPLER {
             self.slam
                 .add_frame_with_velocity(odometry, &points, stamp, sample)
         } else {
@@ -269,6 +294,10 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
     }
 
     fn stop(&mut self) -> Result<(), PluginError> {
+        if let Some(log) = &mut self.input_log {
+            log.flush()
+                .map_err(|e| PluginError::new(format!("param `input_log`: {e}")))?;
+        }
         self.slam
             .finish()
             .map_err(|e| PluginError::new(e.to_string()))?;
