@@ -47,6 +47,9 @@ pub struct DetectedPlane {
     /// Spread of the inliers along the two in-plane principal axes, m
     /// (largest first).
     pub extent: [f64; 2],
+    /// Root-mean-square distance of the inliers from the plane, m: how
+    /// flat the depth source sees the surface.
+    pub rms_distance: f64,
     /// The inliers.
     pub points: Vec<Point3<f64>>,
 }
@@ -158,10 +161,16 @@ pub fn extract_planes(points: &[Point3<f64>], p: &RansacParams) -> Vec<DetectedP
         let mut k = keep.iter();
         remaining.retain(|_| *k.next().unwrap_or(&true));
         if extent[1] >= p.min_extent {
+            let (n, d) = (plane.normal(), plane.offset());
+            let sq = pts
+                .iter()
+                .map(|q| (n.dot(&q.coords) + d).powi(2))
+                .sum::<f64>();
             found.push(DetectedPlane {
                 plane,
                 centroid,
                 extent,
+                rms_distance: (sq / pts.len() as f64).sqrt(),
                 points: pts,
             });
         }

@@ -74,6 +74,8 @@ pub struct SlamParams {
     /// structural factor, radians.
     pub structural_angle: f64,
     /// Standard deviation of a plane observation on S^3 (tangent units).
+    /// It depends on the depth source: measure it with the `plane_noise`
+    /// example (0.01 suits the LiDAR depth, 0.046 the learned radar depth).
     pub plane_sigma: f64,
     /// Standard deviation of a structural constraint (dot / cross product).
     pub structural_sigma: f64,
@@ -147,6 +149,28 @@ pub struct Landmark {
     pub points: Vec<Point3<f64>>,
 }
 
+/// One plane detection of a submap and what became of it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Sighting {
+    /// The submap's keyframe.
+    pub keyframe: usize,
+    /// The landmark it was associated with or started.
+    pub plane: usize,
+    /// Whether it started the landmark.
+    pub new: bool,
+    /// Inlier voxels.
+    pub inliers: usize,
+    /// In-plane extent along its principal axes, m.
+    pub extent: [f64; 2],
+    /// RMS distance of the inliers from the fitted plane, m.
+    pub rms_distance: f64,
+    /// Distance of the inlier centroid from the keyframe's sensor, m.
+    pub range: f64,
+    /// Angle between the plane normal and the line of sight to the
+    /// centroid, rad (0: seen head-on).
+    pub incidence: f64,
+}
+
 /// What one submap update did.
 #[derive(Clone, Debug, Serialize)]
 pub struct UpdateRecord {
@@ -188,6 +212,7 @@ pub struct PlaneSlam {
     frames: Vec<Frame>,
     pending: usize,
     updates: Vec<UpdateRecord>,
+    sightings: Vec<Sighting>,
     exported: Vec<serde_json::Value>,
     /// Present once a frame came with a velocity.
     doppler: Option<DopplerIntegrator>,
@@ -228,6 +253,7 @@ impl PlaneSlam {
             frames: Vec::new(),
             pending: 0,
             updates: Vec::new(),
+            sightings: Vec::new(),
             exported: Vec::new(),
             doppler: None,
             doppler_added: false,
@@ -347,6 +373,17 @@ impl PlaneSlam {
     /// The factor graph.
     pub fn graph(&self) -> &FactorGraph {
         &self.graph
+    }
+
+    /// The frame index of each keyframe (its submap's last frame), in
+    /// keyframe order: keyframe `k` is pose variable `k`.
+    pub fn keyframe_frames(&self) -> &[usize] {
+        &self.keyframe_frame
+    }
+
+    /// Every plane detection so far, in order.
+    pub fn sightings(&self) -> &[Sighting] {
+        &self.sightings
     }
 
     /// One record per submap update.
@@ -494,6 +531,20 @@ impl PlaneSlam {
         let (sigma, kernel) = (self.params.plane_sigma, self.params.kernel);
         let mut associated = 0;
         for (det, m) in detections.iter().zip(&matches) {
+            let range = det.centroid.norm();
+            let incidence = (det.plane.normal().dot(&det.centroid).abs() / range.max(1e-9))
+                .min(1.0)
+                .acos();
+            self.sightings.push(Sighting {
+                keyframe: k,
+                plane: m.unwrap_or(self.landmarks.len()),
+                new: m.is_none(),
+                inliers: det.points.len(),
+                extent: det.extent,
+                rms_distance: det.rms_distance,
+                range,
+                incidence,
+            });
             let step = (det.points.len() / POINTS_PER_SIGHTING).max(1);
             let sample = det.points.iter().step_by(step);
             match *m {

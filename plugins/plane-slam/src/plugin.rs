@@ -363,6 +363,10 @@ impl<const DOPPLER: bool> PlaneSlamNode<DOPPLER> {
             dir.join("updates.json"),
             serde_json::to_string_pretty(self.slam.updates())?,
         )?;
+        std::fs::write(
+            dir.join("sightings.json"),
+            serde_json::to_string_pretty(self.slam.sightings())?,
+        )?;
         if self.export_graphs {
             let mut f =
                 std::io::BufWriter::new(std::fs::File::create(dir.join("factor_graphs.jsonl"))?);

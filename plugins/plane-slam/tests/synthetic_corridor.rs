@@ -48,4 +48,22 @@ fn plane_slam_halves_the_odometry_ate_in_a_synthetic_corridor() {
             .iter()
             .all(|u| u.solve.final_error <= u.solve.initial_error)
     );
+
+    // Every detection is recorded with its viewing geometry: one new
+    // sighting per plane, the rest associations; the side walls are seen
+    // at grazing angles, the fins across the corridor nearly head-on.
+    let sightings = slam.sightings();
+    let detected: usize = slam.updates().iter().map(|u| u.detected).sum();
+    let associated: usize = slam.updates().iter().map(|u| u.associated).sum();
+    assert_eq!(sightings.len(), detected);
+    assert_eq!(sightings.iter().filter(|s| s.new).count(), n);
+    assert_eq!(sightings.iter().filter(|s| !s.new).count(), associated);
+    assert!(sightings.iter().all(|s| s.plane < n
+        && s.range > 0.0
+        && (0.0..=std::f64::consts::FRAC_PI_2).contains(&s.incidence)
+        && s.rms_distance < 0.08));
+    let deg =
+        |s: &&radarflow_plugin_plane_slam::plane_slam_system::Sighting| s.incidence.to_degrees();
+    assert!(sightings.iter().any(|s| deg(&s) > 60.0), "side walls");
+    assert!(sightings.iter().any(|s| deg(&s) < 30.0), "fins");
 }
