@@ -3,8 +3,9 @@
 //! with parameter variants, and prints the ATE of each against the ground
 //! truth beside the log: for tuning SLAM and for comparing SLAM changes over
 //! many sequences in seconds, without the radar synthesis and the depth net.
-//! With the node's own parameters the replay gives the node's trajectory
-//! bit for bit. Synthetic data when the recorded runs are.
+//! With the node's own parameters (give those its graph sets with `--base`)
+//! the replay gives the node's trajectory bit for bit. Synthetic data when
+//! the recorded runs are.
 //!
 //! cargo run --release -p radarflow-plugin-plane-slam --example input_replay -- \
 //!     [--base k=v,...] [--variant NAME:k=v,...]... DIR...
@@ -14,13 +15,13 @@
 //! the node's graph params here, e.g. `velocity_scale=1.028`); without
 //! `--variant` the one variant is `base`. Keys: examples/common/slam_overrides.rs.
 
+#[path = "common/recorded_run.rs"]
+mod recorded_run;
 #[path = "common/slam_overrides.rs"]
 mod slam_overrides;
 
-use radarflow_plugin_plane_slam::input_log::read_input_log;
-use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
+use radarflow_plugin_plane_slam::plane_slam_system::SlamParams;
 use radarflow_plugin_trajectory_eval::report::evaluate;
-use radarflow_plugin_trajectory_eval::tum::read_tum;
 use std::path::{Path, PathBuf};
 
 /// ATE reduction against the odometry, online and smoothed, and the solve
@@ -33,45 +34,17 @@ struct Outcome {
 }
 
 fn replay(dir: &Path, params: &SlamParams) -> Result<Outcome, String> {
-    let log = read_input_log(&dir.join("inputs.rfslam")).map_err(|e| e.to_string())?;
-    let (_, truth) = read_tum(&dir.join("truth.tum"))?;
-    let mut slam = PlaneSlam::new(params.clone());
-    let (mut stamps, mut odometry, mut online) = (vec![], vec![], vec![]);
-    for f in &log.frames {
-        let points = f.points_f64();
-        let pose = if log.with_velocity {
-            slam.add_frame_with_velocity(f.odometry, &points, f.stamp, f.velocity)
-        } else {
-            slam.add_frame(f.odometry, &points)
-        }
-        .map_err(|e| format!("{}: {e}", dir.display()))?;
-        stamps.push(f.stamp);
-        odometry.push(f.odometry);
-        online.push(pose);
-    }
-    slam.finish()
-        .map_err(|e| format!("{}: {e}", dir.display()))?;
-    let n = truth.len().min(stamps.len());
-    if n < 2 {
+    let run = recorded_run::load(dir)?;
+    let (slam, online) =
+        recorded_run::replay(&run, params).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let stamps: Vec<f64> = run.log.frames.iter().map(|f| f.stamp).collect();
+    let odometry: Vec<_> = run.log.frames.iter().map(|f| f.odometry).collect();
+    if stamps.len() < 2 {
         return Err(format!("{}: fewer than 2 frames", dir.display()));
     }
     let name = dir.display().to_string();
-    let on = evaluate(
-        &name,
-        &stamps[..n],
-        &truth[..n],
-        &odometry[..n],
-        &online[..n],
-        5,
-    );
-    let sm = evaluate(
-        &name,
-        &stamps[..n],
-        &truth[..n],
-        &odometry[..n],
-        &slam.trajectory()[..n],
-        5,
-    );
+    let on = evaluate(&name, &stamps, &run.truth, &odometry, &online, 5);
+    let sm = evaluate(&name, &stamps, &run.truth, &odometry, &slam.trajectory(), 5);
     Ok(Outcome {
         odometry_ate: on.odometry.ate_rmse,
         online: on.ate_reduction,
@@ -115,6 +88,9 @@ fn main() {
             }
             d => dirs.push(PathBuf::from(d)),
         }
+    }
+    if dirs.is_empty() {
+        fail("no run folder given (each holds inputs.rfslam and truth.tum)".into());
     }
     if variants.is_empty() {
         variants.push(("base".into(), String::new()));

@@ -13,13 +13,13 @@
 //!
 //! Each DIR holds `inputs.rfslam` and `truth.tum` (see `input_replay`).
 
+#[path = "common/recorded_run.rs"]
+mod recorded_run;
 #[path = "common/slam_overrides.rs"]
 mod slam_overrides;
 
 use radarflow_plugin_plane_slam::factor::FactorKind;
-use radarflow_plugin_plane_slam::input_log::read_input_log;
-use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
-use radarflow_plugin_trajectory_eval::tum::read_tum;
+use radarflow_plugin_plane_slam::plane_slam_system::SlamParams;
 use std::path::Path;
 
 /// Median-absolute-deviation standard deviation (consistent for a normal).
@@ -33,20 +33,10 @@ fn robust_sigma(mut v: Vec<f64>) -> f64 {
 
 /// The raw (unwhitened) residuals of the re-observations of one run.
 fn residuals(dir: &Path, params: &SlamParams) -> Result<Vec<[f64; 3]>, String> {
-    let log = read_input_log(&dir.join("inputs.rfslam")).map_err(|e| e.to_string())?;
-    let (_, truth) = read_tum(&dir.join("truth.tum"))?;
-    let mut slam = PlaneSlam::new(params.clone());
-    for f in &log.frames {
-        let points = f.points_f64();
-        if log.with_velocity {
-            slam.add_frame_with_velocity(f.odometry, &points, f.stamp, f.velocity)
-        } else {
-            slam.add_frame(f.odometry, &points)
-        }
-        .map_err(|e| format!("{}: {e}", dir.display()))?;
-    }
-    slam.finish()
-        .map_err(|e| format!("{}: {e}", dir.display()))?;
+    let run = recorded_run::load(dir)?;
+    let (slam, _) =
+        recorded_run::replay(&run, params).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let truth = run.truth;
     let mut at_truth = slam.values().clone();
     for (k, &frame) in slam.keyframe_frames().iter().enumerate() {
         at_truth.poses[k] = *truth
@@ -79,18 +69,29 @@ fn residuals(dir: &Path, params: &SlamParams) -> Result<Vec<[f64; 3]>, String> {
 }
 
 fn main() {
-    let mut args = std::env::args().skip(1).peekable();
     let mut params = SlamParams::default();
-    if args.peek().map(String::as_str) == Some("--set") {
-        args.next();
-        let kv = args.next().unwrap_or_default();
-        if let Err(e) = slam_overrides::apply(&mut params, &kv) {
-            eprintln!("--set: {e}");
-            std::process::exit(2);
+    let mut dirs = Vec::new();
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        if a == "--set" {
+            let Some(kv) = args.next() else {
+                eprintln!("--set needs k=v,...");
+                std::process::exit(2);
+            };
+            if let Err(e) = slam_overrides::apply(&mut params, &kv) {
+                eprintln!("--set: {e}");
+                std::process::exit(2);
+            }
+        } else {
+            dirs.push(a);
         }
     }
+    if dirs.is_empty() {
+        eprintln!("no run folder given (each holds inputs.rfslam and truth.tum)");
+        std::process::exit(2);
+    }
     let mut all = Vec::new();
-    for dir in args {
+    for dir in dirs {
         match residuals(Path::new(&dir), &params) {
             Ok(r) => all.extend(r),
             Err(e) => {

@@ -60,8 +60,12 @@ pub struct InputLog {
 pub enum InputLogError {
     /// The file could not be created, written or opened.
     Io(PathBuf, std::io::Error),
-    /// Not a SLAM input log (wrong magic) or a version this build cannot read.
+    /// Not a SLAM input log (wrong magic).
     NotALog(PathBuf),
+    /// A SLAM input log of another format version (the one found).
+    Version(PathBuf, u32),
+    /// Frame `frame` has more points than the format can count (2^32).
+    TooManyPoints(PathBuf, usize),
     /// The file ends inside frame `frame` (0-based).
     Truncated(PathBuf, usize),
     /// Frame `frame` holds a value that is not a pose or velocity.
@@ -74,9 +78,17 @@ impl std::fmt::Display for InputLogError {
             Self::Io(p, e) => write!(f, "{}: {e}", p.display()),
             Self::NotALog(p) => write!(
                 f,
-                "{}: not a SLAM input log of version {VERSION} (magic RFSLAMIN)",
+                "{}: not a SLAM input log (no RFSLAMIN magic)",
                 p.display()
             ),
+            Self::Version(p, v) => write!(
+                f,
+                "{}: SLAM input log of format version {v}; this build reads version {VERSION}",
+                p.display()
+            ),
+            Self::TooManyPoints(p, k) => {
+                write!(f, "{}: frame {k} has 2^32 points or more", p.display())
+            }
             Self::Truncated(p, k) => write!(f, "{}: file ends inside frame {k}", p.display()),
             Self::Corrupt(p, k, why) => write!(f, "{}: frame {k}: {why}", p.display()),
         }
@@ -89,6 +101,7 @@ impl std::error::Error for InputLogError {}
 pub struct InputLogWriter {
     path: PathBuf,
     out: BufWriter<std::fs::File>,
+    frames: usize,
 }
 
 impl InputLogWriter {
@@ -106,6 +119,7 @@ impl InputLogWriter {
         Ok(InputLogWriter {
             path: path.to_path_buf(),
             out,
+            frames: 0,
         })
     }
 
@@ -147,7 +161,9 @@ impl InputLogWriter {
         }
         self.out
             .write_all(&buf)
-            .map_err(|e| InputLogError::Io(self.path.clone(), e))
+            .map_err(|e| InputLogError::Io(self.path.clone(), e))?;
+        self.frames += 1;
+        Ok(())
     }
 
     /// Flushes what is buffered to the file.
@@ -165,12 +181,19 @@ pub fn read_input_log(path: &Path) -> Result<InputLog, InputLogError> {
     BufReader::new(std::fs::File::open(path).map_err(io)?)
         .read_to_end(&mut bytes)
         .map_err(io)?;
-    if bytes.len() < 13
-        || &bytes[..8] != MAGIC
-        || bytes[8..12] != VERSION.to_le_bytes()
-        || bytes[12] > 1
-    {
+    if bytes.len() < 12 || &bytes[..8] != MAGIC {
         return Err(InputLogError::NotALog(path.to_path_buf()));
+    }
+    let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+    if version != VERSION {
+        return Err(InputLogError::Version(path.to_path_buf(), version));
+    }
+    if bytes.len() < 13 || bytes[12] > 1 {
+        return Err(InputLogError::Corrupt(
+            path.to_path_buf(),
+            0,
+            "the header's velocity flag is not 0 or 1".into(),
+        ));
     }
     let with_velocity = bytes[12] == 1;
     let mut cur = Cursor {
@@ -229,7 +252,7 @@ fn read_frame(c: &mut Cursor) -> Option<Result<LoggedFrame, String>> {
         f => return Some(Err(format!("velocity flag {f} (expected 0 or 1)"))),
     };
     let n = u32::from_le_bytes(c.take()?) as usize;
-    let mut points = Vec::with_capacity(n.min(c.bytes.len() / 12));
+    let mut points = Vec::with_capacity(n.min((c.bytes.len() - c.at) / 12));
     for _ in 0..n {
         let p = [
             f32::from_le_bytes(c.take()?),
@@ -327,6 +350,11 @@ mod tests {
             read_input_log(&path).unwrap_err(),
             InputLogError::NotALog(_)
         ));
+        let mut future = bytes.clone();
+        future[8] = 9;
+        std::fs::write(&path, &future).unwrap();
+        let e = read_input_log(&path).unwrap_err();
+        assert!(e.to_string().contains("format version 9"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -48,7 +48,9 @@ pub struct DetectedPlane {
     /// (largest first).
     pub extent: [f64; 2],
     /// Root-mean-square distance of the inliers from the plane, m: how
-    /// flat the depth source sees the surface.
+    /// flat the depth source sees the surface. The inliers are the points
+    /// within the RANSAC threshold, so it never exceeds that threshold and
+    /// reads low where the surface is seen much thicker.
     pub rms_distance: f64,
     /// The inliers.
     pub points: Vec<Point3<f64>>,

@@ -75,7 +75,8 @@ pub struct SlamParams {
     pub structural_angle: f64,
     /// Standard deviation of a plane observation on S^3 (tangent units).
     /// It depends on the depth source: measure it with the `plane_noise`
-    /// example (0.01 suits the LiDAR depth, 0.046 the learned radar depth).
+    /// example (LiDAR depth: 0.01, tuned on it, measured 0.017; learned
+    /// radar depth: 0.046 measured).
     pub plane_sigma: f64,
     /// Standard deviation of a structural constraint (dot / cross product).
     pub structural_sigma: f64,

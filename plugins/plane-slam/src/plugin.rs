@@ -1,8 +1,10 @@
 //! The `plane-slam` plugin: depth images and odometry in, the optimised
 //! pose per frame and the plane map out; at the end of the stream the
 //! smoothed trajectory (TUM), a picture of the planes coloured by id with
-//! the trajectory, the per-update solve records and, on request, every
-//! update's factor graph (JSON lines, for benches/gtsam_plane_slam.py).
+//! the trajectory, the per-update solve records, every plane detection
+//! (`sightings.json`) and, on request, every update's factor graph (JSON
+//! lines, for benches/gtsam_plane_slam.py) and a recording of the node's
+//! inputs (`input_log`, for the `input_replay` example).
 //!
 //! `plane-doppler-slam` is the same plugin with a third input, `velocity`
 //! (the `doppler-velocity` radar-frame estimate with its covariance), whose
@@ -138,7 +140,10 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
              `planes`: the plane map in the world frame (n.x + d = 0, ids stable). With `out_dir`: \
              `slam.tum` (the smoothed trajectory after the last update), `planes.png` (top-down, \
              plane inliers coloured by id, trajectory black), `updates.json` (per-update sizes \
-             and solve times) and with `export_graphs` `factor_graphs.jsonl`. \
+             and solve times), `sightings.json` (every plane detection: keyframe, plane id, \
+             new or associated, inliers, extent, RMS inlier distance, range, incidence angle) \
+             and with `export_graphs` `factor_graphs.jsonl`; with `input_log` the node's inputs \
+             frame by frame (binary; the plane-slam `input_replay` example re-runs SLAM on them). \
              `plane-doppler-slam` adds input `velocity` (doppler-velocity's radar-frame `velocity`, \
              same frames): its velocities, rotated by the odometry's orientation, are integrated \
              (trapezoid) between keyframes into a translation factor with the propagated \
@@ -161,7 +166,7 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         .param(float("association_angle_deg", d.association.max_angle.to_degrees(), 0.0, 90.0, "largest normal angle of a match, deg"))
         .param(float("association_distance", d.association.max_distance, 0.0, 100.0, "largest average centre-to-plane distance of a match, m"))
         .param(float("structural_angle_deg", d.structural_angle.to_degrees(), 0.0, 45.0, "tolerance of parallel / perpendicular, deg (0: no structural factors)"))
-        .param(float("plane_sigma", d.plane_sigma, 1e-6, 10.0, "plane observation sigma (S^3 tangent); depends on the depth source: 0.01 LiDAR, 0.046 learned radar depth (plane_noise example)"))
+        .param(float("plane_sigma", d.plane_sigma, 1e-6, 10.0, "plane observation sigma (S^3 tangent); depends on the depth source: LiDAR 0.01 (tuned; measured 0.017), learned radar depth 0.046 (measured with the plane_noise example)"))
         .param(float("structural_sigma", d.structural_sigma, 1e-6, 10.0, "structural factor sigma"))
         .param(float("odometry_translation_sigma", d.odometry_translation_sigma, 1e-6, 10.0, "odometry translation sigma per metre"))
         .param(float("odometry_rotation_sigma", d.odometry_rotation_sigma, 1e-6, 10.0, "odometry rotation sigma per metre, rad"))
@@ -294,10 +299,20 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
     }
 
     fn stop(&mut self) -> Result<(), PluginError> {
-        if let Some(log) = &mut self.input_log {
-            log.flush()
-                .map_err(|e| PluginError::new(format!("param `input_log`: {e}")))?;
-        }
+        // A failing log must not cost the results: flush it last.
+        let results = self.finish_and_write();
+        let log = match &mut self.input_log {
+            Some(log) => log
+                .flush()
+                .map_err(|e| PluginError::new(format!("param `input_log`: {e}"))),
+            None => Ok(()),
+        };
+        results.and(log)
+    }
+}
+
+impl<const DOPPLER: bool> PlaneSlamNode<DOPPLER> {
+    fn finish_and_write(&mut self) -> Result<(), PluginError> {
         self.slam
             .finish()
             .map_err(|e| PluginError::new(e.to_string()))?;

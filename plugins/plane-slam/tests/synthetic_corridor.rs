@@ -51,7 +51,10 @@ fn plane_slam_halves_the_odometry_ate_in_a_synthetic_corridor() {
 
     // Every detection is recorded with its viewing geometry: one new
     // sighting per plane, the rest associations; the side walls are seen
-    // at grazing angles, the fins across the corridor nearly head-on.
+    // at grazing angles, the fins across the corridor nearly head-on, and
+    // the inliers hug their planes (2 cm range noise, odometry smear): the
+    // median RMS distance is well below the 4.6 cm of points spread evenly
+    // over the 8 cm RANSAC band.
     let sightings = slam.sightings();
     let detected: usize = slam.updates().iter().map(|u| u.detected).sum();
     let associated: usize = slam.updates().iter().map(|u| u.associated).sum();
@@ -61,7 +64,8 @@ fn plane_slam_halves_the_odometry_ate_in_a_synthetic_corridor() {
     assert!(sightings.iter().all(|s| s.plane < n
         && s.range > 0.0
         && (0.0..=std::f64::consts::FRAC_PI_2).contains(&s.incidence)
-        && s.rms_distance < 0.08));
+        && s.rms_distance > 0.0
+        && s.rms_distance <= 0.08));
     let deg =
         |s: &&radarflow_plugin_plane_slam::plane_slam_system::Sighting| s.incidence.to_degrees();
     assert!(sightings.iter().any(|s| deg(&s) > 60.0), "side walls");
