@@ -110,14 +110,13 @@ pub fn channel_affine_relu(
     apply(x, scale, shift, true)
 }
 
-fn apply(x: &Tensor, scale: &Tensor, shift: &Tensor, relu: bool) -> candle_core::Result<Tensor> {
-    if x.rank() < 2 {
-        return Err(ChannelAffineError::InputRank {
-            dims: x.dims().to_vec(),
-        }
-        .into());
-    }
-    let channels = x.dim(1)?;
+/// Refuses a `scale` or `shift` that is not `[channels]` (shared by the fused convolutions, whose
+/// epilogue takes the same per-channel map).
+pub(crate) fn check_per_channel(
+    scale: &Tensor,
+    shift: &Tensor,
+    channels: usize,
+) -> candle_core::Result<()> {
     for (what, t) in [("scale", scale), ("shift", shift)] {
         if t.dims() != [channels] {
             return Err(ChannelAffineError::ParamShape {
@@ -128,6 +127,17 @@ fn apply(x: &Tensor, scale: &Tensor, shift: &Tensor, relu: bool) -> candle_core:
             .into());
         }
     }
+    Ok(())
+}
+
+fn apply(x: &Tensor, scale: &Tensor, shift: &Tensor, relu: bool) -> candle_core::Result<Tensor> {
+    if x.rank() < 2 {
+        return Err(ChannelAffineError::InputRank {
+            dims: x.dims().to_vec(),
+        }
+        .into());
+    }
+    check_per_channel(scale, shift, x.dim(1)?)?;
     for t in [x, scale, shift] {
         if t.dtype() != DType::F32 {
             return Err(ChannelAffineError::UnsupportedDType {

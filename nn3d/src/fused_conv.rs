@@ -5,9 +5,9 @@
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
 
+use crate::channel_affine::check_per_channel;
 use crate::config::{Conv3dConfig, ConvTranspose3dConfig};
 use crate::epilogue::Epilogue;
-use crate::error::ChannelAffineError;
 use crate::functional::check_operands;
 use crate::geometry::ConvGeometry;
 use crate::kernels;
@@ -70,21 +70,9 @@ fn per_channel(
     shift: &Tensor,
     channels: usize,
 ) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
-    let mut out = Vec::with_capacity(2);
-    for (what, t) in [("scale", scale), ("shift", shift)] {
-        if t.dims() != [channels] {
-            return Err(ChannelAffineError::ParamShape {
-                what,
-                channels,
-                dims: t.dims().to_vec(),
-            }
-            .into());
-        }
-        out.push(t.to_dtype(candle_core::DType::F32)?.to_vec1::<f32>()?);
-    }
-    let shift = out.pop().unwrap_or_default();
-    let scale = out.pop().unwrap_or_default();
-    Ok((scale, shift))
+    check_per_channel(scale, shift, channels)?;
+    let f32s = |t: &Tensor| t.to_dtype(candle_core::DType::F32)?.to_vec1::<f32>();
+    Ok((f32s(scale)?, f32s(shift)?))
 }
 
 /// `y = conv3d(input, weight) * scale[c] + shift[c]`, then `max(y, 0)` when `relu`: the

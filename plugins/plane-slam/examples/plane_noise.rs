@@ -38,10 +38,9 @@ fn residuals(dir: &Path, params: &SlamParams) -> Result<Vec<[f64; 3]>, String> {
         recorded_run::replay(&run, params).map_err(|e| format!("{}: {e}", dir.display()))?;
     let truth = run.truth;
     let mut at_truth = slam.values().clone();
+    // `load` matched one true pose to every logged frame.
     for (k, &frame) in slam.keyframe_frames().iter().enumerate() {
-        at_truth.poses[k] = *truth
-            .get(frame)
-            .ok_or_else(|| format!("{}: truth.tum is shorter than the log", dir.display()))?;
+        at_truth.poses[k] = truth[frame];
     }
     let factors = &slam.graph().factors;
     for f in factors {
