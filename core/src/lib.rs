@@ -8,6 +8,7 @@
 //! - [`abi`]: the versioned C ABI for plugins in shared libraries.
 //! - [`graph`]: the TOML graph file, its validation and diagnostics.
 //! - [`executor`]: running a graph, one thread per node.
+//! - [`output_path`]: proving at start that a node's output path is writable.
 //! - [`results_file`]: result tables that several evaluators add rows to.
 //! - [`retained_heap`]: keeping freed memory for reuse (no page faults per frame).
 
@@ -19,6 +20,7 @@ pub mod graph;
 pub mod kinds;
 pub mod message;
 pub mod node;
+pub mod output_path;
 pub mod params;
 pub mod plugin;
 pub mod registry;
