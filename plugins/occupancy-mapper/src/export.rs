@@ -8,6 +8,15 @@ use std::fmt;
 use std::io::Write;
 use std::path::Path;
 
+/// Most occupied voxels an export walks (coarse leaves count as all their
+/// voxels): the PLY and the top-down picture visit each one, so a map read
+/// from a foreign `.bt` file with a depth-1 leaf (2^45 voxels) is refused
+/// rather than written for days. 2^26 voxels is a 6.7 km^2 surface at 0.1 m.
+pub const EXPORT_VOXEL_CAP: u64 = 1 << 26;
+
+/// Most pixels of a top-down picture (3 bytes each: 768 MiB).
+pub const TOP_DOWN_PIXEL_CAP: u64 = 1 << 28;
+
 /// Why an export failed.
 #[derive(Debug)]
 pub enum ExportError {
@@ -17,6 +26,20 @@ pub enum ExportError {
     Png(String),
     /// Nothing to draw: no occupied voxel below the ceiling.
     NothingToDraw,
+    /// The map has more occupied voxels than [`EXPORT_VOXEL_CAP`].
+    TooManyVoxels {
+        /// Occupied voxels of the map.
+        voxels: u64,
+        /// The cap.
+        cap: u64,
+    },
+    /// The picture would have more pixels than [`TOP_DOWN_PIXEL_CAP`].
+    ImageTooLarge {
+        /// Pixels across.
+        width: u64,
+        /// Pixels down.
+        height: u64,
+    },
 }
 
 impl fmt::Display for ExportError {
@@ -25,11 +48,27 @@ impl fmt::Display for ExportError {
             ExportError::Io(e) => write!(f, "export i/o: {e}"),
             ExportError::Png(e) => write!(f, "png encoding: {e}"),
             ExportError::NothingToDraw => f.write_str("no occupied voxel below the ceiling"),
+            ExportError::TooManyVoxels { voxels, cap } => write!(
+                f,
+                "the map has {voxels} occupied voxels, more than an export walks ({cap})"
+            ),
+            ExportError::ImageTooLarge { width, height } => write!(
+                f,
+                "the top-down picture would be {width} x {height} pixels, more than \
+                 {TOP_DOWN_PIXEL_CAP} (lower pixels_per_voxel, or the map spans too far)"
+            ),
         }
     }
 }
 
-impl std::error::Error for ExportError {}
+impl std::error::Error for ExportError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ExportError::Io(e) => Some(e),
+            _ => None,
+        }
+    }
+}
 
 impl From<std::io::Error> for ExportError {
     fn from(e: std::io::Error) -> Self {
@@ -37,11 +76,30 @@ impl From<std::io::Error> for ExportError {
     }
 }
 
-/// Centres of every occupied voxel at the finest resolution (coarse leaves
-/// expanded), metres.
-pub fn occupied_centres(map: &OccupancyMap) -> Vec<[f64; 3]> {
+/// Occupied voxels at the finest resolution (coarse leaves counted in full),
+/// without expanding anything.
+pub fn occupied_voxel_count(map: &OccupancyMap) -> u64 {
+    map.leaves()
+        .filter(|l| map.is_occupied_value(l.value))
+        .map(|l| 1u64 << (3 * (TREE_DEPTH - l.depth)))
+        .sum()
+}
+
+/// Calls `f` with the centre of every occupied voxel at the finest
+/// resolution (coarse leaves expanded), metres; refuses a map of more than
+/// [`EXPORT_VOXEL_CAP`] of them before calling `f` at all.
+pub fn for_each_occupied_centre(
+    map: &OccupancyMap,
+    mut f: impl FnMut([f64; 3]),
+) -> Result<(), ExportError> {
+    let voxels = occupied_voxel_count(map);
+    if voxels > EXPORT_VOXEL_CAP {
+        return Err(ExportError::TooManyVoxels {
+            voxels,
+            cap: EXPORT_VOXEL_CAP,
+        });
+    }
     let conv = map.converter();
-    let mut out = Vec::new();
     for leaf in map.leaves() {
         if !map.is_occupied_value(leaf.value) {
             continue;
@@ -51,29 +109,47 @@ pub fn occupied_centres(map: &OccupancyMap) -> Vec<[f64; 3]> {
         for z in 0..e {
             for y in 0..e {
                 for x in 0..e {
-                    out.push(conv.center(crate::VoxelKey([k[0] + x, k[1] + y, k[2] + z])));
+                    f(conv.center(crate::VoxelKey([k[0] + x, k[1] + y, k[2] + z])));
                 }
             }
         }
     }
-    out
+    Ok(())
 }
 
-/// Writes occupied voxel centres as an ASCII PLY point cloud.
+/// Centres of every occupied voxel at the finest resolution (coarse leaves
+/// expanded), metres; at most [`EXPORT_VOXEL_CAP`] of them.
+pub fn occupied_centres(map: &OccupancyMap) -> Result<Vec<[f64; 3]>, ExportError> {
+    let mut out = Vec::new();
+    for_each_occupied_centre(map, |c| out.push(c))?;
+    Ok(out)
+}
+
+/// Writes occupied voxel centres as an ASCII PLY point cloud (streamed: no
+/// copy of the points is held).
 pub fn write_ply(map: &OccupancyMap, mut out: impl Write) -> Result<usize, ExportError> {
-    let pts = occupied_centres(map);
+    let n = occupied_voxel_count(map);
+    if n > EXPORT_VOXEL_CAP {
+        return Err(ExportError::TooManyVoxels {
+            voxels: n,
+            cap: EXPORT_VOXEL_CAP,
+        });
+    }
     write!(
         out,
-        "ply\nformat ascii 1.0\ncomment occupied voxel centres, resolution {} m\nelement vertex {}\n\
+        "ply\nformat ascii 1.0\ncomment occupied voxel centres, resolution {} m\nelement vertex {n}\n\
          property float x\nproperty float y\nproperty float z\nend_header\n",
         map.resolution(),
-        pts.len()
     )?;
-    for p in &pts {
-        writeln!(out, "{:.4} {:.4} {:.4}", p[0], p[1], p[2])?;
-    }
+    let mut result = Ok(());
+    for_each_occupied_centre(map, |p| {
+        if result.is_ok() {
+            result = writeln!(out, "{:.4} {:.4} {:.4}", p[0], p[1], p[2]);
+        }
+    })?;
+    result?;
     out.flush()?;
-    Ok(pts.len())
+    Ok(n as usize)
 }
 
 /// Viridis-like colour ramp (dark purple low, yellow high), `t` in [0, 1].
@@ -114,28 +190,40 @@ pub struct TopDown {
 /// each voxel column drawn as `scale` x `scale` pixels (at least 1).
 pub fn top_down(map: &OccupancyMap, ceiling: f64, scale: u32) -> Result<TopDown, ExportError> {
     let scale = scale.max(1);
-    let pts: Vec<[f64; 3]> = occupied_centres(map)
-        .into_iter()
-        .filter(|p| p[2] <= ceiling)
-        .collect();
-    if pts.is_empty() {
+    // Two streamed passes over the voxels: the extent, then the heights.
+    let (mut lo, mut hi) = ([f64::MAX; 3], [f64::MIN; 3]);
+    for_each_occupied_centre(map, |p| {
+        if p[2] <= ceiling {
+            for i in 0..3 {
+                lo[i] = lo[i].min(p[i]);
+                hi[i] = hi[i].max(p[i]);
+            }
+        }
+    })?;
+    if lo[0] > hi[0] {
         return Err(ExportError::NothingToDraw);
     }
     let res = map.resolution();
-    let fold =
-        |f: fn(f64, f64) -> f64, i: usize, init: f64| pts.iter().fold(init, |a, p| f(a, p[i]));
-    let (x0, x1) = (fold(f64::min, 0, f64::MAX), fold(f64::max, 0, f64::MIN));
-    let (y0, y1) = (fold(f64::min, 1, f64::MAX), fold(f64::max, 1, f64::MIN));
-    let (z0, z1) = (fold(f64::min, 2, f64::MAX), fold(f64::max, 2, f64::MIN));
-    let width = ((x1 - x0) / res).round() as u32 + 1;
-    let height = ((y1 - y0) / res).round() as u32 + 1;
-    let mut top = vec![f64::NEG_INFINITY; (width * height) as usize];
-    for p in &pts {
-        let c = ((p[0] - x0) / res).round() as u32;
-        let r = height - 1 - ((p[1] - y0) / res).round() as u32;
-        let t = &mut top[(r * width + c) as usize];
-        *t = t.max(p[2]);
+    let (x0, y0, z0, z1) = (lo[0], lo[1], lo[2], hi[2]);
+    let width = ((hi[0] - x0) / res).round() as u64 + 1;
+    let height = ((hi[1] - y0) / res).round() as u64 + 1;
+    let s = u64::from(scale);
+    if width * height * s * s > TOP_DOWN_PIXEL_CAP {
+        return Err(ExportError::ImageTooLarge {
+            width: width * s,
+            height: height * s,
+        });
     }
+    let (width, height) = (width as u32, height as u32);
+    let mut top = vec![f64::NEG_INFINITY; (width as usize) * (height as usize)];
+    for_each_occupied_centre(map, |p| {
+        if p[2] <= ceiling {
+            let c = ((p[0] - x0) / res).round() as usize;
+            let r = height as usize - 1 - ((p[1] - y0) / res).round() as usize;
+            let t = &mut top[r * width as usize + c];
+            *t = t.max(p[2]);
+        }
+    })?;
     let span = (z1 - z0).max(res);
     let colour = |z: f64| {
         if z.is_finite() {
@@ -145,10 +233,11 @@ pub fn top_down(map: &OccupancyMap, ceiling: f64, scale: u32) -> Result<TopDown,
         }
     };
     let (w, h) = (width * scale, height * scale);
-    let mut rgb = Vec::with_capacity((w * h * 3) as usize);
+    let mut rgb = Vec::with_capacity(w as usize * h as usize * 3);
     for r in 0..h {
         for c in 0..w {
-            rgb.extend_from_slice(&colour(top[((r / scale) * width + c / scale) as usize]));
+            let i = (r / scale) as usize * width as usize + (c / scale) as usize;
+            rgb.extend_from_slice(&colour(top[i]));
         }
     }
     Ok(TopDown {
@@ -214,5 +303,39 @@ mod tests {
             top_down(&m, -5.0, 1),
             Err(ExportError::NothingToDraw)
         ));
+    }
+
+    #[test]
+    fn exports_of_a_depth_1_leaf_or_a_span_wide_map_are_refused_not_attempted() {
+        let mut bytes =
+            b"# Octomap OcTree binary file\nid OcTree\nsize 2\nres 0.1\ndata\n".to_vec();
+        bytes.extend_from_slice(&[0x02, 0x00]);
+        let huge = crate::bt::read_bt(bytes.as_slice(), SensorModel::default()).unwrap();
+        assert_eq!(occupied_voxel_count(&huge), 1 << 45);
+        let mut ply = Vec::new();
+        let e = write_ply(&huge, &mut ply).unwrap_err();
+        assert!(matches!(e, ExportError::TooManyVoxels { voxels, .. } if voxels == 1 << 45));
+        assert!(ply.is_empty(), "nothing written before the refusal");
+        assert!(matches!(
+            top_down(&huge, 10.0, 1),
+            Err(ExportError::TooManyVoxels { .. })
+        ));
+        assert!(occupied_centres(&huge).is_err());
+        // Two voxels at opposite corners of the key span: a 65536^2 picture.
+        let mut wide = OccupancyMap::new(0.1, SensorModel::default()).unwrap();
+        wide.update_voxel(crate::VoxelKey([0, 0, 0]), true);
+        wide.update_voxel(crate::VoxelKey([65535, 65535, 0]), true);
+        let e = top_down(&wide, 1e9, 4).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                ExportError::ImageTooLarge {
+                    width: 262144,
+                    height: 262144
+                }
+            ),
+            "{e}"
+        );
+        assert_eq!(occupied_centres(&wide).unwrap().len(), 2);
     }
 }
