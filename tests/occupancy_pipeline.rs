@@ -102,3 +102,86 @@ params = {{ out_dir = "out", name = "{method}", method = "{method}", sequence = 
     assert!(table.contains("| cfar (hallway 7) |"), "{table}");
     assert!(dir.path().join("out/cfar.bt").is_file());
 }
+
+/// The shipped occupancy graph, 3 frames, writing into `out`.
+fn short_occupancy_graph(out: &std::path::Path) -> String {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/occupancy_map.toml"),
+    )
+    .unwrap();
+    text.replace("frames = 40", "frames = 3")
+        .replace("../out/occupancy_map", out.to_str().unwrap())
+}
+
+/// Issue 14: `radarflow check` (loading the graph) accepted what `run`
+/// refuses at once; now each is refused at load, naming the param and value.
+#[test]
+fn check_refuses_bad_mapper_extrinsics_and_non_finite_ranges() {
+    use radarflow_core::graph::ParamOverride;
+    let dir = tempfile::tempdir().unwrap();
+    let text = short_occupancy_graph(&dir.path().join("out"));
+    let path = dir.path().join("occupancy_map.toml");
+    for (set, words) in [
+        ("map.extrinsics=[1, 2]", "2 numbers, not 7"),
+        ("map.extrinsics=[0, 0, 0, 0, 0, 0, 0]", "quaternion is zero"),
+        (
+            "map.max_range=nan",
+            "`max_range` must be a finite number, found NaN",
+        ),
+        (
+            "map.max_range=inf",
+            "`max_range` must be a finite number, found inf",
+        ),
+        (
+            "map.ceiling=-inf",
+            "`ceiling` must be a finite number, found -inf",
+        ),
+    ] {
+        let mut registry = radarflow::builtin_registry();
+        let o = ParamOverride::parse(set).unwrap();
+        let e = load_graph_str(&text, &path, &mut registry, &[o])
+            .err()
+            .unwrap_or_else(|| panic!("check accepted --set {set}"))
+            .to_string();
+        assert!(e.contains(words) && e.contains("map"), "--set {set}: {e}");
+    }
+    // The graph as shipped still loads.
+    let mut registry = radarflow::builtin_registry();
+    load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
+}
+
+/// Issue 14: an unwritable `out_dir` (a parent that is a regular file, a
+/// path under /proc) was found only at end of stream, after all the work;
+/// now the mapper fails before its first frame, naming the path.
+#[test]
+fn an_unwritable_mapper_out_dir_fails_before_the_first_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let plain = dir.path().join("plain");
+    std::fs::write(&plain, b"not a folder").unwrap();
+    for bad in [
+        plain.join("maps"),
+        std::path::PathBuf::from("/proc/radarflow-maps"),
+    ] {
+        let text = short_occupancy_graph(&dir.path().join("out")).replace(
+            &format!("out_dir = \"{}\"", dir.path().join("out").display()),
+            &format!("out_dir = \"{}\"", bad.display()),
+        );
+        assert!(
+            text.contains(bad.to_str().unwrap()),
+            "the graph's out_dir moved"
+        );
+        let path = dir.path().join("occupancy_map.toml");
+        let mut registry = radarflow::builtin_registry();
+        let g = load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
+        let report = executor::run(&g, StopSignal::new()).unwrap();
+        assert!(!report.succeeded(), "{report}");
+        let map = report.nodes.iter().find(|n| n.id == "map").unwrap();
+        assert_eq!(map.outcome, NodeOutcome::Failed, "{report}");
+        assert_eq!(
+            map.fired, 0,
+            "failed at start, not after the frames: {report}"
+        );
+        let text = report.to_string();
+        assert!(text.contains(bad.to_str().unwrap()), "{text}");
+    }
+}

@@ -11,10 +11,11 @@
 //! `<name>.bt` and `<name>_topdown.png`, and logs the scores.
 
 use crate::bt::save_bt;
-use crate::compare::{MapComparison, compare_maps, markdown_table};
+use crate::compare::{CompareError, MapComparison, compare_maps, markdown_table};
 use crate::export::{ExportError, top_down, write_png};
 use crate::insertion_params::{
-    extrinsics, extrinsics_param, file_stem, max_range, max_range_param, resolution_param,
+    extrinsics, extrinsics_param, file_stem, finite_f64, max_range, max_range_param,
+    resolution_param,
 };
 use crate::map::OccupancyMap;
 use crate::plugin::{DepthPixels, pixels_to_world};
@@ -22,6 +23,7 @@ use crate::scan::ScanIntegrator;
 use crate::sensor_model::SensorModel;
 use crate::transform::Rigid;
 use radarflow_core::kinds::{DepthImage, Pose};
+use radarflow_core::output_path::ensure_writable_dir;
 use radarflow_core::prelude::*;
 use std::path::PathBuf;
 
@@ -66,9 +68,43 @@ impl MapEval {
     }
 
     /// The comparison of the maps built so far.
-    pub fn comparison(&self) -> MapComparison {
+    pub fn comparison(&self) -> Result<MapComparison, CompareError> {
         compare_maps(&self.reference, &self.estimate)
-            .expect("both maps are built with the same resolution")
+    }
+}
+
+/// The evaluator's params, parsed and checked: the one function both
+/// `output_schemas` (what `radarflow check` runs) and `new` call.
+struct EvalConfig {
+    resolution: f64,
+    extrinsics: Rigid,
+    max_range: Option<f64>,
+    threads: usize,
+    /// `out_dir` as given (relative to the graph).
+    out_dir: String,
+    name: String,
+    method: String,
+    sequence: String,
+    ceiling: f64,
+}
+
+impl EvalConfig {
+    fn parse(params: &Params) -> Result<EvalConfig, PluginError> {
+        let resolution = finite_f64(params, "resolution")?;
+        OccupancyMap::new(resolution, SensorModel::default())
+            .map_err(|e| PluginError::new(e.to_string()))?;
+        let out_dir = params.str("out_dir")?.to_string();
+        Ok(EvalConfig {
+            resolution,
+            extrinsics: extrinsics(params)?,
+            max_range: max_range(params)?,
+            threads: params.usize("threads")?,
+            out_dir,
+            name: file_stem(params)?,
+            method: params.str("method")?.to_string(),
+            sequence: params.str("sequence")?.to_string(),
+            ceiling: finite_f64(params, "ceiling")?,
+        })
     }
 }
 
@@ -166,26 +202,33 @@ impl Plugin for MapEval {
         ))
     }
 
+    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        EvalConfig::parse(params).map_err(|e| e.to_string())?;
+        Ok(Self::descriptor().declared_outputs())
+    }
+
     fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let res = params.f64("resolution")?;
+        let c = EvalConfig::parse(params)?;
         let map = || {
-            OccupancyMap::new(res, SensorModel::default())
+            OccupancyMap::new(c.resolution, SensorModel::default())
                 .map_err(|e| PluginError::new(e.to_string()))
         };
-        let extrinsics = extrinsics(params)?;
-        let name = file_stem(params)?;
+        let out_dir = ctx.resolve_path(&c.out_dir);
+        // Now, not after the whole run: the results are written at end of stream.
+        ensure_writable_dir(&out_dir)
+            .map_err(|e| PluginError::new(format!("param `out_dir`: {e}")))?;
         Ok(MapEval {
             id: ctx.node_id.clone(),
             estimate: map()?,
             reference: map()?,
-            integrator: ScanIntegrator::new(params.usize("threads")?),
-            extrinsics,
-            max_range: max_range(params)?,
-            out_dir: ctx.resolve_path(params.str("out_dir")?),
-            name,
-            method: params.str("method")?.to_string(),
-            sequence: params.str("sequence")?.to_string(),
-            ceiling: params.f64("ceiling")?,
+            integrator: ScanIntegrator::new(c.threads),
+            extrinsics: c.extrinsics,
+            max_range: c.max_range,
+            out_dir,
+            name: c.name,
+            method: c.method,
+            sequence: c.sequence,
+            ceiling: c.ceiling,
             points: Vec::new(),
             frames: 0,
         })
@@ -215,7 +258,9 @@ impl Plugin for MapEval {
         };
         self.estimate.prune();
         self.reference.prune();
-        let m = self.comparison();
+        let m = self
+            .comparison()
+            .map_err(|e| PluginError::new(format!("comparing the maps: {e}")))?;
         let row = format!("{} ({})", self.method, self.sequence);
         write(
             format!("{}_eval.md", self.name),
@@ -269,5 +314,47 @@ mod tests {
         assert!(j["precision"].is_null() && j["reference_to_candidate_m"].is_null());
         assert_eq!(j["recall"], 0.0);
         assert_eq!(j["reference_occupied"], 10);
+    }
+
+    use crate::plugin::tests::{params_with, refused_values};
+
+    #[test]
+    fn check_refuses_exactly_what_new_refuses() {
+        let tmp = tempfile::tempdir().unwrap();
+        let ctx = NodeContext {
+            graph_dir: tmp.path().to_path_buf(),
+            ..NodeContext::default()
+        };
+        let ok = params_with::<MapEval>(&[]);
+        assert!(MapEval::output_schemas(&ok, &PortSchemas::new()).is_ok());
+        assert!(MapEval::new(&ok, &ctx).is_ok());
+        for (name, value, words) in refused_values() {
+            let p = params_with::<MapEval>(&[(name, value.clone())]);
+            let checked = MapEval::output_schemas(&p, &PortSchemas::new())
+                .expect_err(&format!("check accepted {name} = {value}"));
+            let run = MapEval::new(&p, &ctx)
+                .err()
+                .unwrap_or_else(|| panic!("new accepted {name} = {value}"));
+            assert!(checked.contains(words), "{checked}");
+            assert_eq!(checked, run.to_string());
+        }
+    }
+
+    #[test]
+    fn an_unwritable_out_dir_fails_new_not_the_end_of_stream() {
+        let tmp = tempfile::tempdir().unwrap();
+        std::fs::write(tmp.path().join("plain"), b"x").unwrap();
+        let ctx = NodeContext {
+            graph_dir: tmp.path().to_path_buf(),
+            ..NodeContext::default()
+        };
+        for dir in ["plain/eval", "/proc/radarflow-eval"] {
+            let p = params_with::<MapEval>(&[("out_dir", ParamValue::String(dir.into()))]);
+            let e = MapEval::new(&p, &ctx)
+                .err()
+                .unwrap_or_else(|| panic!("out_dir {dir} accepted"))
+                .to_string();
+            assert!(e.contains("`out_dir`") && e.contains(dir), "{e}");
+        }
     }
 }

@@ -15,13 +15,15 @@
 use crate::bt::save_bt;
 use crate::export::{top_down, write_ply, write_png};
 use crate::insertion_params::{
-    extrinsics, extrinsics_param, file_stem, max_range, max_range_param, resolution_param,
+    extrinsics, extrinsics_param, file_stem, finite_f64, max_range, max_range_param,
+    resolution_param,
 };
 use crate::map::OccupancyMap;
 use crate::scan::ScanIntegrator;
 use crate::sensor_model::SensorModel;
 use crate::transform::Rigid;
 use radarflow_core::kinds::{DepthImage, Pose};
+use radarflow_core::output_path::ensure_writable_dir;
 use radarflow_core::prelude::*;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -112,6 +114,52 @@ pub fn pixels_to_world(
             ];
             out.push(sensor.apply(p).map(|x| x as f32));
         }
+    }
+}
+
+/// The mapper's params, parsed and checked: the one function both
+/// `output_schemas` (what `radarflow check` runs) and `new` call, so that
+/// `check` refuses whatever `run` would.
+struct MapperConfig {
+    model: SensorModel,
+    resolution: f64,
+    extrinsics: Rigid,
+    max_range: Option<f64>,
+    clear_invalid: bool,
+    threads: usize,
+    /// `out_dir` as given (relative to the graph), `None` when empty.
+    out_dir: Option<String>,
+    name: String,
+    ceiling: f64,
+    scale: u32,
+}
+
+impl MapperConfig {
+    fn parse(params: &Params) -> Result<MapperConfig, PluginError> {
+        let model = SensorModel::from_probabilities(
+            params.f64("prob_hit")?,
+            params.f64("prob_miss")?,
+            params.f64("clamp_min")?,
+            params.f64("clamp_max")?,
+            params.f64("occupancy_threshold")?,
+        )
+        .map_err(|e| PluginError::new(e.to_string()))?;
+        let resolution = finite_f64(params, "resolution")?;
+        // The same check the map makes, here so that `check` sees it too.
+        OccupancyMap::new(resolution, model).map_err(|e| PluginError::new(e.to_string()))?;
+        let out = params.str("out_dir")?;
+        Ok(MapperConfig {
+            model,
+            resolution,
+            extrinsics: extrinsics(params)?,
+            max_range: max_range(params)?,
+            clear_invalid: params.bool("clear_invalid")?,
+            threads: params.usize("threads")?,
+            out_dir: (!out.is_empty()).then(|| out.to_string()),
+            name: file_stem(params)?,
+            ceiling: finite_f64(params, "ceiling")?,
+            scale: params.usize("pixels_per_voxel")? as u32,
+        })
     }
 }
 
@@ -218,30 +266,31 @@ impl Plugin for OccupancyMapper {
         .output(PortSpec::new("stats", stats_schema(), "map statistics per frame"))
     }
 
+    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        MapperConfig::parse(params).map_err(|e| e.to_string())?;
+        Ok(Self::descriptor().declared_outputs())
+    }
+
     fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let model = SensorModel::from_probabilities(
-            params.f64("prob_hit")?,
-            params.f64("prob_miss")?,
-            params.f64("clamp_min")?,
-            params.f64("clamp_max")?,
-            params.f64("occupancy_threshold")?,
-        )
-        .map_err(|e| PluginError::new(e.to_string()))?;
-        let map = OccupancyMap::new(params.f64("resolution")?, model)
+        let c = MapperConfig::parse(params)?;
+        let map = OccupancyMap::new(c.resolution, c.model)
             .map_err(|e| PluginError::new(e.to_string()))?;
-        let extrinsics = extrinsics(params)?;
-        let out = params.str("out_dir")?;
-        let name = file_stem(params)?;
+        let out_dir = c.out_dir.as_deref().map(|d| ctx.resolve_path(d));
+        if let Some(dir) = &out_dir {
+            // Now, not after the whole run: the map is written at end of stream.
+            ensure_writable_dir(dir)
+                .map_err(|e| PluginError::new(format!("param `out_dir`: {e}")))?;
+        }
         Ok(OccupancyMapper {
             map,
-            integrator: ScanIntegrator::new(params.usize("threads")?),
-            extrinsics,
-            max_range: max_range(params)?,
-            clear_invalid: params.bool("clear_invalid")?,
-            out_dir: (!out.is_empty()).then(|| ctx.resolve_path(out)),
-            name,
-            ceiling: params.f64("ceiling")?,
-            scale: params.usize("pixels_per_voxel")? as u32,
+            integrator: ScanIntegrator::new(c.threads),
+            extrinsics: c.extrinsics,
+            max_range: c.max_range,
+            clear_invalid: c.clear_invalid,
+            out_dir,
+            name: c.name,
+            ceiling: c.ceiling,
+            scale: c.scale,
             points: Vec::new(),
             frames: 0,
         })
@@ -304,7 +353,7 @@ impl Plugin for OccupancyMapper {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use std::f32::consts::FRAC_PI_2;
 
@@ -339,5 +388,98 @@ mod tests {
             (0..3).all(|i| (f64::from(out[1][i]) - far[i]).abs() < 1e-4),
             "{out:?}"
         );
+    }
+
+    /// The params `check` hands the plugin: defaults, then `set`.
+    pub(crate) fn params_with<P: Plugin>(set: &[(&str, ParamValue)]) -> Params {
+        let mut p = Params::new();
+        for spec in P::descriptor().params {
+            if let Some(d) = spec.default {
+                p.insert(&spec.name, d);
+            }
+        }
+        for (k, v) in set {
+            p.insert(k, v.clone());
+        }
+        p
+    }
+
+    /// Values `run` refuses at once, each with words the refusal must hold.
+    pub(crate) fn refused_values() -> Vec<(&'static str, ParamValue, &'static str)> {
+        let list =
+            |xs: &[f64]| ParamValue::List(xs.iter().map(|&x| ParamValue::Float(x)).collect());
+        vec![
+            ("extrinsics", list(&[1.0, 2.0]), "2 numbers"),
+            ("extrinsics", list(&[0.0; 7]), "quaternion is zero"),
+            (
+                "extrinsics",
+                list(&[0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0, 1.0]),
+                "element 3 (NaN)",
+            ),
+            (
+                "max_range",
+                ParamValue::Float(f64::NAN),
+                "`max_range` must be a finite number, found NaN",
+            ),
+            ("max_range", ParamValue::Float(f64::INFINITY), "found inf"),
+            (
+                "ceiling",
+                ParamValue::Float(f64::NEG_INFINITY),
+                "`ceiling` must be a finite number",
+            ),
+        ]
+    }
+
+    #[test]
+    fn check_refuses_exactly_what_new_refuses() {
+        let ctx = NodeContext::default();
+        let ok = params_with::<OccupancyMapper>(&[]);
+        assert!(OccupancyMapper::output_schemas(&ok, &PortSchemas::new()).is_ok());
+        assert!(OccupancyMapper::new(&ok, &ctx).is_ok());
+        for (name, value, words) in refused_values() {
+            let p = params_with::<OccupancyMapper>(&[(name, value.clone())]);
+            let checked = OccupancyMapper::output_schemas(&p, &PortSchemas::new())
+                .expect_err(&format!("check accepted {name} = {value}"));
+            let run = OccupancyMapper::new(&p, &ctx)
+                .err()
+                .unwrap_or_else(|| panic!("new accepted {name} = {value}"));
+            assert!(checked.contains(words), "{checked}");
+            assert_eq!(checked, run.to_string());
+        }
+    }
+
+    #[test]
+    fn an_unwritable_out_dir_fails_new_not_the_end_of_stream() {
+        let tmp = tempfile::tempdir().unwrap();
+        let file = tmp.path().join("plain");
+        std::fs::write(&file, b"x").unwrap();
+        let ctx = NodeContext {
+            graph_dir: tmp.path().to_path_buf(),
+            ..NodeContext::default()
+        };
+        let out =
+            |d: &str| params_with::<OccupancyMapper>(&[("out_dir", ParamValue::String(d.into()))]);
+        for (dir, shown) in [
+            ("plain/maps", "plain/maps"),
+            ("/proc/radarflow-maps", "/proc/radarflow-maps"),
+        ] {
+            let e = OccupancyMapper::new(&out(dir), &ctx)
+                .err()
+                .unwrap_or_else(|| panic!("out_dir {dir} accepted"))
+                .to_string();
+            assert!(e.contains("`out_dir`") && e.contains(shown), "{e}");
+        }
+        // A fresh folder is created at start, and left empty.
+        let m = OccupancyMapper::new(&out("maps/run1"), &ctx).unwrap();
+        assert!(tmp.path().join("maps/run1").is_dir());
+        assert_eq!(
+            std::fs::read_dir(tmp.path().join("maps/run1"))
+                .unwrap()
+                .count(),
+            0
+        );
+        drop(m);
+        // No out_dir: nothing is checked or written.
+        assert!(OccupancyMapper::new(&out(""), &ctx).is_ok());
     }
 }
