@@ -497,9 +497,20 @@ pub fn read_header(input: &mut impl BufRead) -> Result<BtHeader, BtError> {
 }
 
 fn read_header_counted<R: BufRead>(input: &mut Counted<R>) -> Result<BtHeader, BtError> {
-    let mut budget = MAX_HEADER_BYTES;
+    // The first line gets a small budget of its own: binary junk without a
+    // newline is "not a .bt file", not "a long header".
+    const FIRST_LINE_MAX: u64 = 4 * BT_HEADER.len() as u64;
+    let mut first_budget = FIRST_LINE_MAX;
     let mut line = Vec::new();
-    input.header_line(&mut line, &mut budget)?;
+    match input.header_line(&mut line, &mut first_budget) {
+        Err(BtError::HeaderTooLong { .. }) => {
+            return Err(BtError::NotAnOctomapFile(format!(
+                "longer than {FIRST_LINE_MAX} bytes without a newline"
+            )));
+        }
+        r => r?,
+    };
+    let mut budget = MAX_HEADER_BYTES - (FIRST_LINE_MAX - first_budget);
     if !line.starts_with(BT_HEADER.as_bytes()) {
         let shown: String = String::from_utf8_lossy(&line).chars().take(80).collect();
         return Err(BtError::NotAnOctomapFile(shown));
@@ -842,13 +853,7 @@ mod tests {
         // No newline at all (as /dev/zero): stops at the header cap.
         let zeros = std::io::repeat(0).take(16 * MAX_HEADER_BYTES);
         let r = read_bt(std::io::BufReader::new(zeros), model);
-        assert!(
-            matches!(
-                r,
-                Err(BtError::NotAnOctomapFile(_)) | Err(BtError::HeaderTooLong { .. })
-            ),
-            "{r:?}"
-        );
+        assert!(matches!(r, Err(BtError::NotAnOctomapFile(_))), "{r:?}");
         // A right first line, then comments for ever.
         let mut endless = format!("{BT_HEADER}\n").into_bytes();
         endless.extend(b"# comment\n".repeat(10_000));
@@ -864,7 +869,7 @@ mod tests {
         );
         // An infinite first line is refused without buffering it.
         let r = read_bt(std::io::BufReader::new(std::io::repeat(b'#')), model);
-        assert!(matches!(r, Err(BtError::HeaderTooLong { .. })), "{r:?}");
+        assert!(matches!(r, Err(BtError::NotAnOctomapFile(_))), "{r:?}");
         // A bad field names its line.
         let bad = b"# Octomap OcTree binary file\nid OcTree\nsize lots\nres 0.1\ndata\n";
         let e = read_bt(&bad[..], model).unwrap_err();
@@ -888,5 +893,47 @@ mod tests {
         assert!(std::error::Error::source(&e).is_some());
         let e = load_bt(&dir.path().join("missing.bt"), SensorModel::default()).unwrap_err();
         assert!(e.to_string().contains("missing.bt"), "{e}");
+    }
+
+    #[test]
+    fn memory_read_is_bounded_by_the_bytes_of_the_file() {
+        // The worst case of the dense layout: 512 depth-13 nodes, each with
+        // one occupied voxel leaf below, so every 2 bytes of them cost a block.
+        fn subtree(depth: u32, out: &mut Vec<u8>, nodes: &mut u64) {
+            match depth {
+                0..=9 => {
+                    out.extend_from_slice(&[0x03, 0x00]);
+                    *nodes += 1;
+                    subtree(depth + 1, out, nodes);
+                }
+                10..=12 => {
+                    out.extend_from_slice(&[0xFF, 0xFF]);
+                    *nodes += 8;
+                    for _ in 0..8 {
+                        subtree(depth + 1, out, nodes);
+                    }
+                }
+                _ => {
+                    // Depth 13: child 0 an occupied leaf at depth 14.
+                    out.extend_from_slice(&[0x02, 0x00]);
+                    *nodes += 1;
+                }
+            }
+        }
+        let (mut data, mut nodes) = (Vec::new(), 1);
+        subtree(0, &mut data, &mut nodes);
+        let header = format!("{BT_HEADER}\nid OcTree\nsize {nodes}\nres 0.1\ndata\n");
+        let bytes = with_data(header.as_bytes(), &data);
+        let m = read_bt(bytes.as_slice(), SensorModel::default()).unwrap();
+        let s = m.stats();
+        assert_eq!(s.blocks, 512);
+        assert_eq!(s.occupied_voxels, 512 * 64, "a depth-14 leaf is 4^3 voxels");
+        // At most one block (2 KiB of values, plus its key and table slot,
+        // with the tables' growth slack) per 2-byte inner node read.
+        let per_byte = s.memory_bytes as f64 / bytes.len() as f64;
+        assert!(
+            per_byte < 4096.0,
+            "{per_byte} bytes of map per byte of file"
+        );
     }
 }
