@@ -9,7 +9,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 /// Run, check, draw and document radarflow dataflow graphs.
@@ -103,6 +103,9 @@ pub enum Command {
         /// Where to write the node's figures (JSON).
         #[arg(long)]
         report: PathBuf,
+        /// Processes that ran this node before in this run (a restart).
+        #[arg(long, default_value_t = 0)]
+        incarnation: u32,
         /// Parameter overrides, as given to `run`.
         #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
         set: Vec<String>,
@@ -221,7 +224,8 @@ fn load(cli: &Cli, path: &Path, set: &[String]) -> Result<Graph, ExitCode> {
 }
 
 /// Runs the CLI with these arguments; returns the process exit code
-/// (0 ok, 1 a node failed, 2 bad graph or usage).
+/// (0 ok, 1 a node failed, 2 bad graph or usage, 130 / 143 a run
+/// interrupted by SIGINT / SIGTERM).
 pub fn main_with(cli: Cli) -> ExitCode {
     match &cli.command {
         Command::Run {
@@ -275,11 +279,18 @@ pub fn main_with(cli: Cli) -> ExitCode {
             node,
             run_id,
             report,
+            incarnation,
             set,
         } => match load(&cli, graph, set) {
             Ok(g) => {
                 init_logging(cli.log.as_deref(), &g.runtime.log_level);
-                ExitCode::from(radarflow_ipc::child::run_child(&g, node, run_id, report))
+                ExitCode::from(radarflow_ipc::child::run_child(
+                    &g,
+                    node,
+                    run_id,
+                    report,
+                    *incarnation,
+                ))
             }
             Err(code) => code,
         },
@@ -405,7 +416,6 @@ fn run(
     };
     init_logging(cli.log.as_deref(), &g.runtime.log_level);
     let stop = StopSignal::new();
-    let presses = AtomicU32::new(0);
     let on_signal = stop.clone();
     // Processes mode, or threads mode with isolated nodes (mixed): the
     // supervisor runs the children (and, mixed, the other nodes as threads).
@@ -413,8 +423,7 @@ fn run(
         g.runtime.mode == graph::RuntimeMode::Processes || g.nodes.iter().any(|n| n.isolate);
     let abort = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let on_abort = abort.clone();
-    let handler = ctrlc::set_handler(move || {
-        let n = presses.fetch_add(1, Ordering::SeqCst);
+    let handler = radarflow_ipc::signals::watch_stop_signals(move |n, sig| {
         if n == 0 {
             eprintln!(
                 "\nstopping: sources stop, in-flight messages drain (press Ctrl-C again to abort)"
@@ -426,7 +435,9 @@ fn run(
             on_abort.store(true, Ordering::SeqCst);
         } else {
             eprintln!("aborted");
-            std::process::exit(130);
+            std::process::exit(i32::from(radarflow_ipc::signals::interrupted_exit_code(
+                sig,
+            )));
         }
     });
     if let Err(e) = handler {
@@ -479,7 +490,10 @@ fn run(
     finish(&report, metrics, false)
 }
 
-/// Prints the report, writes the metrics file; the exit code.
+/// Prints the report, writes the metrics file; the exit code: 128 + the
+/// signal for a run aborted by a second one, 1 when a node failed, else
+/// 128 + the signal when SIGINT / SIGTERM interrupted the run (130, 143),
+/// else 0.
 fn finish(report: &executor::RunReport, metrics: Option<&Path>, aborted: bool) -> ExitCode {
     eprint!("{report}");
     if let Some(m) = metrics {
@@ -491,14 +505,18 @@ fn finish(report: &executor::RunReport, metrics: Option<&Path>, aborted: bool) -
             return ExitCode::from(1);
         }
     }
-    if aborted {
-        ExitCode::from(130)
-    } else if report.succeeded() {
-        ExitCode::SUCCESS
-    } else {
+    let interrupted = radarflow_ipc::signals::received()
+        .map(|sig| ExitCode::from(radarflow_ipc::signals::interrupted_exit_code(sig)));
+    if aborted && let Some(code) = interrupted {
+        code
+    } else if !report.succeeded() {
         for f in &report.failures {
             eprintln!("error: {f}");
         }
         ExitCode::from(1)
+    } else if let Some(code) = interrupted {
+        code
+    } else {
+        ExitCode::SUCCESS
     }
 }

@@ -255,7 +255,11 @@ params = { output = "stats.jsonl" }
     };
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(status.success(), "a requested stop is a clean exit: {err}");
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "a requested stop drains cleanly but is not a complete run: {err}"
+    );
     assert!(err.contains("(interrupted)"), "{err}");
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
@@ -333,4 +337,92 @@ fn the_sim_radar_data_graph_runs_end_to_end_on_a_few_frames() {
         labels.contains("\"depth\":{\"dtype\":\"f32\",\"shape\":[16, 128]"),
         "{labels}"
     );
+}
+
+/// Runs an endless `src -> stats` graph in `mode` ("threads", "processes",
+/// or "mixed": threads with `stats` isolated), sends `sig` after it
+/// started; the exit status and stderr.
+fn interrupted_run(mode: &str, sig: &str) -> (Option<i32>, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let (mode, isolate) = match mode {
+        "mixed" => ("threads", "isolate = true"),
+        m => (m, ""),
+    };
+    let g = write_graph(
+        dir.path(),
+        &format!(
+            r#"
+[graph]
+name = "endless"
+[runtime]
+mode = "{mode}"
+[[node]]
+id = "src"
+plugin = "tensor-source"
+rate_hz = 100.0
+params = {{ shape = [64], frames = 0 }}
+[[node]]
+id = "stats"
+plugin = "stats-sink"
+inputs = {{ tensor = "src/tensor" }}
+params = {{ output = "stats.jsonl" }}
+{isolate}
+"#
+        ),
+    );
+    let mut child = radarflow()
+        .arg("run")
+        .arg(&g)
+        .arg("--no-progress")
+        .env("RADARFLOW_PID_DIR", dir.path())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Started: the sink has written a frame.
+    let t0 = Instant::now();
+    while std::fs::read_to_string(dir.path().join("stats.jsonl"))
+        .map_or(true, |s| s.lines().count() < 3)
+    {
+        assert!(t0.elapsed() < Duration::from_secs(20), "{mode}: no frames");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let sent = Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "{mode}: {sig} did not stop the run"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    (status.code(), err)
+}
+
+#[test]
+fn an_interrupted_run_exits_130_on_sigint_and_143_on_sigterm_in_every_mode() {
+    for (mode, sig, code) in [
+        ("threads", "-INT", 130),
+        ("threads", "-TERM", 143),
+        ("processes", "-TERM", 143),
+        ("mixed", "-TERM", 143),
+    ] {
+        let (status, err) = interrupted_run(mode, sig);
+        assert_eq!(status, Some(code), "{mode} {sig}: {err}");
+        assert!(
+            err.contains("(interrupted)"),
+            "{mode} {sig}: drained, reported: {err}"
+        );
+        assert!(!err.contains("FAILED"), "{mode} {sig}: {err}");
+    }
 }

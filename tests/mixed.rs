@@ -305,7 +305,11 @@ fn ctrl_c_drains_a_mixed_run_reaps_the_child_and_leaves_nothing() {
     let status = wait_timeout(&mut child, Duration::from_secs(20));
     let mut err = String::new();
     std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
-    assert!(status.success(), "{err}");
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "an interrupted run is not a complete one: {err}"
+    );
     assert!(err.contains("(interrupted)"), "{err}");
     assert!(!alive(pid), "child {pid} still there");
     let m: serde_json::Value =

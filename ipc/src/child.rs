@@ -6,11 +6,12 @@
 use crate::io::{CONNECT_TIMEOUT, InputBridge, ShmOutPort, ShmOutputs};
 use crate::transport::{EdgeService, ServiceSpec, cleanup_dead_nodes, open_node};
 use radarflow_core::executor::{
-    NodeFailure, NodeMetrics, SingleInput, StopSignal, run_single_node,
+    NodeFailure, NodeMetrics, SingleInput, SingleNodeHooks, StopSignal, run_single_node_with,
 };
 use radarflow_core::graph::{Edge, Graph, QueuePolicy, RestartPolicy, ShmMemory, shm_memory};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -143,6 +144,10 @@ pub struct InputReport {
     pub dropped_unmatched: u64,
     /// Frames missing from the header sequence.
     pub sequence_gaps: u64,
+    /// Frames whose header sequence went back (see
+    /// [`crate::io::InputCounters::sequence_repeats`]).
+    #[serde(default)]
+    pub sequence_repeats: u64,
     /// Most samples taken in one wake-up.
     pub max_queued: u64,
 }
@@ -160,14 +165,84 @@ pub struct ChildReport {
     pub inputs: Vec<InputReport>,
 }
 
+/// The signal with which the supervisor tells a child to finish now (its
+/// drain timeout passed): end every input, run the plugin's stop (which
+/// writes its outputs) and exit, instead of being killed with its work.
+pub const FINISH_SIGNAL: i32 = libc::SIGUSR1;
+
+extern "C" fn on_finish_signal(_: libc::c_int) {
+    // Only an atomic store: async-signal-safe.
+    crate::transport::FINISHING.store(true, Ordering::Relaxed);
+}
+
+/// The file beside a child's report where it keeps its live counts (see
+/// [`read_live_counts`]).
+pub fn live_counts_path(report: &Path) -> PathBuf {
+    report.with_extension("live")
+}
+
+/// What a child had done when it was last seen (see [`read_live_counts`]).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct LiveCounts {
+    /// Times `process` ran.
+    pub fired: u64,
+    /// Messages sent, per output port in the plugin's declared order.
+    pub sent: Vec<u64>,
+}
+
+impl LiveCounts {
+    /// The file's bytes: little-endian `u64`s, `fired` then `sent`.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        std::iter::once(self.fired)
+            .chain(self.sent.iter().copied())
+            .flat_map(u64::to_le_bytes)
+            .collect()
+    }
+
+    /// Reads [`LiveCounts::to_bytes`]; `None` for a file too short.
+    pub fn from_bytes(b: &[u8], ports: usize) -> Option<LiveCounts> {
+        let word = |i: usize| -> Option<u64> {
+            Some(u64::from_le_bytes(
+                b.get(i * 8..i * 8 + 8)?.try_into().ok()?,
+            ))
+        };
+        Some(LiveCounts {
+            fired: word(0)?,
+            sent: (1..=ports).map(word).collect::<Option<_>>()?,
+        })
+    }
+}
+
+/// What a child had done when it was last seen, read from its live-counts
+/// file. Written after every firing (into the page cache, so it survives
+/// the child being killed), it gives the figures of a child that died
+/// without a report; `None` when it never fired.
+pub fn read_live_counts(path: &Path, ports: usize) -> Option<LiveCounts> {
+    LiveCounts::from_bytes(&std::fs::read(path).ok()?, ports)
+}
+
 /// Runs node `node_id` of `graph` in this process. Returns the exit code:
 /// 0 when the node ended cleanly, 1 when it failed, 2 when it could not
-/// start.
-pub fn run_child(graph: &Graph, node_id: &str, run_id: &str, report: &Path) -> u8 {
+/// start. `incarnation` counts the processes that ran this node before in
+/// this run (0 at the first start).
+pub fn run_child(
+    graph: &Graph,
+    node_id: &str,
+    run_id: &str,
+    report: &Path,
+    incarnation: u32,
+) -> u8 {
     let Some(index) = graph.nodes.iter().position(|n| n.id == node_id) else {
         eprintln!("error: the graph has no node `{node_id}`");
         return 2;
     };
+    // Signals land on a thread of their own, never on one waiting in
+    // iceoryx2 (see crate::signals).
+    if let Err(e) =
+        crate::signals::route_to_own_thread(&[libc::SIGINT, libc::SIGTERM, FINISH_SIGNAL])
+    {
+        tracing::warn!("{e}");
+    }
     let stop = StopSignal::new();
     let on_signal = stop.clone();
     // SIGINT (a terminal's Ctrl-C reaches the whole group) and SIGTERM (the
@@ -175,7 +250,19 @@ pub fn run_child(graph: &Graph, node_id: &str, run_id: &str, report: &Path) -> u
     if let Err(e) = ctrlc::set_handler(move || on_signal.request()) {
         tracing::warn!("signal handling unavailable: {e}");
     }
-    match run(graph, index, run_id, stop) {
+    // SAFETY: the handler only stores to an atomic, which is
+    // async-signal-safe; it replaces no handler of this process.
+    unsafe {
+        libc::signal(
+            FINISH_SIGNAL,
+            on_finish_signal as extern "C" fn(libc::c_int) as libc::sighandler_t,
+        );
+    }
+    let hooks = ChildHooks {
+        live: live_counts_path(report),
+        incarnation,
+    };
+    match run(graph, index, run_id, stop, &hooks) {
         Ok(r) => {
             let failed = r.failure.is_some();
             let written = std::fs::File::create(report)
@@ -194,7 +281,18 @@ pub fn run_child(graph: &Graph, node_id: &str, run_id: &str, report: &Path) -> u
     }
 }
 
-fn run(graph: &Graph, index: usize, run_id: &str, stop: StopSignal) -> Result<ChildReport, String> {
+struct ChildHooks {
+    live: PathBuf,
+    incarnation: u32,
+}
+
+fn run(
+    graph: &Graph,
+    index: usize,
+    run_id: &str,
+    stop: StopSignal,
+    hooks: &ChildHooks,
+) -> Result<ChildReport, String> {
     let gnode = &graph.nodes[index];
     let node = open_node(&format!("rf-{}", gnode.id))?;
     let services = shm_memory(graph);
@@ -216,7 +314,9 @@ fn run(graph: &Graph, index: usize, run_id: &str, stop: StopSignal) -> Result<Ch
     }
 
     for (s, n) in &waits {
-        if !s.wait_for_readers(*n, CONNECT_TIMEOUT) {
+        let stopping =
+            || stop.is_requested() || crate::transport::FINISHING.load(Ordering::Relaxed);
+        if !s.wait_for_readers_unless(*n, CONNECT_TIMEOUT, stopping) {
             tracing::warn!(
                 service = %s.spec.name,
                 "only {} of {n} consumers connected; going on",
@@ -229,7 +329,55 @@ fn run(graph: &Graph, index: usize, run_id: &str, stop: StopSignal) -> Result<Ch
         .map(|p| (p.sent.clone(), p.blocked_ns()))
         .collect();
 
-    let single = run_single_node(graph, index, inputs, ShmOutputs { ports }, stop);
+    // Live counts after every firing, where the supervisor reads them if
+    // this process dies without a report.
+    let live = std::fs::File::create(&hooks.live)
+        .map_err(|e| format!("cannot create {}: {e}", hooks.live.display()))?;
+    let sent_counters: Vec<_> = port_stats.iter().map(|(s, _)| s.clone()).collect();
+    let on_fire: radarflow_core::executor::FireObserver = Arc::new(move |fired| {
+        let counts = LiveCounts {
+            fired,
+            sent: sent_counters
+                .iter()
+                .map(|s| s.load(Ordering::Relaxed))
+                .collect(),
+        };
+        let _ = live.write_at(&counts.to_bytes(), 0);
+    });
+    // Told to finish now: end the inputs (the node then runs its stop and
+    // closes its outputs) and stop a source.
+    let node_ended = Arc::new(AtomicBool::new(false));
+    let finisher = {
+        let (done, stop, node_ended) = (done.clone(), stop.clone(), node_ended.clone());
+        std::thread::Builder::new()
+            .name("rf-finish".into())
+            .spawn(move || {
+                while !node_ended.load(Ordering::Acquire) {
+                    if crate::transport::FINISHING.load(Ordering::Relaxed) {
+                        tracing::warn!("told to finish now: ending the inputs");
+                        done.store(true, Ordering::Release);
+                        stop.request();
+                        return;
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+            })
+            .map_err(|e| format!("cannot start a thread: {e}"))?
+    };
+
+    let single = run_single_node_with(
+        graph,
+        index,
+        inputs,
+        ShmOutputs { ports },
+        stop,
+        SingleNodeHooks {
+            earlier_starts: hooks.incarnation,
+            on_fire: Some(on_fire),
+        },
+    );
+    node_ended.store(true, Ordering::Release);
+    let _ = finisher.join();
 
     done.store(true, Ordering::Release);
     let mut input_reports = Vec::new();
@@ -240,6 +388,7 @@ fn run(graph: &Graph, index: usize, run_id: &str, stop: StopSignal) -> Result<Ch
             dropped_full: b.counters.dropped_full.load(Ordering::Relaxed),
             dropped_unmatched: b.stats.dropped_unmatched.load(Ordering::Relaxed),
             sequence_gaps: b.counters.sequence_gaps.load(Ordering::Relaxed),
+            sequence_repeats: b.counters.sequence_repeats.load(Ordering::Relaxed),
             max_queued: b.counters.max_queued.load(Ordering::Relaxed),
         });
     }
@@ -263,4 +412,20 @@ fn run(graph: &Graph, index: usize, run_id: &str, stop: StopSignal) -> Result<Ch
         outputs,
         inputs: input_reports,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn live_counts_read_back_what_was_written_and_refuse_a_short_file() {
+        let c = LiveCounts {
+            fired: 123,
+            sent: vec![120, 7],
+        };
+        assert_eq!(LiveCounts::from_bytes(&c.to_bytes(), 2), Some(c.clone()));
+        assert_eq!(LiveCounts::from_bytes(&c.to_bytes()[..20], 2), None);
+        assert_eq!(LiveCounts::from_bytes(&[], 0), None);
+    }
 }

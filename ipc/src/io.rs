@@ -315,6 +315,9 @@ pub struct InputCounters {
     pub dropped_full: AtomicU64,
     /// Frames missing in the header sequence numbers.
     pub sequence_gaps: AtomicU64,
+    /// Samples whose header sequence was not above the last one seen (a
+    /// restarted producer replaying from an earlier frame).
+    pub sequence_repeats: AtomicU64,
     /// Most samples taken in one wake-up (a lower bound of the queue length).
     pub max_queued: AtomicU64,
     /// Samples received.
@@ -361,18 +364,24 @@ impl InputBridge {
                 let mut last_seq: Option<u64> = None;
                 let mut shaped: Option<(Vec<Vec<usize>>, Arc<MessageLayout>)> = None;
                 let burst = std::cell::Cell::new(0u64);
+                // End of stream seen: what is still queued (from another
+                // publisher of the edge, such as the samples a crashed
+                // producer sent before the supervisor's stand-in sent the
+                // marker on its behalf) is taken, then the input ends.
+                let ended = std::cell::Cell::new(false);
                 let r = subscriber.receive_loop(
                     || {
                         c.max_queued.fetch_max(burst.replace(0), Ordering::Relaxed);
                         // The node ended (or the run): drop the subscriber
                         // so a blocking producer no longer waits for it.
-                        !done.load(Ordering::Acquire) && consumer.consumer_alive()
+                        !ended.get() && !done.load(Ordering::Acquire) && consumer.consumer_alive()
                     },
                     |sample| {
                         burst.set(burst.get() + 1);
                         let h = *sample.user_header();
                         if h.is_eos() {
-                            return ControlFlow::Break(());
+                            ended.set(true);
+                            return ControlFlow::Continue(());
                         }
                         if h.schema_hash != want_hash {
                             tracing::error!(input = %label, "a sample of another schema arrived: skipped");
@@ -391,12 +400,19 @@ impl InputBridge {
                             c.dropped_full.fetch_add(h.edge_seq - l - 1, Ordering::Relaxed);
                         }
                         last_edge_seq = Some(h.edge_seq);
-                        if let Some(l) = last_seq
-                            && h.sequence > l + 1
-                        {
-                            c.sequence_gaps.fetch_add(h.sequence - l - 1, Ordering::Relaxed);
+                        match last_seq {
+                            Some(l) if h.sequence > l + 1 => {
+                                c.sequence_gaps.fetch_add(h.sequence - l - 1, Ordering::Relaxed);
+                            }
+                            Some(l) if h.sequence <= l => {
+                                tracing::debug!(input = %label, after = l, next = h.sequence, "sequence went back");
+                                c.sequence_repeats.fetch_add(1, Ordering::Relaxed);
+                            }
+                            _ => {}
                         }
-                        last_seq = Some(h.sequence);
+                        // The highest sequence seen: a replay counts as repeats
+                        // until it passes what was seen before.
+                        last_seq = Some(last_seq.map_or(h.sequence, |l| l.max(h.sequence)));
                         c.received.fetch_add(1, Ordering::Relaxed);
                         let layout = match &fixed {
                             Some(l) => l.clone(),

@@ -12,6 +12,8 @@
 //! - [`child`]: the hidden `radarflow __node` side: one node in its process.
 //! - [`mixed`]: threads mode with `isolate = true` nodes: the parent's own
 //!   nodes as threads, their edges to children over the same transport.
+//! - [`signals`]: the parent's SIGINT / SIGTERM handling and the exit
+//!   status of an interrupted run (all modes).
 //! - [`supervisor`]: the parent: spawns, watches, restarts and reaps the
 //!   children, cleans shared memory, gathers one report.
 //!
@@ -23,5 +25,6 @@
 pub mod child;
 pub mod io;
 pub mod mixed;
+pub mod signals;
 pub mod supervisor;
 pub mod transport;

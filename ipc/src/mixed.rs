@@ -137,7 +137,9 @@ fn prepare_and_run(
         }
     }
     for (s, n) in &waits {
-        if !s.wait_for_readers(*n, CONNECT_TIMEOUT) {
+        let stopping =
+            || stop.is_requested() || crate::transport::FINISHING.load(Ordering::Relaxed);
+        if !s.wait_for_readers_unless(*n, CONNECT_TIMEOUT, stopping) {
             tracing::warn!(
                 service = %s.spec.name,
                 "only {} of {n} consumers connected; going on",
@@ -168,6 +170,7 @@ fn prepare_and_run(
                 dropped_full: b.counters.dropped_full.load(Ordering::Relaxed),
                 dropped_unmatched: b.stats.dropped_unmatched.load(Ordering::Relaxed),
                 sequence_gaps: b.counters.sequence_gaps.load(Ordering::Relaxed),
+                sequence_repeats: b.counters.sequence_repeats.load(Ordering::Relaxed),
                 max_queued: b.counters.max_queued.load(Ordering::Relaxed),
             },
         ));

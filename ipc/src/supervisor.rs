@@ -6,7 +6,10 @@
 //! dead nodes (its own run's and stale ones of earlier runs) and gathers the
 //! children's figures into one report.
 
-use crate::child::{ChildReport, InputReport, PortReport, spec_for};
+use crate::child::{
+    ChildReport, FINISH_SIGNAL, InputReport, LiveCounts, PortReport, live_counts_path,
+    read_live_counts, spec_for,
+};
 use crate::transport::{EdgeService, ShmPublisher, cleanup_dead_nodes, fnv1a, open_node};
 use radarflow_core::executor::{
     EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport, StopSignal,
@@ -20,8 +23,27 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// How long children may take to drain after a stop before they are killed.
+/// How long children may take to drain after a stop before they are told
+/// to finish now ([`FINISH_SIGNAL`]: end their inputs, run their stop,
+/// write their outputs); `RADARFLOW_DRAIN_TIMEOUT_S` overrides it.
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(15);
+/// How long children told to finish now have before they are killed (at
+/// most the drain timeout).
+const FINISH_GRACE: Duration = Duration::from_secs(10);
+/// How often a stand-in sends end of stream again while readers remain.
+const STAND_IN_EVERY: Duration = Duration::from_millis(20);
+/// Prefix of a run's folder in the temporary directory.
+const RUN_DIR_PREFIX: &str = "radarflow-";
+/// The file in a run's folder that the run holds locked while it lives.
+const RUN_LOCK: &str = ".lock";
+
+fn drain_timeout() -> Duration {
+    std::env::var("RADARFLOW_DRAIN_TIMEOUT_S")
+        .ok()
+        .and_then(|s| s.trim().parse::<f64>().ok())
+        .and_then(|s| Duration::try_from_secs_f64(s).ok())
+        .unwrap_or(DRAIN_TIMEOUT)
+}
 /// How often children are polled.
 const TICK: Duration = Duration::from_millis(5);
 
@@ -54,9 +76,13 @@ struct Proc {
     incarnation: u32,
     process_restarts: u32,
     reports: Vec<ChildReport>,
+    /// What crashed incarnations had done (from their live counts).
+    lost: Vec<LiveCounts>,
     crashes: Vec<String>,
     failure: Option<NodeFailure>,
     stopped_before_start: bool,
+    /// Whether its services have a stand-in (see [`StandIn`]).
+    stood_in: bool,
 }
 
 fn signal_name(sig: i32) -> &'static str {
@@ -115,11 +141,12 @@ pub fn run_processes(
     let node = open_node("rf-supervisor")?;
     // Stale resources of an earlier run that was killed hard.
     cleanup_dead_nodes(&node);
-    let run_dir = std::env::temp_dir().join(format!("radarflow-{run_id}"));
-    std::fs::create_dir_all(&run_dir)
-        .map_err(|e| format!("cannot create {}: {e}", run_dir.display()))?;
+    remove_stale_run_dirs(&std::env::temp_dir());
+    let run_dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{run_id}"));
+    let lock = lock_run_dir(&run_dir)?;
     let mut result = supervise(graph, launch, &node, &run_id, &run_dir, &stop, &abort);
     let _ = std::fs::remove_dir_all(&run_dir);
+    drop(lock);
     drop(node);
     // The children are reaped: whatever a killed one left is stale now.
     match open_node("rf-cleanup") {
@@ -131,6 +158,108 @@ pub fn run_processes(
         r.wall_s = started.elapsed().as_secs_f64();
     }
     result
+}
+
+/// Creates a run's folder and locks it for the run's life (the lock goes
+/// with the process, however it ends), so a later run can tell the folder
+/// of a dead run (see [`remove_stale_run_dirs`]).
+fn lock_run_dir(run_dir: &Path) -> Result<std::fs::File, String> {
+    std::fs::create_dir_all(run_dir)
+        .map_err(|e| format!("cannot create {}: {e}", run_dir.display()))?;
+    let path = run_dir.join(RUN_LOCK);
+    let f = std::fs::File::create(&path)
+        .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    f.try_lock()
+        .map_err(|e| format!("cannot lock {}: {e}", path.display()))?;
+    Ok(f)
+}
+
+/// Removes the folders that dead runs (killed hard, so they could not
+/// clean up) left in `tmp`: a run's folder whose lock no live process
+/// holds. A folder without a lock file is left alone for a minute (a run
+/// may be creating it right now).
+pub fn remove_stale_run_dirs(tmp: &Path) {
+    let Ok(entries) = std::fs::read_dir(tmp) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if !name.starts_with(RUN_DIR_PREFIX) || !e.file_type().is_ok_and(|t| t.is_dir()) {
+            continue;
+        }
+        let dir = e.path();
+        let stale = match std::fs::File::open(dir.join(RUN_LOCK)) {
+            // Lockable: its run is gone (the lock is released with it).
+            Ok(f) => f.try_lock().is_ok(),
+            Err(_) => e
+                .metadata()
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|age| age > Duration::from_secs(60)),
+        };
+        if stale {
+            match std::fs::remove_dir_all(&dir) {
+                Ok(()) => tracing::debug!(dir = %dir.display(), "removed the folder of a dead run"),
+                Err(err) => {
+                    tracing::warn!(dir = %dir.display(), "cannot remove the folder of a dead run: {err}")
+                }
+            }
+        }
+    }
+}
+
+/// End of stream on behalf of a producer that ended for good (died, or
+/// finished while a consumer was restarting), on one of its services. A reader sees only samples of a publisher it has connected to,
+/// which it does when it next looks for samples; a marker sent by a
+/// publisher that is gone by then is lost. So the stand-in lives on and
+/// sends the marker again until no reader is left (each ends its input on
+/// the first marker and unsubscribes; a reader that restarts later
+/// subscribes anew and gets it too).
+struct StandIn {
+    service: Arc<EdgeService>,
+    schema_hash: u64,
+    publisher: Option<ShmPublisher>,
+    last: Option<Instant>,
+}
+
+impl StandIn {
+    fn new(service: Arc<EdgeService>, schema_hash: u64) -> StandIn {
+        let mut s = StandIn {
+            service,
+            schema_hash,
+            publisher: None,
+            last: None,
+        };
+        s.tick();
+        s
+    }
+
+    /// Sends the marker if a reader is left and it is time.
+    fn tick(&mut self) {
+        if self.last.is_some_and(|t| t.elapsed() < STAND_IN_EVERY) {
+            return;
+        }
+        if self.last.is_some() && self.service.subscribers() == 0 {
+            return;
+        }
+        self.last = Some(Instant::now());
+        if self.publisher.is_none() {
+            match ShmPublisher::stand_in(&self.service, self.schema_hash) {
+                Ok(p) => self.publisher = Some(p),
+                Err(e) => {
+                    tracing::debug!(service = %self.service.spec.name, "stand-in: {e}");
+                    return;
+                }
+            }
+        }
+        if let Some(p) = &mut self.publisher
+            && let Err(e) = p.send_eos()
+        {
+            tracing::debug!(service = %self.service.spec.name, "stand-in: {e}");
+        }
+    }
 }
 
 fn supervise(
@@ -161,6 +290,8 @@ fn supervise(
             .arg(&launch.graph_file)
             .args(["--node", id, "--run-id", run_id, "--report"])
             .arg(run_dir.join(format!("{id}.{incarnation}.json")))
+            .arg("--incarnation")
+            .arg(incarnation.to_string())
             .args(&launch.args)
             .stdin(Stdio::null());
         // SAFETY: prctl is async-signal-safe; it makes the kernel kill the
@@ -237,9 +368,11 @@ fn watch(
             incarnation: 0,
             process_restarts: 0,
             reports: Vec::new(),
+            lost: Vec::new(),
             crashes: Vec::new(),
             failure: None,
             stopped_before_start: false,
+            stood_in: false,
         });
         if spawn_error.is_some() {
             break;
@@ -250,9 +383,16 @@ fn watch(
     }
 
     let mut stop_sent: Option<Instant> = None;
+    let mut finish_sent: Option<Instant> = None;
     let mut killed_all = false;
+    let mut stand_ins: Vec<StandIn> = Vec::new();
+    let drain_timeout = drain_timeout();
+    let finish_grace = drain_timeout.min(FINISH_GRACE);
     loop {
         let aborting = abort.load(Ordering::Acquire);
+        for s in &mut stand_ins {
+            s.tick();
+        }
         if stop.is_requested() && stop_sent.is_none() {
             stop_sent = Some(Instant::now());
             for p in &mut procs {
@@ -269,11 +409,31 @@ fn watch(
                 }
             }
         }
-        let overdue = stop_sent.is_some_and(|t| t.elapsed() > DRAIN_TIMEOUT);
-        if (aborting || overdue) && !killed_all {
+        let overdue = stop_sent.is_some_and(|t| t.elapsed() > drain_timeout);
+        if overdue && finish_sent.is_none() && !aborting {
+            // A healthy node still waiting (on an input that never ends,
+            // a full reader): it ends its inputs, runs its stop and writes
+            // its outputs rather than being killed with its work.
+            finish_sent = Some(Instant::now());
+            tracing::warn!(
+                "children did not drain in {drain_timeout:?}: telling them to finish now"
+            );
+            for p in &mut procs {
+                match &p.state {
+                    State::Running(c) => send_signal(c, FINISH_SIGNAL),
+                    State::Waiting(_) => {
+                        p.state = State::Done;
+                        p.stopped_before_start = true;
+                    }
+                    State::Done => {}
+                }
+            }
+        }
+        let finish_overdue = finish_sent.is_some_and(|t| t.elapsed() > finish_grace);
+        if (aborting || finish_overdue) && !killed_all {
             killed_all = true;
-            if overdue {
-                tracing::warn!("children did not drain in {DRAIN_TIMEOUT:?}: killing them");
+            if finish_overdue {
+                tracing::warn!("children did not finish in {finish_grace:?} more: killing them");
             }
             for p in &mut procs {
                 match &p.state {
@@ -342,6 +502,10 @@ fn watch(
                     let what = describe_exit(status);
                     tracing::error!(node = %id, "{what}");
                     p.crashes.push(what.clone());
+                    let ports = graph.nodes[p.index].factory.descriptor().outputs.len();
+                    if let Some(c) = read_live_counts(&live_counts_path(&report_file), ports) {
+                        p.lost.push(c);
+                    }
                     cleanup_dead_nodes(node);
                     let gnode = &graph.nodes[p.index];
                     let is_source = gnode.inputs.is_empty();
@@ -351,6 +515,7 @@ fn watch(
                             backoff_ms,
                         } if p.process_restarts < max_restarts
                             && !killed_all
+                            && finish_sent.is_none()
                             && !(is_source && stop.is_requested()) =>
                         {
                             Some(backoff_ms.saturating_mul(1 << p.process_restarts.min(16)))
@@ -369,25 +534,28 @@ fn watch(
                             message: what,
                             panicked: false,
                         });
-                        // Its consumers would wait for it forever: end their
-                        // streams on its behalf.
-                        for (_, _, s) in services.iter().filter(|(n, _, _)| *n == p.index) {
-                            let schema = gnode
-                                .output_schemas
-                                .values()
-                                .next()
-                                .map(|s| s.to_string())
-                                .unwrap_or_default();
-                            match ShmPublisher::with_max_len(s, 1, fnv1a(&schema), true)
-                                .and_then(|mut stand_in| stand_in.send_eos())
-                            {
-                                Ok(()) => {}
-                                Err(e) => tracing::warn!(service = %s.spec.name, "{e}"),
-                            }
-                        }
                         stop.request();
                     }
                 }
+            }
+        }
+        // A node ended for good (crashed, failed, finished, or never
+        // restarted): a consumer that has not seen its end of stream (one
+        // that connects late: a restart, a slow start) would wait for it
+        // forever. End its streams on its behalf.
+        for p in procs
+            .iter_mut()
+            .filter(|p| matches!(p.state, State::Done) && !p.stood_in)
+        {
+            p.stood_in = true;
+            let gnode = &graph.nodes[p.index];
+            for (_, port, s) in services.iter().filter(|(n, _, _)| *n == p.index) {
+                let schema = gnode
+                    .output_schemas
+                    .get(port)
+                    .map(|s| s.to_string())
+                    .unwrap_or_default();
+                stand_ins.push(StandIn::new(s.clone(), fnv1a(&schema)));
             }
         }
         if all_done {
@@ -456,8 +624,12 @@ fn merge(
             },
             |r| r.metrics.clone(),
         );
-        m.fired = p.reports.iter().map(|r| r.metrics.fired).sum();
-        m.sent = p.reports.iter().map(|r| r.metrics.sent).sum();
+        // Every incarnation's work: the reports, and the live counts of the
+        // ones that crashed before they could report.
+        m.fired = p.reports.iter().map(|r| r.metrics.fired).sum::<u64>()
+            + p.lost.iter().map(|c| c.fired).sum::<u64>();
+        m.sent = p.reports.iter().map(|r| r.metrics.sent).sum::<u64>()
+            + p.lost.iter().flat_map(|c| &c.sent).sum::<u64>();
         m.restarts = p.process_restarts + p.reports.iter().map(|r| r.metrics.restarts).sum::<u32>();
         let mut errors = p.crashes.clone();
         errors.extend(
@@ -506,9 +678,19 @@ fn merge(
                     .map(|(_, p)| p)
                     .collect(),
             };
-            let (sent, blocked_ns) = ports
+            let (mut sent, blocked_ns) = ports
                 .iter()
                 .fold((0, 0), |(s, b), p| (s + p.sent, b + p.blocked_ns));
+            if let Some(p) = proc_of(e.from_node)
+                && let Some(k) = graph.nodes[e.from_node]
+                    .factory
+                    .descriptor()
+                    .outputs
+                    .iter()
+                    .position(|o| o.name == e.from_port)
+            {
+                sent += p.lost.iter().filter_map(|c| c.sent.get(k)).sum::<u64>();
+            }
             let ins: Vec<&InputReport> = match proc_of(to) {
                 Some(p) => p
                     .reports
@@ -532,6 +714,7 @@ fn merge(
                 max_queued: 0,
                 blocked_ms: blocked_ns as f64 / 1e6,
                 sequence_gaps: ins.iter().map(|i| i.sequence_gaps).sum(),
+                sequence_repeats: ins.iter().map(|i| i.sequence_repeats).sum(),
             });
         }
     }

@@ -15,8 +15,9 @@ use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use radarflow_core::message::{FRAME_ID_CAPACITY, MessageHeader, MessageLayout};
 use std::ops::ControlFlow;
+use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 /// The iceoryx2 service flavour: inter-process, ports usable from any thread
@@ -204,23 +205,174 @@ pub fn open_node(name: &str) -> Result<Node<Svc>, String> {
     // iceoryx2 warns that it runs on its default config: not news here.
     set_log_level_from_env_or(LogLevel::Error);
     let name = NodeName::new(name).map_err(|e| format!("node name {name:?}: {e:?}"))?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Svc>()
-        .map_err(|e| format!("cannot create an iceoryx2 node: {e:?}"))
+        .map_err(|e| format!("cannot create an iceoryx2 node: {e:?}"))?;
+    restrict_global_segment(Path::new(SHM_DIR));
+    Ok(node)
+}
+
+/// Where POSIX shared memory lives (Linux).
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// Makes iceoryx2's global management segments of this user owner-only.
+///
+/// iceoryx2 creates every segment of a service (its data, its ports, its
+/// connections) readable and writable by the owner alone, but the global
+/// management segment (`iox2_*.global_mgmt`, a counter of nodes) with read
+/// and write for everyone, and offers no setting for it (it is created with
+/// global access unless its `dev_permissions` feature is on, which widens
+/// everything instead). So each radarflow process takes the group and other
+/// bits off the ones this user owns: another user cannot then touch the
+/// counter that names this user's nodes. (A segment another user owns is
+/// theirs; it is left alone.)
+pub fn restrict_global_segment(shm_dir: &Path) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let Ok(entries) = std::fs::read_dir(shm_dir) else {
+        return;
+    };
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if !(name.starts_with("iox2_") && name.ends_with(".global_mgmt")) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        if meta.uid() != me || meta.permissions().mode() & 0o077 == 0 {
+            continue;
+        }
+        let mode = meta.permissions().mode() & 0o700;
+        if let Err(err) = std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(mode))
+        {
+            tracing::warn!(file = %e.path().display(), "cannot make it owner-only: {err}");
+        }
+    }
 }
 
 /// Removes what dead iceoryx2 nodes left behind (a crashed child, an earlier
 /// run killed hard): their ports, and their shared memory and files.
 pub fn cleanup_dead_nodes(node: &Node<Svc>) {
-    let state = node.try_cleanup_dead_nodes();
+    remove_half_created_nodes(
+        Path::new(&Config::global_config().global.node_dir().to_string()),
+        HALF_CREATED_AGE,
+    );
+    let mut state = node.try_cleanup_dead_nodes();
+    if state.failed_cleanups > 0 && remove_stray_tags() {
+        let again = node.try_cleanup_dead_nodes();
+        state.cleanups += again.cleanups;
+        state.failed_cleanups = again.failed_cleanups;
+    }
     if state.cleanups > 0 || state.failed_cleanups > 0 {
         tracing::debug!(
             cleaned = state.cleanups,
             failed = state.failed_cleanups,
             "removed resources of dead iceoryx2 nodes"
         );
+    }
+}
+
+/// Removes the port and service tags left in the folder of a dead node that
+/// iceoryx2 could not finish cleaning up; whether any was removed.
+///
+/// A process killed while it creates a port or opens a service leaves a tag
+/// (`<node>/iox2_<id>.port_tag`, `.service_tag`) that the service never got
+/// to know. iceoryx2's
+/// cleanup of the dead node then removes the node's details but stops at
+/// the folder, which is not empty, and fails the same way on every later
+/// try. A dead node (iceoryx2's own verdict) whose details are gone has been
+/// cleaned up but for such tags: they are removed, so the cleanup can end.
+fn remove_stray_tags() -> bool {
+    let node_dir = Config::global_config().global.node_dir().to_string();
+    let mut dead = Vec::new();
+    let _ = Node::<Svc>::list(Config::global_config(), |n| {
+        if let NodeState::Dead(v) = n {
+            dead.push(iceoryx2::node::NodeView::id(&v).value().to_string());
+        }
+        CallbackProgression::Continue
+    });
+    let mut removed = false;
+    for id in dead {
+        let dir = Path::new(&node_dir).join(id);
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        let files: Vec<_> = entries.flatten().map(|e| e.path()).collect();
+        let only_tags = files.iter().all(|f| {
+            f.extension()
+                .and_then(|x| x.to_str())
+                .is_some_and(|x| x == "port_tag" || x == "service_tag")
+        });
+        if files.is_empty() || !only_tags {
+            continue;
+        }
+        for f in files {
+            removed |= std::fs::remove_file(&f).is_ok();
+        }
+    }
+    removed
+}
+
+/// How old the remains of a node's creation must be to be taken for those of
+/// a process that died while creating it (creation takes milliseconds).
+const HALF_CREATED_AGE: Duration = Duration::from_secs(10);
+
+/// Removes the remains of iceoryx2 nodes whose process died while creating
+/// them (a child killed in its first milliseconds).
+///
+/// iceoryx2 creates a node's details (`<id>/iox2_node.details`), then its
+/// monitor: a context file created write-only (mode 0200) while the node is
+/// "starting", then the state file, then the context's final mode. A
+/// process that dies before the end leaves a node that is neither alive nor
+/// dead to iceoryx2 (no state file, or a context still 0200), which nothing
+/// ever cleans up. Such remains older than `min_age` are removed here; a node
+/// with a state file is iceoryx2's to judge.
+pub fn remove_half_created_nodes(node_dir: &Path, min_age: Duration) {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(entries) = std::fs::read_dir(node_dir) else {
+        return;
+    };
+    let mut ids = std::collections::BTreeSet::new();
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if let Some(id) = name
+            .strip_prefix("iox2_")
+            .and_then(|n| n.strip_suffix(".node_monitor_context"))
+        {
+            ids.insert(id.to_string());
+        } else if e.file_type().is_ok_and(|t| t.is_dir()) {
+            ids.insert(name.to_string());
+        }
+    }
+    let older = |p: &Path| {
+        std::fs::symlink_metadata(p)
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age > min_age)
+    };
+    for id in ids {
+        let state = node_dir.join(format!("iox2_{id}.node_monitor"));
+        let context = node_dir.join(format!("iox2_{id}.node_monitor_context"));
+        let details = node_dir.join(&id);
+        if state.exists() {
+            continue;
+        }
+        let remains = match std::fs::metadata(&context) {
+            Ok(m) => m.permissions().mode() & 0o777 == 0o200 && older(&context),
+            Err(_) => older(&details),
+        };
+        if !remains {
+            continue;
+        }
+        tracing::debug!(node = %id, "removing a node whose process died while creating it");
+        let _ = std::fs::remove_file(&context);
+        let _ = std::fs::remove_file(node_dir.join(format!("iox2_{id}.node_monitor_owner_lock")));
+        let _ = std::fs::remove_dir_all(&details);
     }
 }
 
@@ -309,9 +461,21 @@ impl EdgeService {
     /// Waits until `n` readers are ready to receive, at most `timeout`.
     /// Until then a sample to a full reader would be discarded, not wait.
     pub fn wait_for_readers(&self, n: usize, timeout: Duration) -> bool {
+        self.wait_for_readers_unless(n, timeout, || false)
+    }
+
+    /// As [`EdgeService::wait_for_readers`], giving up early once
+    /// `give_up` says so (the run is stopping: a reader that died before it
+    /// connected will not come).
+    pub fn wait_for_readers_unless(
+        &self,
+        n: usize,
+        timeout: Duration,
+        give_up: impl Fn() -> bool,
+    ) -> bool {
         let t0 = Instant::now();
         while self.ready_readers() < n {
-            if t0.elapsed() > timeout {
+            if t0.elapsed() > timeout || give_up() {
                 return false;
             }
             std::thread::sleep(Duration::from_millis(1));
@@ -319,6 +483,11 @@ impl EdgeService {
         true
     }
 }
+
+/// Raised in a child told to finish now (the supervisor's drain timeout):
+/// a publisher waiting on a full reader gives that reader's sample up
+/// instead of waiting on, so the node can run its stop and end.
+pub static FINISHING: AtomicBool = AtomicBool::new(false);
 
 /// A loaned, writable sample.
 pub type Loan = SampleMut<Svc, [u8], ShmHeader>;
@@ -355,15 +524,45 @@ impl ShmPublisher {
         schema_hash: u64,
         notify: bool,
     ) -> Result<Self, String> {
+        Self::build(service, max_len, schema_hash, notify, true)
+    }
+
+    /// The supervisor's stand-in for a producer that died for good: it
+    /// only ever sends end of stream, and never waits on a full reader (the
+    /// marker is sent again until every reader has taken it, see
+    /// [`EdgeService::subscribers`]).
+    pub fn stand_in(service: &EdgeService, schema_hash: u64) -> Result<Self, String> {
+        Self::build(service, 1, schema_hash, true, false)
+    }
+
+    fn build(
+        service: &EdgeService,
+        max_len: usize,
+        schema_hash: u64,
+        notify: bool,
+        wait_for_readers: bool,
+    ) -> Result<Self, String> {
         let blocking_now = Arc::new(AtomicU64::new(0));
         let waiting = blocking_now.clone();
+        let strategy = if wait_for_readers {
+            BackpressureStrategy::RetryUntilDelivered
+        } else {
+            BackpressureStrategy::DiscardData
+        };
         let publisher = service
             .pubsub
             .publisher_builder()
             .initial_max_slice_len(max_len.max(1))
             .max_loaned_samples(service.spec.loans.max(1))
-            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .backpressure_strategy(strategy)
             .set_backpressure_handler(move |info: &BackpressureInfo| {
+                if !wait_for_readers {
+                    return BackpressureAction::DiscardData;
+                }
+                if FINISHING.load(Ordering::Relaxed) {
+                    // Told to finish: this reader does not get the sample.
+                    return BackpressureAction::DiscardData;
+                }
                 waiting.store(info.elapsed_time.as_nanos() as u64, Ordering::Relaxed);
                 BackpressureAction::Retry
             })
@@ -555,5 +754,61 @@ impl ShmSubscriber {
                 )
                 .map_err(|e| format!("waitset: {e:?}"))?;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    fn context(dir: &Path, id: &str, mode: u32, age: Duration) {
+        let p = dir.join(format!("iox2_{id}.node_monitor_context"));
+        let f = std::fs::File::create(&p).unwrap();
+        f.set_modified(std::time::SystemTime::now() - age).unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
+        std::fs::create_dir(dir.join(id)).unwrap();
+        std::fs::write(dir.join(id).join("iox2_node.details"), b"x").unwrap();
+    }
+
+    #[test]
+    fn only_the_stale_remains_of_an_interrupted_node_creation_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let old = Duration::from_secs(60);
+        context(d, "111", 0o200, old); // died while creating: removed
+        context(d, "222", 0o200, Duration::ZERO); // being created now: kept
+        context(d, "333", 0o600, old); // created: kept
+        context(d, "444", 0o200, old); // state file beside it: kept
+        std::fs::write(d.join("iox2_444.node_monitor"), b"").unwrap();
+        // Details, no monitor yet: removed when old, kept when new.
+        for (id, age) in [("555", old), ("666", Duration::ZERO)] {
+            std::fs::create_dir(d.join(id)).unwrap();
+            std::fs::write(d.join(id).join("iox2_node.details"), b"x").unwrap();
+            std::fs::File::open(d.join(id))
+                .unwrap()
+                .set_modified(std::time::SystemTime::now() - age)
+                .unwrap();
+        }
+        remove_half_created_nodes(d, Duration::from_secs(10));
+        let mut left: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(
+            left,
+            [
+                "222",
+                "333",
+                "444",
+                "666",
+                "iox2_222.node_monitor_context",
+                "iox2_333.node_monitor_context",
+                "iox2_444.node_monitor",
+                "iox2_444.node_monitor_context",
+            ]
+        );
     }
 }

@@ -124,6 +124,11 @@ pub struct EdgeMetrics {
     /// edge (lost upstream or here, such as while a crashed stage restarted).
     /// Counted across processes; 0 in threads mode.
     pub sequence_gaps: u64,
+    /// Frames that arrived on this edge with a sequence number not above
+    /// the last one seen: repeats, such as a restarted source replaying
+    /// from its first frame. Counted across processes; 0 in threads mode.
+    #[serde(default)]
+    pub sequence_repeats: u64,
 }
 
 /// A node failure, named.
@@ -283,6 +288,16 @@ impl fmt::Display for RunReport {
                 e.to,
                 e.sequence_gaps,
                 if e.sequence_gaps == 1 { "" } else { "s" }
+            )?;
+        }
+        for e in self.edges.iter().filter(|e| e.sequence_repeats > 0) {
+            writeln!(
+                f,
+                "  repeat: {} -> {} saw {} frame{} again (sequence numbers went back: a producer restarted from an earlier frame)",
+                e.from,
+                e.to,
+                e.sequence_repeats,
+                if e.sequence_repeats == 1 { "" } else { "s" }
             )?;
         }
         for fail in &self.failures {

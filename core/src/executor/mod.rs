@@ -62,6 +62,26 @@ pub struct SingleNodeReport {
     pub failure: Option<NodeFailure>,
 }
 
+/// What a transport that runs a node in a process of its own adds to
+/// [`run_single_node`]: the node's history in earlier processes of the run,
+/// and a live view of its firings that outlasts a crash of the process.
+#[derive(Clone, Default)]
+pub struct SingleNodeHooks {
+    /// Times this node was started before in earlier processes of this run
+    /// (the supervisor restarted it after a crash): a plugin reads the sum
+    /// with its in-process restarts as [`node_restarts`].
+    pub earlier_starts: u32,
+    /// Called after every firing with the node's firings so far (in this
+    /// process), so a supervisor can count the frames of a process that is
+    /// killed before it can report.
+    pub on_fire: Option<FireObserver>,
+}
+
+/// See [`SingleNodeHooks::on_fire`].
+pub type FireObserver = Arc<dyn Fn(u64) + Send + Sync>;
+
+pub use node_thread::node_restarts;
+
 /// Runs node `index` of `graph` on the calling thread with the given inputs
 /// (in the node's input order) and outputs, under the same rules as threads
 /// mode (firing, synchronisation, in-process restarts, end of stream).
@@ -73,11 +93,34 @@ pub fn run_single_node<O: NodeOutputs>(
     outputs: O,
     stop: StopSignal,
 ) -> SingleNodeReport {
+    run_single_node_with(
+        graph,
+        index,
+        inputs,
+        outputs,
+        stop,
+        SingleNodeHooks::default(),
+    )
+}
+
+/// [`run_single_node`] with the [`SingleNodeHooks`] of a process restart.
+pub fn run_single_node_with<O: NodeOutputs>(
+    graph: &Graph,
+    index: usize,
+    inputs: Vec<SingleInput>,
+    outputs: O,
+    stop: StopSignal,
+    hooks: SingleNodeHooks,
+) -> SingleNodeReport {
     let node = &graph.nodes[index];
     let desc = node.factory.descriptor();
     let (receivers, input_stats): (Vec<_>, Vec<_>) =
         inputs.into_iter().map(|i| (i.receiver, i.stats)).unzip();
-    let shared = Arc::new(NodeShared::default());
+    let shared = Arc::new(NodeShared {
+        on_fire: hooks.on_fire,
+        earlier_starts: hooks.earlier_starts,
+        ..NodeShared::default()
+    });
     let task = NodeTask {
         node: node.clone(),
         ctx: NodeContext {
@@ -491,6 +534,7 @@ impl RunningGraph {
                 max_queued: e.stats.max_queued.load(Ordering::Relaxed),
                 blocked_ms: e.stats.blocked_ns.load(Ordering::Relaxed) as f64 / 1e6,
                 sequence_gaps: 0,
+                sequence_repeats: 0,
             })
             .collect();
         let interrupted = self.stop.is_requested() && failures.is_empty();

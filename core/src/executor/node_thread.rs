@@ -19,12 +19,16 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// Live counters of a node, read by the progress display while it runs.
-#[derive(Debug)]
 pub struct NodeShared {
     /// Times `process` ran.
     pub fired: AtomicU64,
     /// Frames a finite source will produce, or `u64::MAX` when unknown.
     pub expected: AtomicU64,
+    /// Told the firing count after every firing (a process-mode child keeps
+    /// it where its supervisor can read it after a crash).
+    pub on_fire: Option<crate::executor::FireObserver>,
+    /// Starts of this node in earlier processes of the run.
+    pub earlier_starts: u32,
 }
 
 impl Default for NodeShared {
@@ -32,7 +36,45 @@ impl Default for NodeShared {
         NodeShared {
             fired: AtomicU64::new(0),
             expected: AtomicU64::new(u64::MAX),
+            on_fire: None,
+            earlier_starts: 0,
         }
+    }
+}
+
+thread_local! {
+    /// While a node's plugin is being created and started on this thread:
+    /// how many times it was started before in this run.
+    static STARTED_BEFORE: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
+}
+
+/// Called from a plugin's `new` or `start`: how many times this node had
+/// been started before in this run, in this process (in-process restarts
+/// under `restart = "on-failure"`) and in earlier processes of it (a
+/// process-mode child restarted after a crash); 0 at its first start, and
+/// outside `new` / `start`.
+///
+/// A plugin that writes a file uses it to append to what its earlier
+/// instances wrote instead of truncating it. (A plugin loaded from a shared
+/// library has its own copy of this crate and reads 0; the plugin ABI is
+/// unchanged.)
+pub fn node_restarts() -> u32 {
+    STARTED_BEFORE.with(|c| c.get())
+}
+
+/// Sets [`node_restarts`] for the duration of a plugin's creation.
+struct StartingGuard;
+
+impl StartingGuard {
+    fn new(before: u32) -> StartingGuard {
+        STARTED_BEFORE.with(|c| c.set(before));
+        StartingGuard
+    }
+}
+
+impl Drop for StartingGuard {
+    fn drop(&mut self) {
+        STARTED_BEFORE.with(|c| c.set(0));
     }
 }
 
@@ -169,6 +211,8 @@ struct Runner {
 
 impl Runner {
     fn create(&mut self) -> Result<Box<dyn Node>, PluginError> {
+        let _starting =
+            StartingGuard::new(self.shared.earlier_starts.saturating_add(self.restarts));
         let mut node = self.factory.create(&self.params, &self.ctx)?;
         node.start()?;
         if let Some(n) = node.expected_frames() {
@@ -288,7 +332,10 @@ fn fire(
     let t0 = Instant::now();
     let r = node.process(inputs, &mut outs);
     rec.record(t0, t0_mono, t0.elapsed().as_nanos() as u64, origin_ns);
-    shared.fired.fetch_add(1, Ordering::Relaxed);
+    let fired = shared.fired.fetch_add(1, Ordering::Relaxed) + 1;
+    if let Some(observe) = &shared.on_fire {
+        observe(fired);
+    }
     r
 }
 

@@ -3,20 +3,31 @@
 //! For each message: per tensor the element count, sum, min, max and mean
 //! (computed in f64 whatever the dtype), and the header. Written as JSON lines
 //! to `output` when set, logged every `every` frames, and totalled at the end
-//! with the sequence gaps seen (messages lost upstream).
+//! with the sequence gaps seen (messages lost upstream) and the repeats
+//! (sequence numbers that went back: a producer restarted from an earlier
+//! frame).
+//!
+//! The output is truncated when the node first starts in a run; an instance
+//! started again in the same run (`restart = "on-failure"`, in-process or
+//! as a new process) appends, so what earlier instances wrote survives.
+//! Each frame's line is written whole when the frame is processed, so a
+//! killed instance loses none it had processed.
 
 use radarflow_core::prelude::*;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 
 /// The `stats-sink` plugin.
 pub struct StatsSink {
     id: String,
-    out: Option<(String, BufWriter<File>)>,
+    /// The output, written a whole line per frame (no buffer a crash could
+    /// lose).
+    out: Option<(String, File)>,
     every: u64,
     frames: u64,
     last_seq: Option<u64>,
     gaps: u64,
+    repeats: u64,
 }
 
 /// Summary of one tensor.
@@ -80,6 +91,19 @@ fn json_num(x: f64) -> String {
     }
 }
 
+/// Opens the output: truncated at the node's first start in a run, appended
+/// to when it is a restart (never losing what an earlier instance wrote).
+fn open_output(path: &std::path::Path, restarted: bool) -> std::io::Result<File> {
+    if restarted {
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+    } else {
+        File::create(path)
+    }
+}
+
 impl Plugin for StatsSink {
     fn descriptor() -> PluginDescriptor {
         PluginDescriptor::new(
@@ -116,9 +140,9 @@ impl Plugin for StatsSink {
                     PluginError::new(format!("cannot create {}: {e}", dir.display()))
                 })?;
             }
-            let f = File::create(&p)
+            let f = open_output(&p, radarflow_core::executor::node_restarts() > 0)
                 .map_err(|e| PluginError::new(format!("cannot write {}: {e}", p.display())))?;
-            Some((p.display().to_string(), BufWriter::new(f)))
+            Some((p.display().to_string(), f))
         };
         Ok(StatsSink {
             id: ctx.node_id.clone(),
@@ -127,6 +151,7 @@ impl Plugin for StatsSink {
             frames: 0,
             last_seq: None,
             gaps: 0,
+            repeats: 0,
         })
     }
 
@@ -134,9 +159,15 @@ impl Plugin for StatsSink {
         let msg = inputs.require("tensor")?;
         let h = msg.header();
         if let Some(last) = self.last_seq {
-            self.gaps += h.sequence.saturating_sub(last + 1);
+            if h.sequence <= last {
+                self.repeats += 1;
+            } else {
+                self.gaps += h.sequence - last - 1;
+            }
         }
-        self.last_seq = Some(h.sequence);
+        // The highest sequence seen: a replay counts as repeats until it
+        // passes what was seen before.
+        self.last_seq = Some(self.last_seq.map_or(h.sequence, |l| l.max(h.sequence)));
         self.frames += 1;
         let mut line = format!(
             "{{\"sequence\":{},\"stamp_ns\":{},\"frame_id\":{:?},\"tensors\":{{",
@@ -170,7 +201,7 @@ impl Plugin for StatsSink {
             w.flush()
                 .map_err(|e| PluginError::new(format!("cannot write {path}: {e}")))?;
         }
-        tracing::info!(node = %self.id, frames = self.frames, gaps = self.gaps, "stats-sink done");
+        tracing::info!(node = %self.id, frames = self.frames, gaps = self.gaps, repeats = self.repeats, "stats-sink done");
         Ok(())
     }
 }
@@ -178,6 +209,24 @@ impl Plugin for StatsSink {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_restarted_sink_appends_to_what_its_first_instance_wrote() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.jsonl");
+        std::fs::write(&p, "old run\n").unwrap();
+        let mut f = open_output(&p, false).unwrap();
+        f.write_all(b"first instance\n").unwrap();
+        drop(f);
+        let mut f = open_output(&p, true).unwrap();
+        f.write_all(b"restarted\n").unwrap();
+        drop(f);
+        assert_eq!(
+            std::fs::read_to_string(&p).unwrap(),
+            "first instance\nrestarted\n",
+            "a first start truncates an earlier run's file, a restart appends"
+        );
+    }
 
     #[test]
     fn stats_of_a_small_tensor() {
