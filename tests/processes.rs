@@ -715,3 +715,71 @@ fn shared_memory_segments_of_a_run_are_readable_and_writable_by_their_owner_only
     }
     assert_no_iceoryx_files();
 }
+
+#[test]
+fn a_killed_stage_takes_nothing_of_the_mappers_finished_map_with_it() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/occupancy_map.toml"),
+    )
+    .unwrap()
+    .replace("mode = \"threads\"", "mode = \"processes\"")
+    .replace("frames = 40", "frames = 6")
+    .replace("../out/occupancy_map", out.to_str().unwrap());
+    assert!(text.contains("frames = 6") && text.contains("\"processes\""));
+    let g = dir.path().join("occupancy_map.toml");
+    std::fs::write(&g, text).unwrap();
+    let metrics = dir.path().join("metrics.json");
+    let mut child = radarflow()
+        .arg("run")
+        .arg(&g)
+        .args(["--no-progress", "--metrics"])
+        .arg(&metrics)
+        .env("RADARFLOW_PID_DIR", dir.path())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let label = read_pid(dir.path(), "label", Duration::from_secs(10));
+    // Kill the LiDAR stage once the mapper has integrated two frames.
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(out.join("map_stats.jsonl"))
+        .map_or(true, |s| s.lines().count() < 2)
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the mapper never started"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    kill_hard(label);
+    let status = wait_timeout(&mut child, Duration::from_secs(12));
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(1), "the killed stage failed: {err}");
+    assert!(!err.contains("did not drain"), "{err}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+    let failures = m["failures"].as_array().unwrap();
+    assert_eq!(failures.len(), 1, "{err}");
+    assert_eq!(failures[0]["node"], "label", "{err}");
+    let map = node(&m, "map");
+    assert_eq!(map["outcome"], "finished", "{map}");
+    let integrated = map["fired"].as_u64().unwrap();
+    assert!(integrated >= 2, "{map}");
+    // The map of the frames it integrated, written by its stop.
+    let bt = radarflow_plugin_occupancy_mapper::bt::load_bt(
+        &out.join("lidar.bt"),
+        radarflow_plugin_occupancy_mapper::SensorModel::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}: {err}"));
+    assert!(bt.stats().occupied_voxels > 50, "{:?}", bt.stats());
+    let ply = std::fs::read_to_string(out.join("lidar.ply")).unwrap();
+    assert!(ply.starts_with("ply\nformat ascii 1.0\n"));
+    let png = std::fs::read(out.join("lidar_topdown.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let lines = std::fs::read_to_string(out.join("map_stats.jsonl")).unwrap();
+    assert_eq!(lines.lines().count() as u64, integrated, "{err}");
+    assert_no_iceoryx_files();
+}
