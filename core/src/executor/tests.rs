@@ -70,6 +70,8 @@ struct Doubler {
 
 static LIVES: OnceLock<Mutex<HashMap<String, u32>>> = OnceLock::new();
 static STOPS: OnceLock<Mutex<HashMap<String, u32>>> = OnceLock::new();
+/// Per node, what `node_restarts()` said in each `new`.
+static RESTARTS_SEEN: OnceLock<Mutex<HashMap<String, Vec<u32>>>> = OnceLock::new();
 
 impl Plugin for Doubler {
     fn descriptor() -> PluginDescriptor {
@@ -96,6 +98,13 @@ impl Plugin for Doubler {
             .output(PortSpec::new("out", vector(), ""))
     }
     fn new(p: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        RESTARTS_SEEN
+            .get_or_init(Default::default)
+            .lock()
+            .unwrap()
+            .entry(ctx.node_id.clone())
+            .or_default()
+            .push(crate::executor::node_restarts());
         let mut lives = LIVES.get_or_init(Default::default).lock().unwrap();
         let life = lives.entry(ctx.node_id.clone()).or_insert(0);
         *life += 1;
@@ -761,5 +770,34 @@ fn an_exact_join_ends_when_one_input_can_never_match_again() {
     assert_eq!(
         report.node("endless").unwrap().outcome,
         NodeOutcome::Finished
+    );
+}
+
+#[test]
+fn a_restarted_node_knows_it_is_a_restart() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(6))], &[]);
+    b.add::<Doubler>(
+        "knows",
+        &[("fail_at", ParamValue::Int(2))],
+        &[("in", "src", "out", Q)],
+    )
+    .restart = RestartPolicy::OnFailure {
+        max_restarts: 2,
+        backoff_ms: 1,
+    };
+    b.add::<Collect>(
+        "sink",
+        &[("key", ParamValue::String("knows".into()))],
+        &[("a", "knows", "out", Q)],
+    );
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let seen = RESTARTS_SEEN.get_or_init(Default::default).lock().unwrap()["knows"].clone();
+    assert_eq!(seen, vec![0, 1], "first start, then one restart");
+    assert_eq!(
+        crate::executor::node_restarts(),
+        0,
+        "outside a plugin's creation there is no restart to tell"
     );
 }
