@@ -558,6 +558,22 @@ fn a_sink_killed_and_restarted_appends_and_its_count_spans_every_incarnation() {
         fired == lines || fired + 1 == lines,
         "fired {fired}, lines {lines}"
     );
+    // The frames sent while it was down are a gap the restarted instance
+    // cannot see; the report counts it from where each instance's stream
+    // stopped and resumed. (Its receiving thread may have taken a frame or
+    // two past the last one it wrote when it was killed.)
+    let gaps = edge_to(m, "stats/tensor")["sequence_gaps"]
+        .as_u64()
+        .unwrap();
+    assert!(gaps > 0, "{err}");
+    assert!(
+        (148..=150).contains(&(lines + gaps)),
+        "lines {lines} + gaps {gaps}: every frame seen or counted missing"
+    );
+    assert!(
+        err.contains("gap: gain/out -> stats/tensor missed"),
+        "{err}"
+    );
     assert_no_iceoryx_files();
 }
 

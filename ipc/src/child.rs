@@ -148,6 +148,10 @@ pub struct InputReport {
     /// [`crate::io::InputCounters::sequence_repeats`]).
     #[serde(default)]
     pub sequence_repeats: u64,
+    /// The first and the highest header sequence received, if any: where
+    /// a restarted consumer's stream resumed, and where it stopped.
+    #[serde(default)]
+    pub sequence_span: Option<(u64, u64)>,
     /// Most samples taken in one wake-up.
     pub max_queued: u64,
 }
@@ -188,27 +192,50 @@ pub struct LiveCounts {
     pub fired: u64,
     /// Messages sent, per output port in the plugin's declared order.
     pub sent: Vec<u64>,
+    /// Per input in the node's order, the first and highest header
+    /// sequence received (see [`InputReport::sequence_span`]).
+    pub spans: Vec<Option<(u64, u64)>>,
+}
+
+fn sequence_span(c: &crate::io::InputCounters) -> Option<(u64, u64)> {
+    let first = c.first_seq_plus1.load(Ordering::Relaxed);
+    let highest = c.highest_seq_plus1.load(Ordering::Relaxed);
+    (first > 0 && highest > 0).then(|| (first - 1, highest - 1))
 }
 
 impl LiveCounts {
-    /// The file's bytes: little-endian `u64`s, `fired` then `sent`.
+    /// The file's bytes: little-endian `u64`s, `fired`, `sent`, then per
+    /// input the first and highest sequence plus one (0 for none).
     pub fn to_bytes(&self) -> Vec<u8> {
+        let spans = self.spans.iter().flat_map(|s| match s {
+            Some((a, b)) => [a.saturating_add(1), b.saturating_add(1)],
+            None => [0, 0],
+        });
         std::iter::once(self.fired)
             .chain(self.sent.iter().copied())
+            .chain(spans)
             .flat_map(u64::to_le_bytes)
             .collect()
     }
 
-    /// Reads [`LiveCounts::to_bytes`]; `None` for a file too short.
-    pub fn from_bytes(b: &[u8], ports: usize) -> Option<LiveCounts> {
+    /// Reads [`LiveCounts::to_bytes`] of a node with `ports` outputs and
+    /// `inputs` inputs; `None` for a file too short.
+    pub fn from_bytes(b: &[u8], ports: usize, inputs: usize) -> Option<LiveCounts> {
         let word = |i: usize| -> Option<u64> {
             Some(u64::from_le_bytes(
                 b.get(i * 8..i * 8 + 8)?.try_into().ok()?,
             ))
         };
+        let spans = (0..inputs)
+            .map(|k| {
+                let (a, b) = (word(1 + ports + 2 * k)?, word(2 + ports + 2 * k)?);
+                Some((a > 0 && b > 0).then(|| (a - 1, b - 1)))
+            })
+            .collect::<Option<_>>()?;
         Some(LiveCounts {
             fired: word(0)?,
             sent: (1..=ports).map(word).collect::<Option<_>>()?,
+            spans,
         })
     }
 }
@@ -217,8 +244,8 @@ impl LiveCounts {
 /// file. Written after every firing (into the page cache, so it survives
 /// the child being killed), it gives the figures of a child that died
 /// without a report; `None` when it never fired.
-pub fn read_live_counts(path: &Path, ports: usize) -> Option<LiveCounts> {
-    LiveCounts::from_bytes(&std::fs::read(path).ok()?, ports)
+pub fn read_live_counts(path: &Path, ports: usize, inputs: usize) -> Option<LiveCounts> {
+    LiveCounts::from_bytes(&std::fs::read(path).ok()?, ports, inputs)
 }
 
 /// Runs node `node_id` of `graph` in this process. Returns the exit code:
@@ -334,6 +361,7 @@ fn run(
     let live = std::fs::File::create(&hooks.live)
         .map_err(|e| format!("cannot create {}: {e}", hooks.live.display()))?;
     let sent_counters: Vec<_> = port_stats.iter().map(|(s, _)| s.clone()).collect();
+    let input_counters: Vec<_> = bridges.iter().map(|(_, b)| b.counters.clone()).collect();
     let on_fire: radarflow_core::executor::FireObserver = Arc::new(move |fired| {
         let counts = LiveCounts {
             fired,
@@ -341,6 +369,7 @@ fn run(
                 .iter()
                 .map(|s| s.load(Ordering::Relaxed))
                 .collect(),
+            spans: input_counters.iter().map(|c| sequence_span(c)).collect(),
         };
         let _ = live.write_at(&counts.to_bytes(), 0);
     });
@@ -389,6 +418,7 @@ fn run(
             dropped_unmatched: b.stats.dropped_unmatched.load(Ordering::Relaxed),
             sequence_gaps: b.counters.sequence_gaps.load(Ordering::Relaxed),
             sequence_repeats: b.counters.sequence_repeats.load(Ordering::Relaxed),
+            sequence_span: sequence_span(&b.counters),
             max_queued: b.counters.max_queued.load(Ordering::Relaxed),
         });
     }
@@ -423,9 +453,11 @@ mod tests {
         let c = LiveCounts {
             fired: 123,
             sent: vec![120, 7],
+            spans: vec![Some((0, 122)), None, Some((40, 40))],
         };
-        assert_eq!(LiveCounts::from_bytes(&c.to_bytes(), 2), Some(c.clone()));
-        assert_eq!(LiveCounts::from_bytes(&c.to_bytes()[..20], 2), None);
-        assert_eq!(LiveCounts::from_bytes(&[], 0), None);
+        assert_eq!(LiveCounts::from_bytes(&c.to_bytes(), 2, 3), Some(c.clone()));
+        assert_eq!(LiveCounts::from_bytes(&c.to_bytes()[..20], 2, 3), None);
+        assert_eq!(LiveCounts::from_bytes(&c.to_bytes()[..60], 2, 3), None);
+        assert_eq!(LiveCounts::from_bytes(&[], 0, 0), None);
     }
 }

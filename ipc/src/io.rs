@@ -322,6 +322,10 @@ pub struct InputCounters {
     pub max_queued: AtomicU64,
     /// Samples received.
     pub received: AtomicU64,
+    /// The first header sequence received, plus one (0: none yet).
+    pub first_seq_plus1: AtomicU64,
+    /// The highest header sequence received, plus one (0: none yet).
+    pub highest_seq_plus1: AtomicU64,
 }
 
 /// One input of an isolated node: a thread that receives samples and hands
@@ -414,6 +418,14 @@ impl InputBridge {
                         // until it passes what was seen before.
                         last_seq = Some(last_seq.map_or(h.sequence, |l| l.max(h.sequence)));
                         c.received.fetch_add(1, Ordering::Relaxed);
+                        let _ = c.first_seq_plus1.compare_exchange(
+                            0,
+                            h.sequence.saturating_add(1),
+                            Ordering::Relaxed,
+                            Ordering::Relaxed,
+                        );
+                        c.highest_seq_plus1
+                            .fetch_max(h.sequence.saturating_add(1), Ordering::Relaxed);
                         let layout = match &fixed {
                             Some(l) => l.clone(),
                             None => {

@@ -171,6 +171,7 @@ fn prepare_and_run(
                 dropped_unmatched: b.stats.dropped_unmatched.load(Ordering::Relaxed),
                 sequence_gaps: b.counters.sequence_gaps.load(Ordering::Relaxed),
                 sequence_repeats: b.counters.sequence_repeats.load(Ordering::Relaxed),
+                sequence_span: None,
                 max_queued: b.counters.max_queued.load(Ordering::Relaxed),
             },
         ));

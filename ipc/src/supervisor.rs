@@ -78,11 +78,35 @@ struct Proc {
     reports: Vec<ChildReport>,
     /// What crashed incarnations had done (from their live counts).
     lost: Vec<LiveCounts>,
+    /// Per input: the highest sequence an earlier incarnation received.
+    last_seen: Vec<Option<u64>>,
+    /// Per input: frames skipped between one incarnation's last frame and
+    /// the next one's first (a restarted consumer does not see that gap).
+    restart_gaps: Vec<u64>,
     crashes: Vec<String>,
     failure: Option<NodeFailure>,
     stopped_before_start: bool,
     /// Whether its services have a stand-in (see [`StandIn`]).
     stood_in: bool,
+}
+
+impl Proc {
+    /// Takes in the sequence spans, per input, of an incarnation that just
+    /// ended: frames between the previous incarnation's highest and this
+    /// one's first are gaps that neither saw.
+    fn account_restart_gaps(&mut self, spans: &[Option<(u64, u64)>]) {
+        for (k, span) in spans.iter().enumerate().take(self.last_seen.len()) {
+            let Some((first, highest)) = *span else {
+                continue;
+            };
+            if let Some(last) = self.last_seen[k]
+                && first > last + 1
+            {
+                self.restart_gaps[k] += first - last - 1;
+            }
+            self.last_seen[k] = Some(self.last_seen[k].map_or(highest, |l| l.max(highest)));
+        }
+    }
 }
 
 fn signal_name(sig: i32) -> &'static str {
@@ -369,6 +393,8 @@ fn watch(
             process_restarts: 0,
             reports: Vec::new(),
             lost: Vec::new(),
+            last_seen: vec![None; graph.nodes[index].inputs.len()],
+            restart_gaps: vec![0; graph.nodes[index].inputs.len()],
             crashes: Vec::new(),
             failure: None,
             stopped_before_start: false,
@@ -489,6 +515,27 @@ fn watch(
                 .ok()
                 .and_then(|b| serde_json::from_slice(&b).ok());
             p.state = State::Done;
+            let gnode = &graph.nodes[p.index];
+            let spans: Vec<Option<(u64, u64)>> = match &report {
+                Some(r) => gnode
+                    .inputs
+                    .iter()
+                    .map(|e| {
+                        r.inputs
+                            .iter()
+                            .find(|i| i.port == e.port)
+                            .and_then(|i| i.sequence_span)
+                    })
+                    .collect(),
+                None => read_live_counts(
+                    &live_counts_path(&report_file),
+                    gnode.factory.descriptor().outputs.len(),
+                    gnode.inputs.len(),
+                )
+                .map(|c| c.spans)
+                .unwrap_or_default(),
+            };
+            p.account_restart_gaps(&spans);
             match report {
                 Some(r) => {
                     if let Some(f) = &r.failure {
@@ -502,8 +549,10 @@ fn watch(
                     let what = describe_exit(status);
                     tracing::error!(node = %id, "{what}");
                     p.crashes.push(what.clone());
-                    let ports = graph.nodes[p.index].factory.descriptor().outputs.len();
-                    if let Some(c) = read_live_counts(&live_counts_path(&report_file), ports) {
+                    let ports = gnode.factory.descriptor().outputs.len();
+                    if let Some(c) =
+                        read_live_counts(&live_counts_path(&report_file), ports, gnode.inputs.len())
+                    {
                         p.lost.push(c);
                     }
                     cleanup_dead_nodes(node);
@@ -713,7 +762,13 @@ fn merge(
                 // iceoryx2 does not expose a subscriber's queue length.
                 max_queued: 0,
                 blocked_ms: blocked_ns as f64 / 1e6,
-                sequence_gaps: ins.iter().map(|i| i.sequence_gaps).sum(),
+                sequence_gaps: ins.iter().map(|i| i.sequence_gaps).sum::<u64>()
+                    + proc_of(to)
+                        .and_then(|p| {
+                            let k = node.inputs.iter().position(|i| i.port == e.port)?;
+                            p.restart_gaps.get(k).copied()
+                        })
+                        .unwrap_or(0),
                 sequence_repeats: ins.iter().map(|i| i.sequence_repeats).sum(),
             });
         }
