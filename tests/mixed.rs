@@ -334,3 +334,66 @@ fn ctrl_c_drains_a_mixed_run_reaps_the_child_and_leaves_nothing() {
     }
     assert_no_iceoryx_files();
 }
+
+#[test]
+fn an_isolated_stage_restarted_after_its_threaded_source_ended_still_ends() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let g = dir.path().join("graph.toml");
+    // An unpaced source, so it ends while the isolated stage still works
+    // through its queue; the stage is killed then, and its restart comes
+    // after the source's end of stream was sent.
+    let graph = pipeline(
+        true,
+        true,
+        200,
+        "",
+        "restart = \"on-failure\"\nmax_restarts = 2\nrestart_backoff_ms = 20",
+    )
+    .replace("shape = [32, 64]", "shape = [256, 256]");
+    std::fs::write(&g, graph).unwrap();
+    let metrics = dir.path().join("metrics.json");
+    let t0 = std::time::Instant::now();
+    let mut child = radarflow()
+        .arg("run")
+        .arg(&g)
+        .args(["--no-progress", "--metrics"])
+        .arg(&metrics)
+        .env("RADARFLOW_PID_DIR", dir.path())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = read_pid(dir.path(), "gain", Duration::from_secs(10));
+    // The in-process branch has (nearly) every frame: the source is done.
+    while std::fs::read_to_string(dir.path().join("stats2.jsonl"))
+        .map_or(true, |s| s.lines().count() < 195)
+    {
+        assert!(t0.elapsed() < Duration::from_secs(30), "no progress");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // SAFETY: kill(2) of the child's pid (it may have ended already).
+    unsafe {
+        libc::kill(pid, libc::SIGKILL);
+    }
+    // Not the 20 s a restarted stage waited for a publisher and for
+    // readers that were gone, nor for ever for an end of stream.
+    let status = wait_timeout(&mut child, Duration::from_secs(12));
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(status.success(), "{err}");
+    assert!(t0.elapsed() < Duration::from_secs(15), "{err}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+    let seqs = sequences(&std::fs::read_to_string(dir.path().join("stats.jsonl")).unwrap());
+    assert!(seqs.windows(2).all(|w| w[0] < w[1]), "{seqs:?}");
+    let gaps = edge(&m, "stats/tensor")["sequence_gaps"].as_u64().unwrap();
+    let tail = 199 - seqs.last().copied().unwrap_or(0);
+    assert_eq!(
+        seqs.len() as u64 + gaps + tail,
+        200,
+        "every frame written, or counted missing, or after the last written: {err}"
+    );
+    let seqs2 = sequences(&std::fs::read_to_string(dir.path().join("stats2.jsonl")).unwrap());
+    assert_eq!(seqs2, (0..200).collect::<Vec<_>>());
+    assert_no_iceoryx_files();
+}

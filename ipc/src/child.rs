@@ -341,8 +341,14 @@ fn run(
     }
 
     for (s, n) in &waits {
-        let stopping =
-            || stop.is_requested() || crate::transport::FINISHING.load(Ordering::Relaxed);
+        // Stop waiting when the run stops, or when every input has ended
+        // already (a restart after its producers finished): the node has
+        // nothing left to send to a reader that may be gone for good.
+        let stopping = || {
+            stop.is_requested()
+                || crate::transport::FINISHING.load(Ordering::Relaxed)
+                || (!bridges.is_empty() && bridges.iter().all(|(_, b)| b.ended()))
+        };
         if !s.wait_for_readers_unless(*n, CONNECT_TIMEOUT, stopping) {
             tracing::warn!(
                 service = %s.spec.name,

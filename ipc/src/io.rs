@@ -190,6 +190,9 @@ impl Drop for ShmOutPort {
         {
             tracing::warn!(port = %self.name, "cannot send end of stream: {e}");
         }
+        if let Some(s) = &self.service {
+            s.producer_ended.store(true, Ordering::Release);
+        }
     }
 }
 
@@ -481,6 +484,12 @@ impl InputBridge {
             },
             rx,
         ))
+    }
+
+    /// Whether the input has ended (end of stream seen, or `done`): its
+    /// receiving thread has returned.
+    pub fn ended(&self) -> bool {
+        self.thread.as_ref().is_none_or(|t| t.is_finished())
     }
 
     /// Waits for the receiving thread (after the node has ended and `done`

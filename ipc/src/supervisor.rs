@@ -412,6 +412,7 @@ fn watch(
     let mut finish_sent: Option<Instant> = None;
     let mut killed_all = false;
     let mut stand_ins: Vec<StandIn> = Vec::new();
+    let mut local_stood = vec![false; services.len()];
     let drain_timeout = drain_timeout();
     let finish_grace = drain_timeout.min(FINISH_GRACE);
     loop {
@@ -586,6 +587,22 @@ fn watch(
                         stop.request();
                     }
                 }
+            }
+        }
+        // One of the parent's threads (a mixed run) closed a port that
+        // feeds children: the same, for a child that restarts after it.
+        for (k, (n, port, service)) in services.iter().enumerate() {
+            if !local_stood[k]
+                && !graph.is_isolated(*n)
+                && service.producer_ended.load(Ordering::Acquire)
+            {
+                local_stood[k] = true;
+                let schema = graph.nodes[*n]
+                    .output_schemas
+                    .get(port)
+                    .map(|s| s.to_string())
+                    .unwrap_or_default();
+                stand_ins.push(StandIn::new(service.clone(), fnv1a(&schema)));
             }
         }
         // A node ended for good (crashed, failed, finished, or never

@@ -407,6 +407,10 @@ pub struct EdgeService {
     pub pubsub: publish_subscribe::PortFactory<Svc, [u8], ShmHeader>,
     /// Wake-ups.
     pub event: event::PortFactory<Svc>,
+    /// Raised in this process when its producing port here has sent end of
+    /// stream and closed: a reader connecting after that (a restarted
+    /// child) would never see the marker, so the supervisor stands in.
+    pub producer_ended: AtomicBool,
 }
 
 impl EdgeService {
@@ -439,6 +443,7 @@ impl EdgeService {
             spec: spec.clone(),
             pubsub,
             event,
+            producer_ended: AtomicBool::new(false),
         })
     }
 
