@@ -70,6 +70,15 @@ pub enum FormatError {
         /// Element index of the first bad value.
         index: usize,
     },
+    /// A NaN (or infinite) coordinate or intensity in a LiDAR scan.
+    NotFinitePoint {
+        /// The file.
+        path: PathBuf,
+        /// 0-based index of the first bad point (its row in the file).
+        point: usize,
+        /// Which of `x y z intensity` is bad.
+        column: &'static str,
+    },
     /// A key missing from a calibration file.
     MissingKey {
         /// The file.
@@ -118,6 +127,15 @@ impl fmt::Display for FormatError {
                 "{}: non-finite value (NaN or inf) at element {index}, expected finite f32 intensities and Doppler",
                 path.display()
             ),
+            FormatError::NotFinitePoint {
+                path,
+                point,
+                column,
+            } => write!(
+                f,
+                "{}: non-finite `{column}` (NaN or inf) in point {point}, expected finite f32 rows x y z intensity",
+                path.display()
+            ),
             FormatError::MissingKey { path, key } => {
                 write!(f, "{}: missing key `{key}`", path.display())
             }
@@ -154,25 +172,64 @@ fn io_err(path: &Path) -> impl FnOnce(io::Error) -> FormatError + '_ {
     }
 }
 
+/// Largest text file of the layout the reader takes (an hour of 1 kHz IMU
+/// samples is about 300 MB): a bigger one is refused before it is read, so a
+/// wrong path cannot fill the memory.
+pub const MAX_TEXT_BYTES: u64 = 1 << 30;
+
 fn read_text(path: &Path, what: &str) -> Result<String, FormatError> {
+    use std::io::Read;
     if !path.is_file() {
         return Err(FormatError::Missing {
             path: path.to_path_buf(),
             what: what.to_string(),
         });
     }
-    fs::read_to_string(path).map_err(io_err(path))
+    let file = File::open(path).map_err(io_err(path))?;
+    let len = file.metadata().map_err(io_err(path))?.len();
+    if len > MAX_TEXT_BYTES {
+        return Err(FormatError::WrongSize {
+            path: path.to_path_buf(),
+            actual: len,
+            expected: format!("at most {MAX_TEXT_BYTES} bytes of {what}"),
+        });
+    }
+    let mut bytes = Vec::with_capacity(len as usize);
+    file.take(MAX_TEXT_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io_err(path))?;
+    text_of(path, &bytes).map(str::to_string)
+}
+
+/// The bytes of a text file of the layout as text; an error names the line
+/// of the first byte that is not UTF-8. The entry point for reading (or
+/// fuzzing) the text parsers from bytes.
+pub fn text_of<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a str, FormatError> {
+    std::str::from_utf8(bytes).map_err(|e| {
+        let at = e.valid_up_to();
+        FormatError::Parse {
+            path: path.to_path_buf(),
+            line: bytes[..at].iter().filter(|&&b| b == b'\n').count() + 1,
+            message: format!("byte {at} is not UTF-8, expected text"),
+        }
+    })
 }
 
 fn parse_floats(path: &Path, line_no: usize, words: &[&str]) -> Result<Vec<f64>, FormatError> {
     words
         .iter()
-        .map(|w| {
-            w.parse::<f64>().map_err(|_| FormatError::Parse {
+        .map(|w| match w.parse::<f64>() {
+            Ok(x) if x.is_finite() => Ok(x),
+            Ok(_) => Err(FormatError::Parse {
+                path: path.to_path_buf(),
+                line: line_no,
+                message: format!("`{w}` is not a finite number, expected a finite value"),
+            }),
+            Err(_) => Err(FormatError::Parse {
                 path: path.to_path_buf(),
                 line: line_no,
                 message: format!("`{w}` is not a number"),
-            })
+            }),
         })
         .collect()
 }
@@ -385,6 +442,28 @@ fn qnormalise(q: [f64; 4]) -> [f64; 4] {
     }
 }
 
+/// How far from 1 the norm of a stored quaternion may be (rounding in the
+/// file); anything further, a zero quaternion above all, is refused rather
+/// than silently normalised (a zero quaternion would become the identity).
+pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-2;
+
+/// Checks that `q` (qx qy qz qw, line `line` of `path`) is a unit quaternion
+/// within [`QUATERNION_NORM_TOLERANCE`], and returns it normalised.
+fn unit_quaternion(path: &Path, line: usize, q: [f64; 4]) -> Result<[f64; 4], FormatError> {
+    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    if (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE || !n.is_finite() {
+        return Err(FormatError::Parse {
+            path: path.to_path_buf(),
+            line,
+            message: format!(
+                "quaternion `{}` has norm {n}, expected a unit quaternion qx qy qz qw (norm 1 within {QUATERNION_NORM_TOLERANCE})",
+                join(&q)
+            ),
+        });
+    }
+    Ok(qnormalise(q))
+}
+
 /// Spherical linear interpolation of unit quaternions (shortest arc).
 pub fn slerp(a: [f64; 4], b: [f64; 4], t: f64) -> [f64; 4] {
     let mut dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
@@ -438,9 +517,10 @@ impl Transform {
         };
         let t = get(0, 3, "tx ty tz")?;
         let q = get(1, 4, "qx qy qz qw")?;
+        let q_line = lines.get(1).map_or(0, |(line, _)| *line);
         Ok(Transform {
             translation: [t[0], t[1], t[2]],
-            rotation: qnormalise([q[0], q[1], q[2], q[3]]),
+            rotation: unit_quaternion(path, q_line, [q[0], q[1], q[2], q[3]])?,
         })
     }
 
@@ -730,6 +810,21 @@ pub struct Calibration {
     pub waveform: WaveformConfig,
 }
 
+/// The texts of the five calibration files, for [`Calibration::from_texts`].
+#[derive(Clone, Copy, Debug)]
+pub struct CalibrationTexts<'a> {
+    /// `cascade/heatmap_cfg.txt`.
+    pub heatmap: &'a str,
+    /// `cascade/waveform_cfg.txt`.
+    pub waveform: &'a str,
+    /// `cascade/antenna_cfg.txt`.
+    pub antenna: &'a str,
+    /// `transforms/base_to_cascade.txt`.
+    pub base_to_cascade: &'a str,
+    /// `transforms/base_to_lidar.txt`.
+    pub base_to_lidar: &'a str,
+}
+
 /// Paths of the calibration files below a `calib` folder.
 pub mod calib_paths {
     /// Heatmap bins.
@@ -761,35 +856,42 @@ impl Calibration {
             });
         }
         let p = |rel: &str| calib_dir.join(rel);
-        let heat = p(calib_paths::HEATMAP);
-        let wave = p(calib_paths::WAVEFORM);
-        let ant = p(calib_paths::ANTENNA);
-        let b2c = p(calib_paths::BASE_TO_CASCADE);
-        let b2l = p(calib_paths::BASE_TO_LIDAR);
-        Ok(Calibration {
-            heatmap: HeatmapConfig::parse(
-                &heat,
-                &read_text(
-                    &heat,
+        let transform = "\"tx ty tz\" and \"qx qy qz qw\" lines";
+        Calibration::from_texts(
+            calib_dir,
+            &CalibrationTexts {
+                heatmap: &read_text(
+                    &p(calib_paths::HEATMAP),
                     "key value lines: num_range_bins, ..., elevation_bins",
                 )?,
-            )?,
+                waveform: &read_text(&p(calib_paths::WAVEFORM), "key value lines of the chirp")?,
+                antenna: &read_text(
+                    &p(calib_paths::ANTENNA),
+                    "\"tx i x y\" / \"rx i x y\" lines",
+                )?,
+                base_to_cascade: &read_text(&p(calib_paths::BASE_TO_CASCADE), transform)?,
+                base_to_lidar: &read_text(&p(calib_paths::BASE_TO_LIDAR), transform)?,
+            },
+        )
+    }
+
+    /// Parses the texts of the calibration files of `calib_dir` (which is only
+    /// used to name the files in errors): the entry point for reading (or
+    /// fuzzing) a calibration from memory.
+    pub fn from_texts(
+        calib_dir: &Path,
+        texts: &CalibrationTexts<'_>,
+    ) -> Result<Calibration, FormatError> {
+        let p = |rel: &str| calib_dir.join(rel);
+        Ok(Calibration {
+            heatmap: HeatmapConfig::parse(&p(calib_paths::HEATMAP), texts.heatmap)?,
             base_to_cascade: Transform::parse(
-                &b2c,
-                &read_text(&b2c, "\"tx ty tz\" and \"qx qy qz qw\" lines")?,
+                &p(calib_paths::BASE_TO_CASCADE),
+                texts.base_to_cascade,
             )?,
-            base_to_lidar: Transform::parse(
-                &b2l,
-                &read_text(&b2l, "\"tx ty tz\" and \"qx qy qz qw\" lines")?,
-            )?,
-            antenna: AntennaConfig::parse(
-                &ant,
-                &read_text(&ant, "\"tx i x y\" / \"rx i x y\" lines")?,
-            )?,
-            waveform: WaveformConfig::parse(
-                &wave,
-                &read_text(&wave, "key value lines of the chirp")?,
-            )?,
+            base_to_lidar: Transform::parse(&p(calib_paths::BASE_TO_LIDAR), texts.base_to_lidar)?,
+            antenna: AntennaConfig::parse(&p(calib_paths::ANTENNA), texts.antenna)?,
+            waveform: WaveformConfig::parse(&p(calib_paths::WAVEFORM), texts.waveform)?,
         })
     }
 
@@ -863,7 +965,11 @@ pub fn format_stamp(ns: u64) -> String {
 
 /// Reads a timestamps file: one stamp (seconds) per non-empty line, in ns.
 pub fn read_stamps(path: &Path) -> Result<Vec<u64>, FormatError> {
-    let text = read_text(path, "one timestamp (seconds) per line")?;
+    parse_stamps(path, &read_text(path, "one timestamp (seconds) per line")?)
+}
+
+/// Parses the text of a timestamps file (`path` names it in errors).
+pub fn parse_stamps(path: &Path, text: &str) -> Result<Vec<u64>, FormatError> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
@@ -879,9 +985,23 @@ pub fn read_stamps(path: &Path) -> Result<Vec<u64>, FormatError> {
     Ok(out)
 }
 
-/// Reads rows of `n` numbers, one per non-empty line.
+/// Reads rows of `n` finite numbers, one per non-empty line.
 pub fn read_rows(path: &Path, n: usize, what: &str) -> Result<Vec<Vec<f64>>, FormatError> {
     let text = read_text(path, what)?;
+    Ok(parse_rows(path, &text, n, what)?
+        .into_iter()
+        .map(|(_, row)| row)
+        .collect())
+}
+
+/// Parses rows of `n` finite numbers, one per non-empty line, each with its
+/// 1-based line number.
+pub fn parse_rows(
+    path: &Path,
+    text: &str,
+    n: usize,
+    what: &str,
+) -> Result<Vec<(usize, Vec<f64>)>, FormatError> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let words: Vec<&str> = line.split_whitespace().collect();
@@ -895,9 +1015,97 @@ pub fn read_rows(path: &Path, n: usize, what: &str) -> Result<Vec<Vec<f64>>, For
                 message: format!("expected {n} numbers \"{what}\", found {}", words.len()),
             });
         }
-        out.push(parse_floats(path, i + 1, &words)?);
+        out.push((i + 1, parse_floats(path, i + 1, &words)?));
     }
     Ok(out)
+}
+
+/// Parses the text of a ground-truth poses file: "x y z qx qy qz qw" lines
+/// (T_world<-base), every value finite and every quaternion of unit norm
+/// (within [`QUATERNION_NORM_TOLERANCE`]).
+pub fn parse_poses(path: &Path, text: &str) -> Result<Vec<Transform>, FormatError> {
+    parse_rows(path, text, 7, "x y z qx qy qz qw")?
+        .into_iter()
+        .map(|(line, r)| {
+            Ok(Transform {
+                translation: [r[0], r[1], r[2]],
+                rotation: unit_quaternion(path, line, [r[3], r[4], r[5], r[6]])?,
+            })
+        })
+        .collect()
+}
+
+/// Parses the text of an IMU data file: "ax ay az gx gy gz" lines, finite.
+pub fn parse_imu(path: &Path, text: &str) -> Result<Vec<[f64; 6]>, FormatError> {
+    Ok(parse_rows(path, text, 6, "ax ay az gx gy gz")?
+        .into_iter()
+        .map(|(_, r)| std::array::from_fn(|i| r[i]))
+        .collect())
+}
+
+/// Decodes the bytes of a heatmap file of `cfg`'s size (f32 LE), refusing a
+/// wrong length or a non-finite value: the entry point for reading (or
+/// fuzzing) a heatmap from memory.
+pub fn parse_heatmap(
+    cfg: &HeatmapConfig,
+    path: &Path,
+    bytes: &[u8],
+) -> Result<Vec<f32>, FormatError> {
+    if bytes.len() as u64 != cfg.heatmap_bytes() {
+        return Err(FormatError::WrongSize {
+            path: path.to_path_buf(),
+            actual: bytes.len() as u64,
+            expected: cfg.size_words(),
+        });
+    }
+    let values: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    match first_non_finite(&values) {
+        Some(index) => Err(FormatError::NotFinite {
+            path: path.to_path_buf(),
+            index,
+        }),
+        None => Ok(values),
+    }
+}
+
+/// Decodes the bytes of a LiDAR scan (rows of f32 LE x y z intensity),
+/// refusing a length that is not whole rows or a non-finite value.
+pub fn parse_lidar(path: &Path, bytes: &[u8]) -> Result<Vec<[f32; 4]>, FormatError> {
+    if !bytes.len().is_multiple_of(16) {
+        return Err(lidar_size_error(path, bytes.len() as u64));
+    }
+    let values: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    check_points(path, &values)?;
+    Ok(values
+        .chunks_exact(4)
+        .map(|p| [p[0], p[1], p[2], p[3]])
+        .collect())
+}
+
+fn lidar_size_error(path: &Path, len: u64) -> FormatError {
+    FormatError::WrongSize {
+        path: path.to_path_buf(),
+        actual: len,
+        expected: "a multiple of 16 = rows of 4 f32 (x y z intensity)".into(),
+    }
+}
+
+/// Refuses a scan (x y z intensity rows) holding a NaN or an infinity.
+fn check_points(path: &Path, values: &[f32]) -> Result<(), FormatError> {
+    match first_non_finite(values) {
+        Some(i) => Err(FormatError::NotFinitePoint {
+            path: path.to_path_buf(),
+            point: i / 4,
+            column: ["x", "y", "z", "intensity"][i % 4],
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Paths inside a sequence folder.
@@ -1298,11 +1506,7 @@ impl Sequence {
             let f = lidar_dir.join(lidar_name(i));
             let len = file_len(&f)?;
             if len % 16 != 0 {
-                return Err(FormatError::WrongSize {
-                    path: f,
-                    actual: len,
-                    expected: "a multiple of 16 = rows of 4 f32 (x y z intensity)".into(),
-                });
+                return Err(lidar_size_error(&f, len));
             }
             lidar_points.push((len / 16) as usize);
         }
@@ -1310,29 +1514,34 @@ impl Sequence {
         // Ground truth.
         let gt_stamps = read_stamps(&p(GT_STAMPS))?;
         check_ascending(&p(GT_STAMPS), &gt_stamps)?;
-        let rows = read_rows(&p(GT_POSES), 7, "x y z qx qy qz qw")?;
-        check_counts(p(GT_POSES), rows.len(), p(GT_STAMPS), gt_stamps.len())?;
-        if rows.is_empty() {
+        let gt_poses = parse_poses(
+            &p(GT_POSES),
+            &read_text(&p(GT_POSES), "\"x y z qx qy qz qw\" lines")?,
+        )?;
+        check_counts(p(GT_POSES), gt_poses.len(), p(GT_STAMPS), gt_stamps.len())?;
+        if gt_poses.is_empty() {
             return Err(FormatError::Parse {
                 path: p(GT_POSES),
                 line: 0,
                 message: "no poses, expected at least one \"x y z qx qy qz qw\" line".into(),
             });
         }
-        let gt_poses = rows
-            .iter()
-            .map(|r| Transform {
-                translation: [r[0], r[1], r[2]],
-                rotation: qnormalise([r[3], r[4], r[5], r[6]]),
-            })
-            .collect();
 
         // IMU.
         let imu_stamps = read_stamps(&p(IMU_STAMPS))?;
         check_ascending(&p(IMU_STAMPS), &imu_stamps)?;
-        let rows = read_rows(&p(IMU_DATA), 6, "ax ay az gx gy gz")?;
-        check_counts(p(IMU_DATA), rows.len(), p(IMU_STAMPS), imu_stamps.len())?;
-        let imu = rows.iter().map(|r| std::array::from_fn(|i| r[i])).collect();
+        let imu = parse_imu(
+            &p(IMU_DATA),
+            &read_text(&p(IMU_DATA), "\"ax ay az gx gy gz\" lines")?,
+        )?;
+        check_counts(p(IMU_DATA), imu.len(), p(IMU_STAMPS), imu_stamps.len())?;
+        if imu.is_empty() {
+            return Err(FormatError::Parse {
+                path: p(IMU_DATA),
+                line: 0,
+                message: "no IMU samples, expected at least one \"ax ay az gx gy gz\" line".into(),
+            });
+        }
 
         // Raw ADC, optional.
         let adc_dir = p(ADC_DIR);
@@ -1443,7 +1652,8 @@ impl Sequence {
     }
 
     /// Reads LiDAR scan `n` (LiDAR frame) into `out`, which must hold
-    /// `lidar_points[n] * 4` values.
+    /// `lidar_points[n] * 4` values; a NaN or infinite value is refused,
+    /// naming the file and the point.
     pub fn read_lidar_into(&self, n: usize, out: &mut [f32]) -> Result<(), FormatError> {
         use std::io::Read;
         let path = self.lidar_path(n);
@@ -1452,7 +1662,8 @@ impl Sequence {
             .map_err(|e| FormatError::Io {
                 path: path.clone(),
                 error: e,
-            })
+            })?;
+        check_points(&path, out)
     }
 
     /// Reads LiDAR scan `n` (LiDAR frame).

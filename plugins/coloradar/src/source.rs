@@ -241,7 +241,7 @@ impl Plugin for ColoradarSource {
         );
         outputs.send("pose", msg)?;
 
-        // IMU: nearest sample (zeros when the sequence has none).
+        // IMU: nearest sample (a sequence has at least one, checked when opened).
         let imu = nearest(&self.seq.imu_stamps, stamp).map_or([0.0; 6], |i| self.seq.imu[i]);
         let mut msg = outputs.lend("imu")?;
         *msg.header_mut() = MessageHeader {

@@ -443,3 +443,186 @@ fn stamps_parse_to_exact_nanoseconds() {
     assert_eq!(nearest(&[10, 20, 30], 0), Some(0));
     assert_eq!(nearest(&[], 0), None);
 }
+
+/// Replaces line `line` (1-based) of `path` with `text`.
+fn set_line(path: &Path, line: usize, text: &str) {
+    let old = fs::read_to_string(path).unwrap();
+    let new: String = old
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i + 1 == line {
+                format!("{text}\n")
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    fs::write(path, new).unwrap();
+}
+
+#[test]
+fn nan_poses_and_nan_or_zero_quaternions_are_refused_with_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = write_sequence(dir.path(), 2);
+    let gt = seq.join("groundtruth/groundtruth_poses.txt");
+    let good_gt = fs::read_to_string(&gt).unwrap();
+    // A NaN position in the second pose.
+    set_line(&gt, 2, "NaN 0 0 0 0 0 1");
+    let e = err(&seq);
+    assert!(
+        e.contains("groundtruth_poses.txt:2: `NaN` is not a finite number"),
+        "{e}"
+    );
+    // An infinite quaternion component.
+    set_line(&gt, 2, "1 0 0 0 0 inf 1");
+    let e = err(&seq);
+    assert!(
+        e.contains("groundtruth_poses.txt:2: `inf` is not a finite number"),
+        "{e}"
+    );
+    // An all-zero quaternion was silently the identity.
+    fs::write(&gt, &good_gt).unwrap();
+    set_line(&gt, 3, "2 0 0 0 0 0 0");
+    let e = err(&seq);
+    assert!(
+        e.contains(
+            "groundtruth_poses.txt:3: quaternion `0 0 0 0` has norm 0, expected a unit quaternion"
+        ),
+        "{e}"
+    );
+    fs::write(&gt, &good_gt).unwrap();
+    Sequence::open(&seq, None).unwrap();
+
+    // The calibration: a NaN quaternion, then an all-zero one.
+    let b2c = dir.path().join("calib/transforms/base_to_cascade.txt");
+    fs::write(&b2c, "0.1 0 0.2\nnan 0 0 1\n").unwrap();
+    let e = err(&seq);
+    assert!(
+        e.contains("base_to_cascade.txt:2: `nan` is not a finite number"),
+        "{e}"
+    );
+    fs::write(&b2c, "0.1 0 0.2\n\n0 0 0 0\n").unwrap();
+    let e = err(&seq);
+    assert!(
+        e.contains(
+            "base_to_cascade.txt:3: quaternion `0 0 0 0` has norm 0, expected a unit quaternion"
+        ),
+        "{e}"
+    );
+    // Rounding in the file is fine; a quaternion far from unit norm is not.
+    fs::write(&b2c, "0.1 0 0.2\n0 0 0.7071 0.7071\n").unwrap();
+    let s = Sequence::open(&seq, None).unwrap();
+    let q = s.calib.base_to_cascade.rotation;
+    assert!((q[2] - 0.5f64.sqrt()).abs() < 1e-12, "normalised: {q:?}");
+    fs::write(&b2c, "0.1 0 0.2\n0 0 1 1\n").unwrap();
+    let e = err(&seq);
+    assert!(
+        e.contains("base_to_cascade.txt:2: quaternion `0 0 1 1` has norm 1.414"),
+        "{e}"
+    );
+}
+
+#[test]
+fn an_empty_imu_file_and_nan_imu_values_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = write_sequence(dir.path(), 2);
+    let data = seq.join("imu/imu_data.txt");
+    let stamps = seq.join("imu/timestamps.txt");
+    let good = fs::read_to_string(&data).unwrap();
+    set_line(&data, 2, "0 0 9.81 0 NaN 0");
+    let e = err(&seq);
+    assert!(
+        e.contains("imu_data.txt:2: `NaN` is not a finite number"),
+        "{e}"
+    );
+    // Both files empty: the source emitted zeros for every frame.
+    fs::write(&data, "").unwrap();
+    fs::write(&stamps, "\n").unwrap();
+    let e = err(&seq);
+    assert!(
+        e.contains(
+            "imu_data.txt: no IMU samples, expected at least one \"ax ay az gx gy gz\" line"
+        ),
+        "{e}"
+    );
+    fs::write(&data, good).unwrap();
+}
+
+#[test]
+fn nan_lidar_points_name_the_file_and_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = write_sequence(dir.path(), 2);
+    let f = seq.join("lidar/pointclouds/lidar_pointcloud_1.bin");
+    let mut bytes = fs::read(&f).unwrap();
+    // Point 7, column y.
+    bytes[7 * 16 + 4..7 * 16 + 8].copy_from_slice(&f32::NAN.to_le_bytes());
+    fs::write(&f, &bytes).unwrap();
+    let s = Sequence::open(&seq, None).unwrap();
+    s.read_lidar(0).unwrap();
+    let e = s.read_lidar(1).unwrap_err().to_string();
+    assert!(
+        e.contains("lidar_pointcloud_1.bin: non-finite `y` (NaN or inf) in point 7"),
+        "{e}"
+    );
+    let e = parse_lidar(&f, &bytes).unwrap_err().to_string();
+    assert!(e.contains("in point 7"), "{e}");
+    bytes[7 * 16 + 4..7 * 16 + 8].copy_from_slice(&f32::INFINITY.to_le_bytes());
+    bytes[3 * 16 + 12..3 * 16 + 16].copy_from_slice(&f32::NEG_INFINITY.to_le_bytes());
+    let e = parse_lidar(&f, &bytes).unwrap_err().to_string();
+    assert!(
+        e.contains("non-finite `intensity` (NaN or inf) in point 3"),
+        "{e}"
+    );
+}
+
+#[test]
+fn byte_entry_points_agree_with_the_file_readers() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq_dir = write_sequence(dir.path(), 2);
+    let seq = Sequence::open(&seq_dir, None).unwrap();
+    let read = |rel: &str| fs::read(seq_dir.join(rel)).unwrap();
+    let p = Path::new("mem");
+    let stamps = parse_stamps(p, text_of(p, &read(seq_paths::GT_STAMPS)).unwrap()).unwrap();
+    assert_eq!(stamps, seq.gt_stamps);
+    let poses = parse_poses(p, text_of(p, &read(seq_paths::GT_POSES)).unwrap()).unwrap();
+    assert_eq!(poses, seq.gt_poses);
+    let imu = parse_imu(p, text_of(p, &read(seq_paths::IMU_DATA)).unwrap()).unwrap();
+    assert_eq!(imu, seq.imu);
+    let heat = parse_heatmap(
+        &seq.calib.heatmap,
+        p,
+        &fs::read(seq.heatmap_path(1)).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(heat, seq.read_heatmap(1).unwrap());
+    let e = parse_heatmap(&seq.calib.heatmap, p, &[0u8; 12])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("mem: 12 bytes, expected 4194304"), "{e}");
+    let lidar = parse_lidar(p, &fs::read(seq.lidar_path(2)).unwrap()).unwrap();
+    assert_eq!(lidar, seq.read_lidar(2).unwrap());
+    let calib_dir = dir.path().join("calib");
+    let t = |rel: &str| fs::read_to_string(calib_dir.join(rel)).unwrap();
+    let (h, w, a, c, l) = (
+        t(calib_paths::HEATMAP),
+        t(calib_paths::WAVEFORM),
+        t(calib_paths::ANTENNA),
+        t(calib_paths::BASE_TO_CASCADE),
+        t(calib_paths::BASE_TO_LIDAR),
+    );
+    let texts = CalibrationTexts {
+        heatmap: &h,
+        waveform: &w,
+        antenna: &a,
+        base_to_cascade: &c,
+        base_to_lidar: &l,
+    };
+    assert_eq!(
+        Calibration::from_texts(&calib_dir, &texts).unwrap(),
+        seq.calib
+    );
+    // Bytes that are not UTF-8 name their line.
+    let e = text_of(p, b"1.0\n2.0\n\xff\n").unwrap_err().to_string();
+    assert_eq!(e, "mem:3: byte 8 is not UTF-8, expected text");
+}
