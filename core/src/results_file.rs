@@ -4,6 +4,11 @@
 //! rewrites it (and while the caller writes what it derives from the rows, such as a
 //! Markdown table), so two evaluators finishing at the same moment do not lose each
 //! other's rows.
+//!
+//! An existing file is read only when it is a regular file of at most [`MAX_RESULTS_BYTES`]
+//! (an `output` of `/dev/zero` or `/dev/full` would otherwise be read without end), and
+//! [`check_writable`] lets a node refuse an unusable output when it is created rather than
+//! at the end of its stream.
 
 use serde_json::{Value, json};
 use std::fs::{File, OpenOptions};
@@ -50,6 +55,113 @@ impl std::fmt::Display for ResultsFileError {
 
 impl std::error::Error for ResultsFileError {}
 
+/// Largest existing results file that is read and merged into, bytes (a thousand rows with
+/// per-frame details take a few MB).
+pub const MAX_RESULTS_BYTES: u64 = 64 << 20;
+
+fn not_regular(path: &Path, t: std::fs::FileType) -> ResultsFileError {
+    use std::os::unix::fs::FileTypeExt;
+    let kind = if t.is_dir() {
+        "a directory"
+    } else if t.is_char_device() {
+        "a character device"
+    } else if t.is_block_device() {
+        "a block device"
+    } else if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "not a file"
+    };
+    ResultsFileError::NotAResultsFile {
+        path: path.to_path_buf(),
+        reason: format!("{kind}, not a regular file"),
+    }
+}
+
+fn too_large(path: &Path, len: u64) -> ResultsFileError {
+    ResultsFileError::NotAResultsFile {
+        path: path.to_path_buf(),
+        reason: format!("{len} bytes, more than the {MAX_RESULTS_BYTES} a results file may hold"),
+    }
+}
+
+/// Refuses an existing `path` that is not a regular file, before it is opened (opening a
+/// device or a FIFO can block or have effects).
+fn refuse_non_regular(path: &Path) -> Result<(), ResultsFileError> {
+    match std::fs::metadata(path) {
+        Ok(m) if !m.is_file() => Err(not_regular(path, m.file_type())),
+        _ => Ok(()),
+    }
+}
+
+/// Reads the rest of an open results file, at most [`MAX_RESULTS_BYTES`] of it.
+fn read_bounded(path: &Path, file: &mut File) -> Result<String, ResultsFileError> {
+    let meta = file.metadata().map_err(|source| ResultsFileError::Io {
+        path: path.to_path_buf(),
+        action: "inspect",
+        source,
+    })?;
+    if !meta.is_file() {
+        return Err(not_regular(path, meta.file_type()));
+    }
+    if meta.len() > MAX_RESULTS_BYTES {
+        return Err(too_large(path, meta.len()));
+    }
+    let mut text = String::new();
+    Read::take(&mut *file, MAX_RESULTS_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(|source| ResultsFileError::Io {
+            path: path.to_path_buf(),
+            action: "read",
+            source,
+        })?;
+    if text.len() as u64 > MAX_RESULTS_BYTES {
+        return Err(too_large(path, text.len() as u64));
+    }
+    Ok(text)
+}
+
+/// The rows of a results file's text (none when it is empty).
+fn rows_of(path: &Path, text: &str) -> Result<Vec<Value>, ResultsFileError> {
+    if text.trim().is_empty() {
+        return Ok(Vec::new());
+    }
+    let doc: Value = serde_json::from_str(text).map_err(|e| ResultsFileError::NotAResultsFile {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    doc.get("rows")
+        .and_then(Value::as_array)
+        .cloned()
+        .ok_or_else(|| ResultsFileError::NotAResultsFile {
+            path: path.to_path_buf(),
+            reason: "no \"rows\" array".into(),
+        })
+}
+
+/// Checks, when a node is created, that [`add_row`] will be able to update `path` at the
+/// end of its stream: the directory is created and writable, and an existing file is a
+/// regular, writable results file within [`MAX_RESULTS_BYTES`] (it is read, not changed).
+pub fn check_writable(path: &Path) -> Result<(), ResultsFileError> {
+    refuse_non_regular(path)?;
+    crate::output_path::ensure_writable_file(path).map_err(|e| ResultsFileError::Io {
+        path: e.path,
+        action: e.action,
+        source: e.source,
+    })?;
+    match File::open(path) {
+        Ok(mut f) => rows_of(path, &read_bounded(path, &mut f)?).map(|_| ()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(source) => Err(ResultsFileError::Io {
+            path: path.to_path_buf(),
+            action: "open",
+            source,
+        }),
+    }
+}
+
 /// Adds `row` to the results file at `path` (created with its directories if missing),
 /// replacing an earlier row with the same values of the `key` fields, and returns all rows.
 /// `derived` runs while the file is still locked, with the rows, to write what depends on
@@ -71,6 +183,7 @@ pub fn add_row<E>(
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io("create the directory of"))?;
     }
+    refuse_non_regular(path)?;
     let mut file: File = OpenOptions::new()
         .read(true)
         .write(true)
@@ -80,24 +193,8 @@ pub fn add_row<E>(
         .map_err(io("open"))?;
     // Held until `file` is dropped at the end of this function.
     file.lock().map_err(io("lock"))?;
-    let mut text = String::new();
-    file.read_to_string(&mut text).map_err(io("read"))?;
-    let mut rows = if text.trim().is_empty() {
-        Vec::new()
-    } else {
-        let doc: Value =
-            serde_json::from_str(&text).map_err(|e| ResultsFileError::NotAResultsFile {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            })?;
-        doc.get("rows")
-            .and_then(Value::as_array)
-            .cloned()
-            .ok_or_else(|| ResultsFileError::NotAResultsFile {
-                path: path.to_path_buf(),
-                reason: "no \"rows\" array".into(),
-            })?
-    };
+    let text = read_bounded(path, &mut file)?;
+    let mut rows = rows_of(path, &text)?;
     let same = |r: &Value| key.iter().all(|k| r.get(*k) == row.get(*k));
     match rows.iter_mut().find(|r| same(r)) {
         Some(r) => *r = row,
@@ -165,6 +262,79 @@ mod tests {
         assert_eq!(doc["rows"].as_array().unwrap().len(), 8);
         // The last writer's table saw every row.
         assert_eq!(std::fs::read_to_string(&table).unwrap(), "8");
+    }
+
+    #[test]
+    fn devices_are_refused_and_never_read() {
+        // `output = "/dev/full"` was read without end to merge rows.
+        for dev in ["/dev/full", "/dev/zero"] {
+            let p = Path::new(dev);
+            let e = add_row(p, json!({"method": "m"}), &["method"], |_| Ok::<(), ()>(()))
+                .unwrap_err()
+                .to_string();
+            assert_eq!(
+                e,
+                format!(
+                    "{dev} is not a results file (a character device, not a regular file); move it away or choose another output"
+                )
+            );
+            assert_eq!(check_writable(p).unwrap_err().to_string(), e);
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let e = check_writable(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("(a directory, not a regular file)"), "{e}");
+    }
+
+    #[test]
+    fn an_oversized_results_file_is_refused_without_reading_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("big.json");
+        File::create(&p)
+            .unwrap()
+            .set_len(MAX_RESULTS_BYTES + 1)
+            .unwrap();
+        let e = add_row(&p, json!({}), &["method"], |_| Ok::<(), ()>(()))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("(67108865 bytes, more than the 67108864 a results file may hold)"),
+            "{e}"
+        );
+        assert_eq!(std::fs::metadata(&p).unwrap().len(), MAX_RESULTS_BYTES + 1);
+        assert_eq!(check_writable(&p).unwrap_err().to_string(), e);
+    }
+
+    #[test]
+    fn check_writable_accepts_new_and_results_files_and_refuses_foreign_or_unwritable_ones() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("sub/r.json");
+        check_writable(&p).unwrap();
+        add_row(
+            &p,
+            json!({"method": "a"}),
+            &["method"],
+            |_| Ok::<(), ()>(()),
+        )
+        .unwrap()
+        .unwrap();
+        check_writable(&p).unwrap();
+        std::fs::write(&p, "my notes").unwrap();
+        let e = check_writable(&p).unwrap_err().to_string();
+        assert!(e.contains("is not a results file"), "{e}");
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "my notes");
+        let e = check_writable(Path::new("/proc/radarflow/r.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("cannot create directory /proc/radarflow"),
+            "{e}"
+        );
+        let plain = dir.path().join("plain");
+        std::fs::write(&plain, "x").unwrap();
+        let e = check_writable(&plain.join("r.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("cannot create directory"), "{e}");
     }
 
     #[test]
