@@ -32,6 +32,7 @@
 #![warn(missing_docs)]
 
 use radarflow_core::kinds::DepthImage;
+use radarflow_core::output_path::ensure_writable_file;
 use radarflow_core::prelude::*;
 use serde_json::{Value, json};
 use std::path::PathBuf;
@@ -334,18 +335,23 @@ pub fn row_json(method: &str, sequence: &str, s: &Summary, frames: &[FrameEval])
 }
 
 /// Markdown table of rows (as [`row_json`] writes them), one per method
-/// and sequence, columns as the thesis' Table 5.2 plus coverage and F-score.
+/// and sequence, columns as the thesis' Table 5.2 plus coverage and F-score,
+/// after the frames each row was computed over (a row from a run cut short
+/// shows it there).
 pub fn markdown_table(rows: &[Value]) -> String {
     let mut s = String::from(
-        "| Method | Sequence | AbsRel | SqRel | RMSE | RMSE_log | δ<1.25 | δ<1.25² | δ<1.25³ | Coverage | F-score |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| Method | Sequence | Frames | AbsRel | SqRel | RMSE | RMSE_log | δ<1.25 | δ<1.25² | δ<1.25³ | Coverage | F-score |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let cell = |v: &Value| v.as_f64().map_or("-".to_string(), |x| format!("{x:.3}"));
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} |",
+            "| {} | {} | {} |",
             r["method"].as_str().unwrap_or("?"),
-            r["sequence"].as_str().unwrap_or("?")
+            r["sequence"].as_str().unwrap_or("?"),
+            r["frames"]
+                .as_u64()
+                .map_or("?".to_string(), |n| n.to_string())
         ));
         for name in NAMES {
             s.push_str(&format!(" {} |", cell(&r["errors"][name])));
@@ -389,10 +395,18 @@ impl Plugin for DepthEval {
 
     fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
         let table = params.str("table")?;
+        let output = ctx.resolve_path(params.str("output")?);
+        let table = (!table.is_empty()).then(|| ctx.resolve_path(table));
+        // Checked now, not after the whole stream: an unwritable output would lose the run.
+        radarflow_core::results_file::check_writable(&output)
+            .map_err(|e| PluginError::new(format!("param `output`: {e}")))?;
+        if let Some(t) = &table {
+            ensure_writable_file(t).map_err(|e| PluginError::new(format!("param `table`: {e}")))?;
+        }
         Ok(DepthEval {
             id: ctx.node_id.clone(),
-            output: ctx.resolve_path(params.str("output")?),
-            table: (!table.is_empty()).then(|| ctx.resolve_path(table)),
+            output,
+            table,
             method: params.str("method")?.to_string(),
             sequence: params.str("sequence")?.to_string(),
             frames: Vec::new(),
@@ -530,6 +544,76 @@ mod tests {
         assert!(close(s.f_score, 0.8));
     }
 
+    fn eval_params(output: &str, table: &str) -> Params {
+        Params::new()
+            .with("output", ParamValue::String(output.into()))
+            .with("table", ParamValue::String(table.into()))
+            .with("method", ParamValue::String("m".into()))
+            .with("sequence", ParamValue::String("s".into()))
+    }
+
+    fn new_error(output: &str, table: &str) -> String {
+        DepthEval::new(&eval_params(output, table), &NodeContext::default())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn unusable_outputs_are_refused_when_the_node_is_created() {
+        let dir = tempfile::tempdir().unwrap();
+        let plain = dir.path().join("plain");
+        std::fs::write(&plain, "x").unwrap();
+        let under_file = plain.join("eval.json").display().to_string();
+        let e = new_error(&under_file, "");
+        assert!(
+            e.starts_with("param `output`: cannot create directory"),
+            "{e}"
+        );
+        let e = new_error("/proc/radarflow-test/eval.json", "");
+        assert!(
+            e.starts_with("param `output`: cannot create directory /proc/radarflow-test"),
+            "{e}"
+        );
+        // `/dev/full` was read without end at the end of the stream.
+        let e = new_error("/dev/full", "");
+        assert_eq!(
+            e,
+            "param `output`: /dev/full is not a results file (a character device, not a regular file); move it away or choose another output"
+        );
+        let ok = dir.path().join("eval.json").display().to_string();
+        let e = new_error(&ok, &plain.join("t.md").display().to_string());
+        assert!(
+            e.starts_with("param `table`: cannot create directory"),
+            "{e}"
+        );
+        assert_eq!(
+            new_error(&ok, &dir.path().join("t.md").display().to_string()),
+            ""
+        );
+    }
+
+    #[test]
+    fn a_short_row_shows_its_frames_in_the_table() {
+        let f = evaluate_frame(0, &[2.0], &[1], &[1.0], &[1]);
+        let full = vec![f.clone(); 400];
+        let short = vec![f; 2];
+        let rows = vec![
+            row_json("net", "full", &summarize(&full), &full),
+            row_json("net", "cut", &summarize(&short), &short),
+        ];
+        let t = markdown_table(&rows);
+        assert!(
+            t.starts_with("| Method | Sequence | Frames | AbsRel |"),
+            "{t}"
+        );
+        assert!(t.contains("| net | full | 400 | 1.000 |"), "{t}");
+        assert!(t.contains("| net | cut | 2 | 1.000 |"), "{t}");
+        for line in t.lines() {
+            assert_eq!(line.matches('|').count(), 13, "{line}");
+        }
+    }
+
     #[test]
     fn rows_render_as_a_table() {
         // (Merging rows into the results file is radarflow_core::results_file's, tested there.)
@@ -540,6 +624,6 @@ mod tests {
         ];
         let t = markdown_table(&rows);
         assert_eq!(t.lines().count(), 4, "{t}");
-        assert!(t.contains("| CFAR | hallway | 1.000 | 1.000 | 1.000 | 0.693 | 0.000 | 0.000 | 0.000 | 1.000 | 1.000 |"), "{t}");
+        assert!(t.contains("| CFAR | hallway | 1 | 1.000 | 1.000 | 1.000 | 0.693 | 0.000 | 0.000 | 0.000 | 1.000 | 1.000 |"), "{t}");
     }
 }
