@@ -4,6 +4,7 @@ use crate::plot::{scale_of, write_plot};
 use crate::report::{markdown_table, row_json};
 use crate::rmse::FrameRecord;
 use radarflow_core::kinds::Velocity;
+use radarflow_core::output_path::ensure_writable_file;
 use radarflow_core::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -65,10 +66,22 @@ impl Plugin for VelocityEval {
     }
 
     fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let output = ctx.resolve_path(params.str("output")?);
+        let table = optional_path(params, "table", ctx)?;
+        let plot = optional_path(params, "plot", ctx)?;
+        // Checked now, not after the whole stream: an unwritable output would lose the run.
+        radarflow_core::results_file::check_writable(&output)
+            .map_err(|e| PluginError::new(format!("param `output`: {e}")))?;
+        for (name, path) in [("table", &table), ("plot", &plot)] {
+            if let Some(p) = path {
+                ensure_writable_file(p)
+                    .map_err(|e| PluginError::new(format!("param `{name}`: {e}")))?;
+            }
+        }
         Ok(VelocityEval {
-            output: ctx.resolve_path(params.str("output")?),
-            table: optional_path(params, "table", ctx)?,
-            plot: optional_path(params, "plot", ctx)?,
+            output,
+            table,
+            plot,
             method: params.str("method")?.to_string(),
             sequence: params.str("sequence")?.to_string(),
             first_stamp: None,
@@ -116,5 +129,59 @@ impl Plugin for VelocityEval {
             "velocity-eval: {} on {}: RMSE vx {} vy {} vz {} m/s; results in {}",
             self.method, self.sequence, r["vx"], r["vy"], r["vz"], self.output.display());
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn new_error(output: &str, table: &str, plot: &str) -> String {
+        let s = |x: &str| ParamValue::String(x.into());
+        let params = Params::new()
+            .with("output", s(output))
+            .with("table", s(table))
+            .with("plot", s(plot))
+            .with("method", s("m"))
+            .with("sequence", s("s"));
+        VelocityEval::new(&params, &NodeContext::default())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn unusable_outputs_are_refused_when_the_node_is_created() {
+        let dir = tempfile::tempdir().unwrap();
+        let plain = dir.path().join("plain");
+        std::fs::write(&plain, "x").unwrap();
+        let under = |name: &str| plain.join(name).display().to_string();
+        let ok = |name: &str| dir.path().join(name).display().to_string();
+        let e = new_error(&under("v.json"), "", "");
+        assert!(
+            e.starts_with("param `output`: cannot create directory"),
+            "{e}"
+        );
+        let e = new_error("/dev/full", "", "");
+        assert!(
+            e.contains("/dev/full is not a results file (a character device"),
+            "{e}"
+        );
+        let e = new_error("/proc/radarflow-test/v.json", "", "");
+        assert!(
+            e.starts_with("param `output`: cannot create directory /proc/radarflow-test"),
+            "{e}"
+        );
+        let e = new_error(&ok("v.json"), &under("t.md"), "");
+        assert!(
+            e.starts_with("param `table`: cannot create directory"),
+            "{e}"
+        );
+        let e = new_error(&ok("v.json"), "", &under("p.png"));
+        assert!(
+            e.starts_with("param `plot`: cannot create directory"),
+            "{e}"
+        );
+        assert_eq!(new_error(&ok("v.json"), &ok("t.md"), &ok("p.png")), "");
     }
 }
