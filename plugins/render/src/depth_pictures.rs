@@ -146,7 +146,9 @@ impl Plugin for DepthPictures {
 
     fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
         let out_dir = ctx.resolve_path(params.str("out_dir")?);
-        std::fs::create_dir_all(&out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
+        // Creates the folder and proves it writable now, not at the first picture.
+        radarflow_core::output_path::ensure_writable_dir(&out_dir)
+            .map_err(|e| PluginError::new(format!("param `out_dir`: {e}")))?;
         Ok(DepthPictures {
             out_dir,
             every: params.usize("every")?.max(1) as u64,
@@ -250,5 +252,36 @@ mod tests {
                 "0.5000 0.0000 -1.0000 7 8 9"
             ]
         );
+    }
+
+    #[test]
+    fn an_unwritable_out_dir_is_refused_when_the_node_is_created() {
+        let new_error = |out_dir: &str| {
+            let mut params = Params::new();
+            for p in DepthPictures::descriptor().params {
+                if let Some(v) = p.default {
+                    params.insert(&p.name, v);
+                }
+            }
+            params.insert("out_dir", ParamValue::String(out_dir.into()));
+            DepthPictures::new(&params, &NodeContext::default())
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default()
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let plain = dir.path().join("plain");
+        std::fs::write(&plain, "x").unwrap();
+        let e = new_error(&plain.join("out").display().to_string());
+        assert!(
+            e.starts_with("param `out_dir`: cannot create directory"),
+            "{e}"
+        );
+        let e = new_error("/proc");
+        assert!(
+            e.starts_with("param `out_dir`: cannot write in /proc"),
+            "{e}"
+        );
+        assert_eq!(new_error(&dir.path().join("out").display().to_string()), "");
     }
 }

@@ -74,9 +74,13 @@ impl Plugin for TrajectoryEval {
     }
 
     fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let out_dir = ctx.resolve_path(params.str("out_dir")?);
+        // Checked now, not after the whole stream: an unwritable folder would lose the run.
+        radarflow_core::output_path::ensure_writable_dir(&out_dir)
+            .map_err(|e| PluginError::new(format!("param `out_dir`: {e}")))?;
         Ok(TrajectoryEval {
             id: ctx.node_id.clone(),
-            out_dir: ctx.resolve_path(params.str("out_dir")?),
+            out_dir,
             sequence: params.str("sequence")?.to_string(),
             rpe_delta: params.usize("rpe_delta")?,
             stamps: Vec::new(),
@@ -124,5 +128,44 @@ impl Plugin for TrajectoryEval {
             self.out_dir.display()
         );
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn new_error(out_dir: &str) -> String {
+        let params = Params::new()
+            .with("out_dir", ParamValue::String(out_dir.into()))
+            .with("sequence", ParamValue::String("s".into()))
+            .with("rpe_delta", ParamValue::Int(5));
+        TrajectoryEval::new(&params, &NodeContext::default())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn an_unwritable_out_dir_is_refused_when_the_node_is_created() {
+        let dir = tempfile::tempdir().unwrap();
+        let plain = dir.path().join("plain");
+        std::fs::write(&plain, "x").unwrap();
+        let e = new_error(&plain.join("out").display().to_string());
+        assert!(
+            e.starts_with("param `out_dir`: cannot create directory"),
+            "{e}"
+        );
+        let e = new_error("/proc/radarflow-test");
+        assert!(
+            e.starts_with("param `out_dir`: cannot create directory /proc/radarflow-test"),
+            "{e}"
+        );
+        let e = new_error("/proc");
+        assert!(
+            e.starts_with("param `out_dir`: cannot write in /proc"),
+            "{e}"
+        );
+        assert_eq!(new_error(&dir.path().join("out").display().to_string()), "");
     }
 }

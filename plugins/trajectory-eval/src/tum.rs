@@ -28,18 +28,60 @@ pub fn write_tum(path: &Path, poses: &[(f64, Isometry3<f64>)]) -> std::io::Resul
     std::fs::write(path, tum_text(poses))
 }
 
+/// Largest TUM file [`read_tum`] reads, bytes (a day of poses at 100 Hz is
+/// about 700 MB).
+pub const MAX_TUM_BYTES: u64 = 1 << 30;
+
 /// Reads a TUM file written by [`write_tum`] (or evo, or the TUM tools):
 /// stamps and poses; `#` lines and blank lines are skipped. An error names
-/// the file and the line.
+/// the file and the line. A path that is not a regular file (`/dev/zero`, a
+/// FIFO) or a file over [`MAX_TUM_BYTES`] is refused before it is read.
 pub fn read_tum(path: &Path) -> Result<(Vec<f64>, Vec<Isometry3<f64>>), String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    use std::io::Read;
+    let at = |e: std::io::Error| format!("{}: {e}", path.display());
+    let meta = std::fs::metadata(path).map_err(at)?;
+    if !meta.is_file() {
+        return Err(format!(
+            "{}: not a regular file, expected a TUM trajectory file",
+            path.display()
+        ));
+    }
+    if meta.len() > MAX_TUM_BYTES {
+        return Err(format!(
+            "{}: {} bytes, expected at most {MAX_TUM_BYTES} bytes of TUM text",
+            path.display(),
+            meta.len()
+        ));
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    std::fs::File::open(path)
+        .map_err(at)?
+        .take(MAX_TUM_BYTES)
+        .read_to_end(&mut bytes)
+        .map_err(at)?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| {
+        let line = bytes[..e.valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1;
+        format!("{}:{line}: not UTF-8 text", path.display())
+    })?;
+    parse_tum(&path.display().to_string(), text)
+}
+
+/// Parses the text of a TUM file (`name` names it in errors, as
+/// `name:line`): the entry point for reading (or fuzzing) TUM text from
+/// memory. Every value must be finite and every quaternion non-zero (it is
+/// normalised).
+pub fn parse_tum(name: &str, text: &str) -> Result<(Vec<f64>, Vec<Isometry3<f64>>), String> {
     let mut stamps = Vec::new();
     let mut poses = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() || line.trim_start().starts_with('#') {
             continue;
         }
-        let at = || format!("{}:{}", path.display(), i + 1);
+        let at = || format!("{name}:{}", i + 1);
         let v: Vec<f64> = line
             .split_whitespace()
             .map(str::parse)
@@ -82,6 +124,22 @@ mod tests {
         let e = read_tum(&path).unwrap_err();
         assert!(e.ends_with("t.tum:3: expected 8 numbers, found 4"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn devices_are_refused_and_text_parses_from_memory() {
+        let e = read_tum(Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(
+            e,
+            "/dev/zero: not a regular file, expected a TUM trajectory file"
+        );
+        let (t, p) = parse_tum("mem", "# c\n1.5 1 2 3 0 0 0 2\n").unwrap();
+        assert_eq!(t, [1.5]);
+        assert!((p[0].rotation.angle()).abs() < 1e-12);
+        let e = parse_tum("mem", "1 0 0 0 0 0 0 0\n").unwrap_err();
+        assert_eq!(e, "mem:1: not a finite pose");
+        let e = parse_tum("mem", "\n1 0 0 NaN 0 0 0 1\n").unwrap_err();
+        assert_eq!(e, "mem:2: not a finite pose");
     }
 
     #[test]
