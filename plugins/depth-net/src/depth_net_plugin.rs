@@ -12,6 +12,7 @@ use crate::probability_volume;
 use crate::weights::WeightsSource;
 use radarflow_core::kinds::{DepthImage, RadarVolume};
 use radarflow_core::prelude::*;
+use std::path::{Path, PathBuf};
 
 /// The `depth-net` plugin.
 pub struct DepthNetNode {
@@ -35,10 +36,45 @@ pub fn common_params(d: PluginDescriptor) -> PluginDescriptor {
             "depth written at out-of-range pixels, m"))
 }
 
-/// Loads the weights named by the `weights` param.
+/// The weights named by the `weights` param, checked (the file's type and
+/// size, its safetensors header and the network's tensor shapes; see
+/// [`WeightsSource::check`]) without reading the tensors. One check for
+/// `output_schemas` (what `radarflow check` runs) and `new`.
+///
+/// `resolve` resolves a relative path against the graph's folder. It is
+/// `None` in `output_schemas`, which is not told the folder: a relative path
+/// is then left to `new` (`Ok(None)`); `builtin`, an empty value and
+/// absolute paths are checked in full.
+pub fn checked_weights(
+    params: &Params,
+    resolve: Option<&dyn Fn(&str) -> PathBuf>,
+) -> Result<Option<WeightsSource>, String> {
+    let value = params.str("weights").map_err(|e| e.0)?;
+    if value.trim().is_empty() {
+        return Err(
+            "param `weights` is empty: expected a safetensors file (relative to the graph file) or `builtin`"
+                .into(),
+        );
+    }
+    let source = match resolve {
+        Some(resolve) => WeightsSource::from_param(value, resolve),
+        None if value == "builtin" || Path::new(value).is_absolute() => {
+            WeightsSource::from_param(value, |p: &str| PathBuf::from(p))
+        }
+        None => return Ok(None),
+    };
+    source
+        .check()
+        .map_err(|e| format!("param `weights`: {e}"))?;
+    Ok(Some(source))
+}
+
+/// Loads the weights named by the `weights` param, after [`checked_weights`].
 pub fn load_net(params: &Params, ctx: &NodeContext) -> Result<DepthNet, PluginError> {
-    let source = WeightsSource::from_param(params.str("weights")?, |p| ctx.resolve_path(p));
-    DepthNet::load(&source).map_err(|e| PluginError::new(e.to_string()))
+    let resolve = |p: &str| ctx.resolve_path(p);
+    let source = checked_weights(params, Some(&resolve))?
+        .ok_or_else(|| PluginError::new("param `weights`: no path to check"))?;
+    DepthNet::load(&source).map_err(|e| PluginError::new(format!("param `weights`: {e}")))
 }
 
 /// (elev, azim, range) of a radar-volume input schema, where known.
@@ -70,7 +106,8 @@ impl Plugin for DepthNetNode {
         .output(PortSpec::new("prob", probability_volume::schema(None, None, None), "probability volume P [range, elev, azim]"))
     }
 
-    fn output_schemas(_params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+    fn output_schemas(params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        checked_weights(params, None)?;
         let (e, a, r) = radar_dims(inputs);
         if let (Some(e), Some(a), Some(r)) = (e, a, r) {
             check_dims((e, a, r))?;
@@ -152,5 +189,59 @@ impl Plugin for DepthNetNode {
             .copy_from_slice(vol.elevation());
         outputs.send("prob", out)?;
         Ok(Flow::Continue)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(weights: &str) -> Params {
+        Params::new().with("weights", ParamValue::String(weights.into()))
+    }
+
+    #[test]
+    fn the_weights_param_is_checked_by_output_schemas_as_by_new() {
+        let e = checked_weights(&params(""), None).unwrap_err();
+        assert_eq!(
+            e,
+            "param `weights` is empty: expected a safetensors file (relative to the graph file) or `builtin`"
+        );
+        let e = DepthNetNode::output_schemas(&params("/dev/zero"), &PortSchemas::new())
+            .err()
+            .unwrap();
+        assert_eq!(
+            e,
+            "param `weights`: /dev/zero: a character device, not a regular file; expected a safetensors weights file"
+        );
+        let ctx = NodeContext {
+            graph_dir: PathBuf::from("/dev"),
+            ..NodeContext::default()
+        };
+        // `new` refuses the same value, resolved against the graph's folder, with the same words.
+        let e = DepthNetNode::new(&params("zero").with("fuse", ParamValue::Bool(true)), &ctx)
+            .err()
+            .unwrap();
+        assert!(e.to_string().starts_with(&e_of("/dev/zero")), "{e}");
+        let e = crate::RangeClassifierNode::output_schemas(
+            &params("/nonexistent/w.safetensors"),
+            &PortSchemas::new(),
+        )
+        .err()
+        .unwrap();
+        assert!(
+            e.starts_with("param `weights`: /nonexistent/w.safetensors: No such file"),
+            "{e}"
+        );
+        // Relative paths need the graph's folder, which output_schemas is not told.
+        assert_eq!(checked_weights(&params("w.safetensors"), None), Ok(None));
+        assert_eq!(
+            checked_weights(&params("builtin"), None),
+            Ok(Some(WeightsSource::Builtin))
+        );
+    }
+
+    fn e_of(path: &str) -> String {
+        format!("param `weights`: {path}: a character device")
     }
 }

@@ -22,6 +22,33 @@ pub enum WeightsError {
         /// candle's message.
         error: candle_core::Error,
     },
+    /// The path is not a regular file (a directory, a device such as
+    /// `/dev/zero`, a FIFO): refused before anything is read from it.
+    NotAFile {
+        /// The path.
+        path: PathBuf,
+        /// What it is instead.
+        kind: &'static str,
+    },
+    /// The file, or its declared header, is larger than the loader accepts.
+    TooLarge {
+        /// Where the bytes came from.
+        source: String,
+        /// What is too large (`file`, `header`).
+        what: &'static str,
+        /// Its size in bytes.
+        size: u64,
+        /// The most accepted, bytes.
+        max: u64,
+    },
+    /// The safetensors layout (header length, header, declared tensor sizes
+    /// against the file's size) is wrong; found before the tensors are read.
+    Layout {
+        /// Where the bytes came from.
+        source: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A tensor the network needs is absent or has the wrong shape.
     Tensor {
         /// Where the bytes came from.
@@ -38,12 +65,37 @@ impl fmt::Display for WeightsError {
             WeightsError::Format { source, error } => {
                 write!(f, "{source}: not a readable safetensors file: {error}")
             }
+            WeightsError::NotAFile { path, kind } => write!(
+                f,
+                "{}: {kind}, not a regular file; expected a safetensors weights file",
+                path.display()
+            ),
+            WeightsError::TooLarge {
+                source,
+                what,
+                size,
+                max,
+            } => write!(
+                f,
+                "{source}: {what} of {size} bytes, expected at most {max} bytes (a depth-net weights file)"
+            ),
+            WeightsError::Layout { source, message } => {
+                write!(f, "{source}: not a depth-net safetensors file: {message}")
+            }
             WeightsError::Tensor { source, message } => write!(f, "{source}: {message}"),
         }
     }
 }
 
-impl std::error::Error for WeightsError {}
+impl std::error::Error for WeightsError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            WeightsError::Io { error, .. } => Some(error),
+            WeightsError::Format { error, .. } => Some(error),
+            _ => None,
+        }
+    }
+}
 
 /// Reading training or validation sequences failed.
 #[derive(Debug)]

@@ -57,6 +57,13 @@ impl DepthNet {
         DepthNet::from_tensors(tensors, &source.describe())
     }
 
+    /// Loads a model from the bytes of a weights file, checked as a file is
+    /// (see [`WeightsSource::check`]): the entry point for loading (or
+    /// fuzzing) weights from memory. `source` names the bytes in errors.
+    pub fn from_bytes(bytes: &[u8], source: &str) -> std::result::Result<DepthNet, WeightsError> {
+        DepthNet::from_tensors(crate::weights::weights_from_bytes(bytes, source)?, source)
+    }
+
     /// Builds a model from the tensors of a weights file.
     pub fn from_tensors(
         tensors: HashMap<String, Tensor>,

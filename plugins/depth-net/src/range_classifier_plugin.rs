@@ -7,7 +7,7 @@
 //! is below `std_threshold` (by default the threshold fitted on the training
 //! set and stored in the weights).
 
-use crate::depth_net_plugin::{common_params, load_net};
+use crate::depth_net_plugin::{checked_weights, common_params, load_net};
 use crate::inference::classify;
 use crate::network::DepthNet;
 use crate::probability_volume::{self, ProbabilityVolume};
@@ -58,7 +58,8 @@ impl Plugin for RangeClassifierNode {
         .output(PortSpec::new("depth", DepthImage::schema(None, None), "the depth image with valid = in-range mask"))
     }
 
-    fn output_schemas(_params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+    fn output_schemas(params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        checked_weights(params, None)?;
         let depth = inputs
             .get("depth")
             .cloned()
