@@ -174,13 +174,34 @@ impl InputLogWriter {
     }
 }
 
-/// Reads a whole log.
+/// Reads a whole log. A path that is not a regular file (`/dev/zero`, a
+/// FIFO) is refused before it is read: it could be read without end.
 pub fn read_input_log(path: &Path) -> Result<InputLog, InputLogError> {
     let io = |e| InputLogError::Io(path.to_path_buf(), e);
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file, expected a SLAM input log",
+        )));
+    }
+    read_input_log_from(std::fs::File::open(path).map_err(io)?, path)
+}
+
+/// Reads a whole log from `reader` (all of it, so only a finite source);
+/// `path` names it in errors.
+pub fn read_input_log_from(reader: impl Read, path: &Path) -> Result<InputLog, InputLogError> {
     let mut bytes = Vec::new();
-    BufReader::new(std::fs::File::open(path).map_err(io)?)
+    BufReader::new(reader)
         .read_to_end(&mut bytes)
-        .map_err(io)?;
+        .map_err(|e| InputLogError::Io(path.to_path_buf(), e))?;
+    parse_input_log(&bytes, path)
+}
+
+/// Parses the bytes of a log; `path` names it in errors. The entry point for
+/// reading (or fuzzing) a log from memory: it allocates no more than the
+/// bytes hold.
+pub fn parse_input_log(bytes: &[u8], path: &Path) -> Result<InputLog, InputLogError> {
     if bytes.len() < 12 || &bytes[..8] != MAGIC {
         return Err(InputLogError::NotALog(path.to_path_buf()));
     }
@@ -196,10 +217,7 @@ pub fn read_input_log(path: &Path) -> Result<InputLog, InputLogError> {
         ));
     }
     let with_velocity = bytes[12] == 1;
-    let mut cur = Cursor {
-        bytes: &bytes,
-        at: 13,
-    };
+    let mut cur = Cursor { bytes, at: 13 };
     let mut frames = Vec::new();
     while cur.at < bytes.len() {
         let k = frames.len();
@@ -332,6 +350,33 @@ mod tests {
         let log = read_input_log(&path).unwrap();
         assert!(log.with_velocity);
         assert_eq!(log.frames, f);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn bytes_and_readers_parse_as_files_do_and_devices_are_refused() {
+        let dir = std::env::temp_dir().join(format!("rf_input_log_mem_{}", std::process::id()));
+        let path = dir.join("inputs.rfslam");
+        let f = frames();
+        write(&path, &f);
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(parse_input_log(&bytes, &path).unwrap().frames, f);
+        let from_reader = read_input_log_from(bytes.as_slice(), &path).unwrap();
+        assert_eq!(from_reader.frames, f);
+        // A point count of 2^32 - 1 in 4 bytes: refused as cut, without reserving for it.
+        let mut huge = bytes[..13].to_vec();
+        huge.extend_from_slice(&[0u8; 64]);
+        huge.push(0);
+        huge.extend_from_slice(&u32::MAX.to_le_bytes());
+        let e = parse_input_log(&huge, Path::new("mem")).unwrap_err();
+        assert!(matches!(e, InputLogError::Truncated(_, 0)), "{e}");
+        let e = read_input_log(Path::new("/dev/zero"))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "/dev/zero: not a regular file, expected a SLAM input log"
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 

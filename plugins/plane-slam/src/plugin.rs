@@ -210,6 +210,12 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         if export_graphs && out.is_empty() {
             return Err(PluginError::new("param `export_graphs` needs `out_dir`"));
         }
+        let out_dir = (!out.is_empty()).then(|| ctx.resolve_path(out));
+        // Checked now, not after the whole stream: an unwritable folder would lose the run.
+        if let Some(dir) = &out_dir {
+            radarflow_core::output_path::ensure_writable_dir(dir)
+                .map_err(|e| PluginError::new(format!("param `out_dir`: {e}")))?;
+        }
         let log = params.str("input_log")?;
         let input_log = if log.is_empty() {
             None
@@ -222,7 +228,7 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         Ok(PlaneSlamNode {
             id: ctx.node_id.clone(),
             slam: PlaneSlam::new(slam_params(params)?),
-            out_dir: (!out.is_empty()).then(|| ctx.resolve_path(out)),
+            out_dir,
             export_graphs,
             stamps: Vec::new(),
             unusable_velocities: 0,
@@ -436,4 +442,44 @@ pub fn plane_picture(slam: &PlaneSlam, trajectory: &[Isometry3<f64>]) -> Canvas 
     c.polyline(&path, 1, [0, 0, 0]);
     c.scale_bar();
     c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn new_error(out_dir: &str) -> String {
+        let mut params = Params::new();
+        for p in PlaneSlamPlugin::descriptor().params {
+            if let Some(v) = p.default {
+                params.insert(&p.name, v);
+            }
+        }
+        params.insert("out_dir", ParamValue::String(out_dir.into()));
+        PlaneSlamPlugin::new(&params, &NodeContext::default())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn an_unwritable_out_dir_is_refused_when_the_node_is_created() {
+        let dir = std::env::temp_dir().join(format!("rf_slam_out_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let plain = dir.join("plain");
+        std::fs::write(&plain, "x").unwrap();
+        let e = new_error(&plain.join("out").display().to_string());
+        assert!(
+            e.starts_with("param `out_dir`: cannot create directory"),
+            "{e}"
+        );
+        let e = new_error("/proc/radarflow-test");
+        assert!(
+            e.starts_with("param `out_dir`: cannot create directory /proc/radarflow-test"),
+            "{e}"
+        );
+        assert_eq!(new_error(&dir.join("out").display().to_string()), "");
+        assert_eq!(new_error(""), "", "no out_dir: nothing to check");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
