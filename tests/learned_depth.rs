@@ -115,3 +115,81 @@ fn the_learned_depth_graph_validates_and_runs() {
     assert_eq!(rows[0]["method"], "learned");
     assert_eq!(rows[0]["per_frame"].as_array().unwrap().len(), 2);
 }
+
+/// `radarflow <cmd> graphs/learned_depth.toml --set <set>...` in `dir`'s copy of the graph.
+fn cli(dir: &std::path::Path, cmd: &str, sets: &[String]) -> (bool, String) {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/graphs/learned_depth.toml"
+    ))
+    .unwrap()
+    .replace("frames = 20", "frames = 1");
+    std::fs::create_dir_all(dir.join("graphs")).unwrap();
+    let graph = dir.join("graphs/learned_depth.toml");
+    std::fs::write(&graph, text).unwrap();
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_radarflow"));
+    c.arg(cmd).arg(&graph);
+    for s in sets {
+        c.arg("--set").arg(s);
+    }
+    if cmd == "run" {
+        c.arg("--no-progress");
+    }
+    let o = c.output().unwrap();
+    let mut text = String::from_utf8_lossy(&o.stderr).into_owned();
+    text.push_str(&String::from_utf8_lossy(&o.stdout));
+    (o.status.success(), text)
+}
+
+#[test]
+fn weights_that_are_a_device_empty_or_oversized_are_refused_by_check_and_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let sparse = dir.path().join("big.safetensors");
+    std::fs::File::create(&sparse)
+        .unwrap()
+        .set_len(3 << 30)
+        .unwrap();
+    let cases = [
+        (
+            "net.weights=\"/dev/zero\"".to_string(),
+            "param `weights`: /dev/zero: a character device, not a regular file".to_string(),
+        ),
+        (
+            "depth.weights=\"/dev/zero\"".to_string(),
+            "param `weights`: /dev/zero: a character device, not a regular file".to_string(),
+        ),
+        (
+            "net.weights=\"\"".to_string(),
+            "param `weights` is empty: expected a safetensors file".to_string(),
+        ),
+        (
+            format!("net.weights={:?}", sparse.display().to_string()),
+            "big.safetensors: file of 3221225472 bytes, expected at most 67108864 bytes"
+                .to_string(),
+        ),
+        (
+            "net.weights=\"/nonexistent/w.safetensors\"".to_string(),
+            "param `weights`: /nonexistent/w.safetensors: No such file".to_string(),
+        ),
+    ];
+    for (set, want) in &cases {
+        for cmd in ["check", "run"] {
+            let t0 = std::time::Instant::now();
+            let (ok, out) = cli(dir.path(), cmd, std::slice::from_ref(set));
+            assert!(!ok, "{cmd} --set {set} passed: {out}");
+            assert!(out.contains(want.as_str()), "{cmd} --set {set}: {out}");
+            assert!(
+                t0.elapsed().as_secs_f64() < 60.0,
+                "{cmd} --set {set} took {:?}",
+                t0.elapsed()
+            );
+        }
+    }
+    // The shipped weights, named as a file, still pass both.
+    let shipped = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/plugins/depth-net/weights/depth_net.safetensors"
+    );
+    let (ok, out) = cli(dir.path(), "check", &[format!("net.weights={shipped:?}")]);
+    assert!(ok, "{out}");
+}

@@ -133,3 +133,86 @@ fn render_subcommand_draws_a_sequence() {
         assert_eq!(pngs(&out, p), 1, "{p}");
     }
 }
+
+/// Runs the replay graph over `<root>/seq`; returns (success, stderr).
+fn run_replay(root: &Path) -> (bool, String) {
+    let graph = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/replay_coloradar.toml");
+    let o = radarflow()
+        .arg("run")
+        .arg(&graph)
+        .arg("--set")
+        .arg(format!(
+            "replay.sequence={:?}",
+            root.join("seq").display().to_string()
+        ))
+        .arg("--set")
+        .arg(format!(
+            "render.out_dir={:?}",
+            root.join("r").display().to_string()
+        ))
+        .arg("--no-progress")
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn replay_refuses_nan_poses_zero_quaternions_empty_imu_and_nan_points() {
+    let dir = tempfile::tempdir().unwrap();
+    write_wall(dir.path(), 2);
+    let seq = dir.path().join("seq");
+    let gt = seq.join("groundtruth/groundtruth_poses.txt");
+    let good_gt = std::fs::read_to_string(&gt).unwrap();
+    std::fs::write(&gt, good_gt.replacen("0 0 0 0 0 0 1", "nan 0 0 0 0 0 1", 1)).unwrap();
+    let (ok, err) = run_replay(dir.path());
+    assert!(!ok, "a NaN pose ran: {err}");
+    assert!(
+        err.contains("groundtruth_poses.txt:1: `nan` is not a finite number"),
+        "{err}"
+    );
+    std::fs::write(&gt, good_gt.replacen("0 0 0 0 0 0 1", "0 0 0 0 0 0 0", 1)).unwrap();
+    let (ok, err) = run_replay(dir.path());
+    assert!(!ok, "a zero quaternion ran: {err}");
+    assert!(
+        err.contains("groundtruth_poses.txt:1: quaternion `0 0 0 0` has norm 0"),
+        "{err}"
+    );
+    std::fs::write(&gt, &good_gt).unwrap();
+
+    let b2c = dir.path().join("calib/transforms/base_to_cascade.txt");
+    let good_b2c = std::fs::read_to_string(&b2c).unwrap();
+    std::fs::write(&b2c, "0 0 0\nNaN 0 0 1\n").unwrap();
+    let (ok, err) = run_replay(dir.path());
+    assert!(
+        !ok && err.contains("base_to_cascade.txt:2: `NaN` is not a finite number"),
+        "{err}"
+    );
+    std::fs::write(&b2c, good_b2c).unwrap();
+
+    std::fs::write(seq.join("imu/imu_data.txt"), "").unwrap();
+    std::fs::write(seq.join("imu/timestamps.txt"), "").unwrap();
+    let (ok, err) = run_replay(dir.path());
+    assert!(!ok, "an empty IMU file ran: {err}");
+    assert!(err.contains("imu_data.txt: no IMU samples"), "{err}");
+}
+
+#[test]
+fn replay_fails_on_a_nan_lidar_point_naming_file_and_point() {
+    let dir = tempfile::tempdir().unwrap();
+    write_wall(dir.path(), 2);
+    let f = dir
+        .path()
+        .join("seq/lidar/pointclouds/lidar_pointcloud_1.bin");
+    let mut bytes = std::fs::read(&f).unwrap();
+    bytes[5 * 16..5 * 16 + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    std::fs::write(&f, bytes).unwrap();
+    let (ok, err) = run_replay(dir.path());
+    assert!(!ok, "a NaN LiDAR point ran: {err}");
+    assert!(
+        err.contains("lidar_pointcloud_1.bin: non-finite `x` (NaN or inf) in point 5"),
+        "{err}"
+    );
+}
