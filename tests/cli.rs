@@ -334,3 +334,75 @@ fn the_sim_radar_data_graph_runs_end_to_end_on_a_few_frames() {
         "{labels}"
     );
 }
+
+// ---- Graph loading hardening (issue 14): panics, slow paths, bad input ----
+
+/// `tensor-source -> affine x (n/2 - 2) -> stats-sink`, then `n/2` more
+/// stats-sinks on the source: a long chain and a wide fan-out in one file.
+fn big_graph(n: usize) -> String {
+    let mut s = String::from(
+        "[graph]\nname = \"big\"\n\n[[node]]\nid = \"n0\"\nplugin = \"tensor-source\"\nparams = { shape = [4], frames = 1 }\n",
+    );
+    let chain = n / 2;
+    for i in 1..chain - 1 {
+        let from = if i == 1 {
+            "n0/tensor".to_string()
+        } else {
+            format!("n{}/out", i - 1)
+        };
+        s.push_str(&format!(
+            "\n[[node]]\nid = \"n{i}\"\nplugin = \"affine\"\ninputs = {{ in = \"{from}\" }}\n"
+        ));
+    }
+    s.push_str(&format!(
+        "\n[[node]]\nid = \"n{}\"\nplugin = \"stats-sink\"\ninputs = {{ tensor = \"n{}/out\" }}\n",
+        chain - 1,
+        chain - 2
+    ));
+    for i in chain..n {
+        s.push_str(&format!(
+            "\n[[node]]\nid = \"n{i}\"\nplugin = \"stats-sink\"\ninputs = {{ tensor = \"n0/tensor\" }}\n"
+        ));
+    }
+    s
+}
+
+#[test]
+fn check_of_a_100k_node_graph_finishes_in_seconds() {
+    // Issue 14: a 40k-node chain took 17 s, 120k nodes over 120 s, 100k
+    // sinks on one source 77 s (a 40k graph of this shape: 318 s). Now 8 to
+    // 13 s in a debug build on a loaded 2-core machine; the bound is about
+    // three times that.
+    let dir = tempfile::tempdir().unwrap();
+    let g = write_graph(dir.path(), &big_graph(100_000));
+    let t = Instant::now();
+    let o = radarflow()
+        .arg("check")
+        .arg(&g)
+        .stdout(Stdio::piped())
+        .output()
+        .unwrap();
+    let took = t.elapsed();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(out.contains("100000 nodes, 99999 edges"), "{}", &out[..300]);
+    assert!(took < Duration::from_secs(40), "check took {took:?}");
+}
+
+#[test]
+fn check_of_a_65536_character_node_id_reports_instead_of_panicking() {
+    // Issue 14: rc 101, "Formatting argument out of range" in report.rs.
+    let dir = tempfile::tempdir().unwrap();
+    let id = "r".repeat(65_536);
+    let g = write_graph(
+        dir.path(),
+        &format!(
+            "[graph]\nname = \"long\"\n\n[[node]]\nid = \"{id}\"\nplugin = \"tensor-source\"\nparams = {{ shape = [4], frames = 1 }}\n\n[[node]]\nid = \"stats\"\nplugin = \"stats-sink\"\ninputs = {{ tensor = \"{id}/tensor\" }}\n"
+        ),
+    );
+    let o = radarflow().arg("check").arg(&g).output().unwrap();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(out.contains(&format!("{id}/tensor  stats/tensor")), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -1,6 +1,7 @@
 //! Graph-file diagnostics: where a problem is, what it is, and how to fix it,
 //! rendered the way rustc renders its errors.
 
+use std::cell::Cell;
 use std::fmt;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -25,10 +26,15 @@ pub struct Diagnostic {
     pub message: String,
     /// How to fix it, when there is a likely fix.
     pub help: Option<String>,
-    /// The text of the source line, for the snippet (empty when not in the file).
+    /// The text of the source line, for the snippet (empty when not in the
+    /// file); a window of it, marked with `...`, when the line is very long.
     pub source_line: String,
-    /// How many characters of `source_line` to underline, from `column`.
+    /// How many characters of `source_line` to underline, from
+    /// `snippet_column`.
     pub width: usize,
+    /// 1-based column of the problem in `source_line`: `column`, unless the
+    /// line was too long to show whole and `source_line` is a window of it.
+    pub snippet_column: usize,
 }
 
 impl Diagnostic {
@@ -71,7 +77,7 @@ impl fmt::Display for Diagnostic {
         let lead: String = self
             .source_line
             .chars()
-            .take(self.column.saturating_sub(1))
+            .take(self.snippet_column.saturating_sub(1))
             .map(|c| if c == '\t' { '\t' } else { ' ' })
             .collect();
         writeln!(f, "{pad} | {lead}{}", "^".repeat(self.width.max(1)))?;
@@ -132,16 +138,32 @@ pub(crate) struct SourceMap<'a> {
     text: &'a str,
     /// Byte offset of the start of each line.
     line_starts: Vec<usize>,
+    /// Whether each line is ASCII (its columns are byte offsets).
+    line_ascii: Vec<bool>,
 }
+
+/// Longest source line a diagnostic copies whole; a longer one is cut to a
+/// window around the column, so that many diagnostics on one huge line
+/// (a graph written on one line) cost their number, not times its length.
+const MAX_SNIPPET_CHARS: usize = 240;
+/// Characters of context kept before the column in a cut line.
+const SNIPPET_BEFORE: usize = 80;
 
 impl<'a> SourceMap<'a> {
     pub(crate) fn new(file: &'a Path, text: &'a str) -> SourceMap<'a> {
         let mut line_starts = vec![0];
         line_starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
+        let line_ascii = (0..line_starts.len())
+            .map(|l| {
+                let end = line_starts.get(l + 1).copied().unwrap_or(text.len());
+                text.as_bytes()[line_starts[l]..end].is_ascii()
+            })
+            .collect();
         SourceMap {
             file,
             text,
             line_starts,
+            line_ascii,
         }
     }
 
@@ -153,7 +175,12 @@ impl<'a> SourceMap<'a> {
     pub(crate) fn line_col(&self, offset: usize) -> (usize, usize) {
         let offset = self.floor_char_boundary(offset.min(self.text.len()));
         let line = self.line_starts.partition_point(|&s| s <= offset) - 1;
-        let column = self.text[self.line_starts[line]..offset].chars().count() + 1;
+        let start = self.line_starts[line];
+        let column = if self.line_ascii[line] {
+            offset - start + 1
+        } else {
+            self.text[start..offset].chars().count() + 1
+        };
         (line + 1, column)
     }
 
@@ -183,18 +210,21 @@ impl<'a> SourceMap<'a> {
         message: impl Into<String>,
     ) -> Diagnostic {
         let (line, column) = self.line_col(span.start);
-        let source_line = self.line_text(line).to_string();
+        let full_line = self.line_text(line);
         let end = self.floor_char_boundary(span.end.min(self.text.len()));
         let start = self.floor_char_boundary(span.start.min(end));
-        // Underline up to the end of the span or of its first line.
+        // Underline up to the end of the span or of its first line (counted
+        // no further than a snippet shows).
         let width = self.text[start..end]
             .split('\n')
             .next()
             .unwrap_or("")
             .trim_end_matches('\r')
             .chars()
+            .take(MAX_SNIPPET_CHARS)
             .count();
-        let width = width.min(source_line.chars().count().saturating_sub(column - 1));
+        let (source_line, shown_column) = snippet(full_line, column);
+        let width = width.min(source_line.chars().count().saturating_sub(shown_column - 1));
         Diagnostic {
             file: self.file.to_path_buf(),
             line,
@@ -204,6 +234,7 @@ impl<'a> SourceMap<'a> {
             help: None,
             source_line,
             width: width.max(1),
+            snippet_column: shown_column,
         }
     }
 
@@ -222,30 +253,140 @@ impl<'a> SourceMap<'a> {
             help: None,
             source_line: String::new(),
             width: 0,
+            snippet_column: 0,
         }
     }
 }
 
-/// The candidate closest to `word`, if it is close enough to be a likely typo.
+/// The text a diagnostic shows of `line` and the 1-based column of
+/// `column` in it: the line itself, or for a line over
+/// [`MAX_SNIPPET_CHARS`], a window around the column marked with `...`.
+fn snippet(line: &str, column: usize) -> (String, usize) {
+    // Byte length bounds the character count: short lines are not counted.
+    if line.len() <= MAX_SNIPPET_CHARS || line.chars().count() <= MAX_SNIPPET_CHARS {
+        return (line.to_string(), column);
+    }
+    let skip = column.saturating_sub(1 + SNIPPET_BEFORE);
+    let mut text = String::new();
+    let mut shown = column - skip;
+    if skip > 0 {
+        text.push_str("...");
+        shown += 3;
+    }
+    let mut rest = line.chars().skip(skip);
+    text.extend(rest.by_ref().take(MAX_SNIPPET_CHARS));
+    if rest.next().is_some() {
+        text.push_str("...");
+    }
+    (text, shown)
+}
+
+/// Longest word (in characters) that gets a "did you mean": a longer one is
+/// not a typo of a name, and comparing it costs its length squared.
+pub(crate) const MAX_SUGGEST_CHARS: usize = 64;
+/// Most candidates compared with one word (those of a plausible length).
+pub(crate) const MAX_CANDIDATES: usize = 1_000;
+/// Most comparison work, in edit-distance table cells, that the suggestions
+/// of one graph load may cost together: a graph with 100,000 mistyped
+/// references gets suggestions for the first ones and plain errors after.
+pub(crate) const SUGGEST_BUDGET_CELLS: usize = 20_000_000;
+
+/// "Did you mean" with a budget shared by every suggestion of one load, so
+/// that suggestions cost at most [`SUGGEST_BUDGET_CELLS`] whatever the graph.
+pub(crate) struct Suggester {
+    cells_left: Cell<usize>,
+}
+
+impl Suggester {
+    /// A fresh budget.
+    pub(crate) fn new() -> Suggester {
+        Suggester {
+            cells_left: Cell::new(SUGGEST_BUDGET_CELLS),
+        }
+    }
+
+    /// The candidate closest to `word`, within this load's budget.
+    pub(crate) fn closest<'c>(
+        &self,
+        word: &str,
+        candidates: impl IntoIterator<Item = &'c str>,
+    ) -> Option<&'c str> {
+        let mut left = self.cells_left.get();
+        let found = closest_within(word, candidates, &mut left);
+        self.cells_left.set(left);
+        found
+    }
+
+    /// `did you mean `x`?` for the closest candidate, within the budget.
+    pub(crate) fn did_you_mean<'c>(
+        &self,
+        word: &str,
+        candidates: impl IntoIterator<Item = &'c str>,
+    ) -> Option<String> {
+        self.closest(word, candidates)
+            .map(|c| format!("did you mean `{c}`?"))
+    }
+}
+
+/// The closest candidate within edit distance a third of `word`'s length,
+/// comparing at most [`MAX_CANDIDATES`] candidates of a plausible length and
+/// spending at most `cells` table cells (decremented).
+fn closest_within<'c>(
+    word: &str,
+    candidates: impl IntoIterator<Item = &'c str>,
+    cells: &mut usize,
+) -> Option<&'c str> {
+    // Byte length bounds the character count: no counting past the cap.
+    if word.len() > 4 * MAX_SUGGEST_CHARS {
+        return None;
+    }
+    let n = word.chars().count();
+    if n > MAX_SUGGEST_CHARS {
+        return None;
+    }
+    let limit = 1.max(n / 3);
+    let mut best: Option<(usize, &str)> = None;
+    let mut compared = 0;
+    for c in candidates {
+        if compared >= MAX_CANDIDATES {
+            break;
+        }
+        if c == word || c.len() > 4 * (n + limit) {
+            continue;
+        }
+        let m = c.chars().count();
+        // The length difference is a lower bound of the distance.
+        if m.abs_diff(n) > limit {
+            continue;
+        }
+        let cost = (n + 1) * (m + 1);
+        if cost > *cells {
+            *cells = 0;
+            break;
+        }
+        *cells -= cost;
+        compared += 1;
+        let d = if c.eq_ignore_ascii_case(word) {
+            0
+        } else {
+            strsim::osa_distance(word, c)
+        };
+        if d <= limit && best.is_none_or(|(bd, _)| d < bd) {
+            best = Some((d, c));
+        }
+    }
+    best.map(|(_, c)| c)
+}
+
+/// The candidate closest to `word`, if it is close enough to be a likely
+/// typo. Bounded per call (word length, candidates); for a small fixed list
+/// such as a table's allowed keys.
 pub(crate) fn closest<'c>(
     word: &str,
     candidates: impl IntoIterator<Item = &'c str>,
 ) -> Option<&'c str> {
-    let limit = 1.max(word.chars().count() / 3);
-    candidates
-        .into_iter()
-        .filter(|c| *c != word)
-        .map(|c| {
-            let d = if c.eq_ignore_ascii_case(word) {
-                0
-            } else {
-                strsim::damerau_levenshtein(word, c)
-            };
-            (d, c)
-        })
-        .filter(|(d, _)| *d <= limit)
-        .min_by_key(|(d, _)| *d)
-        .map(|(_, c)| c)
+    let mut cells = MAX_CANDIDATES * (MAX_SUGGEST_CHARS + 1) * (MAX_SUGGEST_CHARS + 1);
+    closest_within(word, candidates, &mut cells)
 }
 
 /// `did you mean `x`?` for the closest candidate, if any.
@@ -254,6 +395,16 @@ pub(crate) fn did_you_mean<'c>(
     candidates: impl IntoIterator<Item = &'c str>,
 ) -> Option<String> {
     closest(word, candidates).map(|c| format!("did you mean `{c}`?"))
+}
+
+/// `a, b, c, and N more`: a list for a help line, at most `max` names.
+pub(crate) fn short_list<'a>(names: impl ExactSizeIterator<Item = &'a str>, max: usize) -> String {
+    let total = names.len();
+    let mut text: Vec<String> = names.take(max).map(String::from).collect();
+    if total > max {
+        text.push(format!("and {} more", total - max));
+    }
+    text.join(", ")
 }
 
 #[cfg(test)]

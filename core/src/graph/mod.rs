@@ -59,5 +59,5 @@ pub use model::*;
 pub use overrides::ParamOverride;
 pub use report::{
     EdgeMemory, MessageSize, SHM_IN_FLIGHT, SHM_LOANS, ShmMemory, check_report, crosses_processes,
-    edge_memory, shm_memory, shm_problems,
+    crossing_ports, edge_memory, shm_memory, shm_problems,
 };

@@ -817,14 +817,13 @@ pub(crate) fn parse(map: &SourceMap<'_>, text: &str) -> (RawGraph, Vec<Diagnosti
     };
     // Recovery after one mistake often trips over the rest of its line:
     // keep the first syntax error of each line.
-    let mut lines_seen = Vec::new();
+    let mut lines_seen = std::collections::HashSet::new();
     for e in &errors {
         let span = e.span().unwrap_or(0..0);
         let line = map.line_col(span.start).0;
-        if lines_seen.contains(&line) {
+        if !lines_seen.insert(line) {
             continue;
         }
-        lines_seen.push(line);
         let message = e.message().trim_end().to_string();
         r.push(span, String::new(), format!("TOML syntax: {message}"), None);
     }

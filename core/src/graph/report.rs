@@ -4,6 +4,7 @@
 use super::export::queue_label;
 use super::model::{Graph, QueueConfig, RuntimeMode, SourceRate, SyncKey, SyncPolicy};
 use crate::message::{MessageLayout, PortSchema, TENSOR_ALIGN};
+use std::collections::{HashMap, HashSet};
 use std::fmt::Write;
 
 /// Size of one message on an edge.
@@ -126,6 +127,24 @@ pub fn crosses_processes(graph: &Graph, node: usize, port: &str) -> bool {
         })
 }
 
+/// Every port `(node index, port)` whose messages cross a process boundary
+/// (see [`crosses_processes`]), found in one pass over the graph: for many
+/// ports, cheaper than asking [`crosses_processes`] for each.
+pub fn crossing_ports(graph: &Graph) -> HashSet<(usize, &str)> {
+    let mut out = HashSet::new();
+    for (i, n) in graph.nodes.iter().enumerate() {
+        if graph.is_isolated(i) {
+            for port in n.output_schemas.keys() {
+                out.insert((i, port.as_str()));
+            }
+            for e in &n.inputs {
+                out.insert((e.from_node, e.from_port.as_str()));
+            }
+        }
+    }
+    out
+}
+
 /// The shared memory of every port that feeds another process (in
 /// processes mode: every connected port), producers in file order.
 ///
@@ -136,8 +155,14 @@ pub fn crosses_processes(graph: &Graph, node: usize, port: &str) -> bool {
 /// of that segment's readers.
 pub fn shm_memory(graph: &Graph) -> Vec<ShmMemory> {
     let mut out: Vec<ShmMemory> = Vec::new();
+    let crossing = crossing_ports(graph);
+    if crossing.is_empty() {
+        return out;
+    }
+    // Where each port's entry is in `out`.
+    let mut index: HashMap<(usize, String), usize> = HashMap::new();
     for e in edge_memory(graph) {
-        if !crosses_processes(graph, e.from_node, &e.from_port) {
+        if !crossing.contains(&(e.from_node, e.from_port.as_str())) {
             continue;
         }
         let consumer = &graph.nodes[e.to_node];
@@ -147,11 +172,8 @@ pub fn shm_memory(graph: &Graph) -> Vec<ShmMemory> {
             } else {
                 0
             };
-        let i = match out
-            .iter()
-            .position(|s| s.from_node == e.from_node && s.from_port == e.from_port)
-        {
-            Some(i) => i,
+        let i = match index.get(&(e.from_node, e.from_port.clone())) {
+            Some(&i) => i,
             None => {
                 let schema = graph.nodes[e.from_node].output_schemas.get(&e.from_port);
                 let tensors = schema
@@ -174,6 +196,7 @@ pub fn shm_memory(graph: &Graph) -> Vec<ShmMemory> {
                     slots: 0,
                     bytes: None,
                 });
+                index.insert((e.from_node, e.from_port.clone()), out.len() - 1);
                 out.len() - 1
             }
         };
@@ -295,21 +318,38 @@ shared memory (edges between processes):"
     s.push('\n');
 }
 
+/// Widest a table column is padded to, in characters.
+const MAX_COLUMN: usize = 80;
+
 fn table<const N: usize>(s: &mut String, header: &[String; N], rows: &[[String; N]]) {
+    // Columns are padded to their widest cell, up to MAX_COLUMN: a longer
+    // cell (a node id of 65,536 characters) overflows its own row only, so
+    // the table stays as large as its text.
     let mut widths = [0usize; N];
     for row in std::iter::once(header).chain(rows) {
         for (w, c) in widths.iter_mut().zip(row) {
-            *w = (*w).max(c.chars().count());
+            *w = (*w).max(c.chars().count().min(MAX_COLUMN));
         }
     }
     for row in std::iter::once(header).chain(rows) {
         let line: Vec<String> = row
             .iter()
             .zip(widths)
-            .map(|(c, w)| format!("{c:<w$}"))
+            .map(|(c, w)| pad_right(c, w))
             .collect();
         let _ = writeln!(s, "  {}", line.join("  ").trim_end());
     }
+}
+
+/// `text` followed by spaces up to `width` characters. Written out rather
+/// than `format!("{c:<w$}")`: a format width above `u16::MAX` panics, and a
+/// node id may be that long.
+fn pad_right(text: &str, width: usize) -> String {
+    let len = text.chars().count();
+    let mut out = String::with_capacity(text.len() + width.saturating_sub(len));
+    out.push_str(text);
+    out.extend(std::iter::repeat_n(' ', width.saturating_sub(len)));
+    out
 }
 
 /// `1 MiB`, `1.5 KiB`, `12 B`.

@@ -4,7 +4,9 @@
 //! Every check runs even after others failed, but a check that depends on a
 //! node that already failed is skipped, so one mistake gives one message.
 
-use super::diagnostic::{Diagnostic, SourceMap, did_you_mean};
+use super::diagnostic::{
+    Diagnostic, MAX_CANDIDATES, SourceMap, Suggester, did_you_mean, short_list,
+};
 use super::model::{
     Edge, Graph, GraphNode, RuntimeConfig, RuntimeMode, SourceLocation, SourceRate,
 };
@@ -34,7 +36,13 @@ struct RawEdge {
 struct Resolver<'m, 'f> {
     map: &'m SourceMap<'f>,
     diags: Vec<Diagnostic>,
+    /// Suggestions among the graph's own names (ids, outputs), whose number
+    /// grows with the graph: one budget for the whole load.
+    suggest: Suggester,
 }
+
+/// Most names a help line lists ("the nodes are: ...").
+const MAX_LISTED: usize = 20;
 
 impl Resolver<'_, '_> {
     fn push(&mut self, span: Span, key: String, message: String, help: Option<String>) {
@@ -66,7 +74,11 @@ pub(crate) fn resolve(
     overrides: &[ParamOverride],
     diags: Vec<Diagnostic>,
 ) -> Result<Graph, Vec<Diagnostic>> {
-    let mut r = Resolver { map, diags };
+    let mut r = Resolver {
+        map,
+        diags,
+        suggest: Suggester::new(),
+    };
     let base_dir = map.file().parent().map(PathBuf::from).unwrap_or_default();
     let nodes = &raw.nodes;
     let n = nodes.len();
@@ -105,10 +117,20 @@ pub(crate) fn resolve(
     id_list.sort_unstable();
 
     // Overrides of unknown nodes.
+    let mut overrides_of: HashMap<&str, Vec<&ParamOverride>> = HashMap::new();
     for o in overrides {
-        if !ids.contains_key(o.node.as_str()) {
-            let help = did_you_mean(&o.node, id_list.iter().copied())
-                .or_else(|| Some(format!("the nodes are: {}", id_list.join(", "))));
+        if ids.contains_key(o.node.as_str()) {
+            overrides_of.entry(o.node.as_str()).or_default().push(o);
+        } else {
+            let help = r
+                .suggest
+                .did_you_mean(&o.node, id_list.iter().copied())
+                .or_else(|| {
+                    Some(format!(
+                        "the nodes are: {}",
+                        short_list(id_list.iter().copied(), MAX_LISTED)
+                    ))
+                });
             r.push_cli(
                 o.key(),
                 format!("`{}`: no node `{}`", o.key(), o.node),
@@ -168,13 +190,13 @@ pub(crate) fn resolve(
             .id
             .as_ref()
             .is_some_and(|id| ids.get(id.value.as_str()) == Some(&i));
-        let node_overrides: Vec<&ParamOverride> = if owns_id {
-            let id = &node.id.as_ref().unwrap().value;
-            overrides.iter().filter(|o| &o.node == id).collect()
-        } else {
-            Vec::new()
+        let node_overrides: &[&ParamOverride] = match (&node.id, owns_id) {
+            (Some(id), true) => overrides_of
+                .get(id.value.as_str())
+                .map_or(&[], Vec::as_slice),
+            _ => &[],
         };
-        params.push(check_params(&mut r, node, f.as_ref(), &node_overrides));
+        params.push(check_params(&mut r, node, f.as_ref(), node_overrides));
     }
 
     // rate_hz on a node with inputs.
@@ -208,7 +230,8 @@ pub(crate) fn resolve(
                 .map(move |o| format!("{}/{}", id.value, o.name))
         })
         .collect();
-    let nearest_output = |text: &str| did_you_mean(text, all_outputs.iter().map(String::as_str));
+    let nearest_output =
+        |s: &Suggester, text: &str| s.did_you_mean(text, all_outputs.iter().map(String::as_str));
     let mut edges: Vec<RawEdge> = Vec::new();
     let mut inputs_ok = vec![true; n];
     for (i, node) in nodes.iter().enumerate() {
@@ -262,7 +285,7 @@ pub(crate) fn resolve(
                     .and_then(|&p| factories[p].as_ref())
                     .and_then(|f| f.descriptor().outputs.first())
                     .map(|o| format!("did you mean `{}/{}`?", from.value, o.name))
-                    .or_else(|| nearest_output(&from.value));
+                    .or_else(|| nearest_output(&r.suggest, &from.value));
                 r.push(
                     from.span.clone(),
                     key,
@@ -273,8 +296,8 @@ pub(crate) fn resolve(
                 continue;
             };
             let Some(&p) = ids.get(pnode) else {
-                let help = nearest_output(&from.value)
-                    .or_else(|| did_you_mean(pnode, id_list.iter().copied()));
+                let help = nearest_output(&r.suggest, &from.value)
+                    .or_else(|| r.suggest.did_you_mean(pnode, id_list.iter().copied()));
                 r.push(
                     from.span.clone(),
                     key,
@@ -301,7 +324,7 @@ pub(crate) fn resolve(
                     let help = if outs.is_empty() {
                         Some(format!("plugin `{}` is a sink: it has no outputs", pd.name))
                     } else {
-                        nearest_output(&from.value).or_else(|| {
+                        nearest_output(&r.suggest, &from.value).or_else(|| {
                             Some(format!("the outputs of `{pnode}` are: {}", list(&outs)))
                         })
                     };
@@ -332,15 +355,22 @@ pub(crate) fn resolve(
                     continue;
                 }
                 inputs_ok[i] = false;
-                let candidate = nodes.iter().enumerate().find_map(|(j, other)| {
-                    let f = factories[j].as_ref().filter(|_| j != i)?;
-                    let id = other.id.as_ref()?;
-                    f.descriptor()
-                        .outputs
+                // The first compatible output among the first nodes: the
+                // hint must not cost a pass over a huge graph per input.
+                let candidate =
+                    nodes
                         .iter()
-                        .find(|o| port.schema.check_accepts(&o.schema).is_ok())
-                        .map(|o| format!("{}/{}", id.value, o.name))
-                });
+                        .enumerate()
+                        .take(MAX_CANDIDATES)
+                        .find_map(|(j, other)| {
+                            let f = factories[j].as_ref().filter(|_| j != i)?;
+                            let id = other.id.as_ref()?;
+                            f.descriptor()
+                                .outputs
+                                .iter()
+                                .find(|o| port.schema.check_accepts(&o.schema).is_ok())
+                                .map(|o| format!("{}/{}", id.value, o.name))
+                        });
                 let help = match candidate {
                     Some(c) => format!("connect it: `inputs = {{ {} = \"{c}\" }}`", port.name),
                     None => format!("connect it: `inputs = {{ {} = \"node/port\" }}`", port.name),
@@ -360,8 +390,15 @@ pub(crate) fn resolve(
         }
     }
 
+    // Each node's edges, for the passes below (a filter over every edge per
+    // node would be quadratic in the graph's size).
+    let mut edges_of: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (k, e) in edges.iter().enumerate() {
+        edges_of[e.consumer].push(k);
+    }
+
     // Cycles.
-    let in_cycle = report_cycles(&mut r, nodes, &edges);
+    let in_cycle = report_cycles(&mut r, nodes, &edges, &edges_of);
 
     // Topological order (ties in file order); nodes on cycles never get in.
     let topo = topo_order(n, &edges);
@@ -374,7 +411,7 @@ pub(crate) fn resolve(
         let Some(f) = &factories[i] else { continue };
         let d = f.descriptor();
         let mut ok = inputs_ok[i] && !in_cycle[i] && params[i].is_some();
-        for e in edges.iter().filter(|e| e.consumer == i) {
+        for e in edges_of[i].iter().map(|&k| &edges[k]) {
             let Some(given) = outputs[e.producer]
                 .as_ref()
                 .and_then(|o| o.get(&e.from_port))
@@ -463,9 +500,9 @@ pub(crate) fn resolve(
     for (i, node) in nodes.iter().enumerate() {
         let f = factories[i].clone().expect("no diagnostics");
         let d = f.descriptor();
-        let mut inputs: Vec<Edge> = edges
+        let mut inputs: Vec<Edge> = edges_of[i]
             .iter()
-            .filter(|e| e.consumer == i)
+            .map(|&k| &edges[k])
             .map(|e| Edge {
                 port: e.port.clone(),
                 from_node: e.producer,
@@ -650,8 +687,13 @@ fn value_help(spec: &crate::params::ParamSpec, value: &ParamValue) -> Option<Str
 }
 
 /// Reports one cycle per strongly connected component; returns which nodes
-/// are on one.
-fn report_cycles(r: &mut Resolver<'_, '_>, nodes: &[RawNode], edges: &[RawEdge]) -> Vec<bool> {
+/// are on one. `edges_of[i]`: the indices in `edges` of node `i`'s inputs.
+fn report_cycles(
+    r: &mut Resolver<'_, '_>,
+    nodes: &[RawNode],
+    edges: &[RawEdge],
+    edges_of: &[Vec<usize>],
+) -> Vec<bool> {
     let n = nodes.len();
     let mut succ: Vec<Vec<usize>> = vec![Vec::new(); n];
     for e in edges {
@@ -701,9 +743,10 @@ fn report_cycles(r: &mut Resolver<'_, '_>, nodes: &[RawNode], edges: &[RawEdge])
         let label = |i: usize| nodes[i].id.as_ref().map_or("?", |id| id.value.as_str());
         let mut text: Vec<&str> = path.iter().map(|&i| label(i)).collect();
         text.push(label(start));
-        let closing = edges
+        let closing = edges_of[start]
             .iter()
-            .find(|e| e.consumer == start && e.producer == last)
+            .map(|&k| &edges[k])
+            .find(|e| e.producer == last)
             .expect("edge on the path");
         let node = &nodes[start];
         r.push(

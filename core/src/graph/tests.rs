@@ -1074,3 +1074,144 @@ fn byte_sizes_parse_with_binary_and_decimal_units() {
     assert!(parse_bytes("0").is_err());
     assert!(parse_bytes("MiB").is_err());
 }
+
+/// A `src -> any-sink` graph whose nodes have the given ids.
+fn two_nodes(src: &str, sink: &str) -> String {
+    format!(
+        "{HEAD}\n[[node]]\nid = \"{src}\"\nplugin = \"src\"\n\n[[node]]\nid = \"{sink}\"\nplugin = \"any-sink\"\ninputs = {{ tensor = \"{src}/tensor\" }}\n"
+    )
+}
+
+#[test]
+fn a_node_id_of_65536_characters_is_reported_without_a_panic() {
+    // Issue 14: `check` panicked in the edge table ("Formatting argument
+    // out of range": a format width above u16::MAX).
+    let long = "a".repeat(65_536);
+    let g = load(&two_nodes(&long, "sink")).unwrap();
+    let report = check_report(&g);
+    let row = report
+        .lines()
+        .find(|l| l.contains("/tensor  sink/tensor"))
+        .unwrap_or_else(|| panic!("no edge row in the report"));
+    assert!(row.starts_with(&format!("  {long}/tensor  sink/tensor")));
+    // Other rows are padded to the column cap, not to the long id: the
+    // report stays about as large as its text.
+    let edges = report.split("\nedges:\n").nth(1).unwrap();
+    let header = edges.lines().next().unwrap();
+    assert!(header.len() < 200, "{header}");
+    assert!(report.len() < 5 * long.len(), "{}", report.len());
+    // The same id, badly referenced, makes a diagnostic that renders.
+    let bad = two_nodes(&long, "sink").replace(&format!("\"{long}/tensor\""), "\"x/tensor\"");
+    let e = errors(&bad);
+    let text = e.to_string();
+    assert!(text.contains("no node `x`"), "{text}");
+}
+
+#[test]
+fn suggestions_are_capped_in_word_length_and_candidates() {
+    use super::diagnostic::{MAX_CANDIDATES, MAX_SUGGEST_CHARS, Suggester, closest};
+    // Issue 14: a 100,000-character reference against an id of the same
+    // length took 34 s to compare.
+    let id = "b".repeat(100_000);
+    let mut reference = id.clone();
+    reference.replace_range(..1, "c");
+    let t = std::time::Instant::now();
+    assert_eq!(closest(&reference, [id.as_str()]), None);
+    let word = "x".repeat(MAX_SUGGEST_CHARS + 1);
+    assert_eq!(closest(&word, [&word[1..]]), None);
+    // A word at the cap still gets its suggestion.
+    let word = "x".repeat(MAX_SUGGEST_CHARS);
+    assert_eq!(closest(&word, [&word[1..]]), Some(&word[1..]));
+    // Past MAX_CANDIDATES plausible candidates, no more are compared.
+    let mut many: Vec<String> = (0..MAX_CANDIDATES + 10)
+        .map(|i| format!("q{i:08}"))
+        .collect();
+    many.push("target-id".into());
+    let last = many.last().unwrap().clone();
+    let typo = "targt-id";
+    assert_eq!(closest(typo, many.iter().map(String::as_str)), None);
+    assert_eq!(
+        closest(typo, many.iter().rev().map(String::as_str)),
+        Some(last.as_str())
+    );
+    // One budget for a whole load: spent, no more suggestions.
+    let s = Suggester::new();
+    let ids: Vec<String> = (0..MAX_CANDIDATES).map(|i| format!("{i:060}")).collect();
+    let mut answered = 0;
+    for _ in 0..100 {
+        if s.closest(&format!("{:059}", 1), ids.iter().map(String::as_str))
+            .is_some()
+        {
+            answered += 1;
+        }
+    }
+    assert!((1..100).contains(&answered), "{answered}");
+    assert!(t.elapsed().as_secs_f64() < 5.0, "{:?}", t.elapsed());
+
+    // End to end: the graph of the finding loads (with its error) at once.
+    let text = two_nodes(&id, "sink").replace(
+        &format!("\"{id}/tensor\""),
+        &format!("\"{reference}/tensor\""),
+    );
+    let t = std::time::Instant::now();
+    let e = errors(&text);
+    assert!(t.elapsed().as_secs_f64() < 5.0, "{:?}", t.elapsed());
+    let d = find(&e, "no node `c");
+    assert_eq!(d.help, None, "{d}");
+}
+
+/// `n` nodes: a chain `src -> relay x (n/2 - 2) -> any-sink`, then sinks
+/// fed by the source (fan-out), in one file.
+fn big_graph(n: usize) -> String {
+    let mut s = String::from(HEAD);
+    s.push_str("\n[[node]]\nid = \"n0\"\nplugin = \"src\"\nparams = { shape = [2, 2, 2] }\n");
+    let chain = n / 2;
+    for i in 1..chain - 1 {
+        let from = if i == 1 {
+            "n0/tensor".to_string()
+        } else {
+            format!("n{}/out", i - 1)
+        };
+        s.push_str(&format!(
+            "\n[[node]]\nid = \"n{i}\"\nplugin = \"relay\"\nparams = {{ gain = 1.0 }}\ninputs = {{ in = \"{from}\" }}\n"
+        ));
+    }
+    s.push_str(&format!(
+        "\n[[node]]\nid = \"n{}\"\nplugin = \"any-sink\"\ninputs = {{ tensor = \"n{}/out\" }}\n",
+        chain - 1,
+        chain - 2
+    ));
+    for i in chain..n {
+        s.push_str(&format!(
+            "\n[[node]]\nid = \"n{i}\"\nplugin = \"any-sink\"\ninputs = {{ tensor = \"n0/tensor\" }}\n"
+        ));
+    }
+    s
+}
+
+#[test]
+fn loading_and_reporting_are_linear_in_graph_size() {
+    // Issue 14: a 40k-node chain took 17 s, 100k sinks on one source 77 s
+    // (per-node scans of every edge). Four times the nodes must cost about
+    // four times the time (quadratic: sixteen); each size is timed as the
+    // best of three to steady the ratio.
+    let time = |n: usize| {
+        let text = big_graph(n);
+        (0..3)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                let g = load(&text).unwrap();
+                assert_eq!(g.nodes.len(), n);
+                let report = check_report(&g);
+                assert!(report.contains(&format!("{n} nodes")));
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let small = time(5_000);
+    let large = time(20_000);
+    assert!(
+        large < 8.0 * small,
+        "5k nodes: {small:.2} s, 20k nodes: {large:.2} s (linear: 4x, quadratic: 16x)"
+    );
+}
