@@ -406,3 +406,60 @@ fn check_of_a_65536_character_node_id_reports_instead_of_panicking() {
     assert!(out.contains(&format!("{id}/tensor  stats/tensor")), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn a_non_utf8_graph_file_names_its_line_and_byte_offset() {
+    // Issue 14: "stream did not contain valid UTF-8", nothing else.
+    let dir = tempfile::tempdir().unwrap();
+    let g = dir.path().join("graph.toml");
+    let mut bytes = b"[graph]\nname = \"x\"\n\n[[node]]\nid = \"r\xffadar\"\n".to_vec();
+    bytes.extend_from_slice(b"plugin = \"tensor-source\"\n");
+    std::fs::write(&g, bytes).unwrap();
+    for cmd in ["check", "run"] {
+        let o = radarflow().arg(cmd).arg(&g).output().unwrap();
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("is not valid UTF-8: byte 0xff at byte offset 36"),
+            "{cmd}: {err}"
+        );
+        assert!(err.contains("graph.toml:5:8"), "{cmd}: {err}");
+    }
+}
+
+#[test]
+fn check_and_run_refuse_non_finite_float_params() {
+    // Issue 14: `--set gain.scale=nan` (and inf) passed `check` and `run`.
+    let dir = tempfile::tempdir().unwrap();
+    for (value, shown) in [("nan", "NaN"), ("inf", "inf"), ("-inf", "-inf")] {
+        for cmd in ["check", "run"] {
+            let o = radarflow()
+                .args([cmd, "graphs/demo.toml", "--set"])
+                .arg(format!("gain.scale={value}"))
+                .current_dir(env!("CARGO_MANIFEST_DIR"))
+                .env("TMPDIR", dir.path())
+                .output()
+                .unwrap();
+            let (_, err) = text(&o);
+            assert_eq!(o.status.code(), Some(2), "{cmd} {value}: {err}");
+            assert!(
+                err.contains(&format!(
+                    "`--set gain.scale`: param `scale` must be a finite number, found `{shown}`"
+                )),
+                "{cmd} {value}: {err}"
+            );
+        }
+    }
+    // In the file: the node, the param and the line.
+    let text_in = std::fs::read_to_string("graphs/demo.toml")
+        .unwrap()
+        .replace("scale = 0.5", "scale = inf");
+    let g = write_graph(dir.path(), &text_in);
+    let o = radarflow().arg("check").arg(&g).output().unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("node `gain`: param `scale` must be a finite number, found `inf`"),
+        "{err}"
+    );
+}

@@ -177,6 +177,22 @@ impl ParamSpec {
                 value.type_name()
             )
         })?;
+        // NaN and infinities pass every range test a plugin is likely to
+        // write (`x < 0.0` is false for NaN) and poison what they touch:
+        // refused for every float param.
+        let floats: &[ParamValue] = match &v {
+            ParamValue::List(items) => items,
+            one => std::slice::from_ref(one),
+        };
+        if let Some(bad) = floats.iter().find_map(|x| match x {
+            ParamValue::Float(x) if !x.is_finite() => Some(*x),
+            _ => None,
+        }) {
+            return Err(format!(
+                "param `{}` must be a finite number, found `{bad}`",
+                self.name
+            ));
+        }
         if !self.choices.is_empty()
             && let ParamValue::String(s) = &v
             && !self.choices.iter().any(|c| c == s)
@@ -392,6 +408,39 @@ mod tests {
                 .contains("outside 0..=1")
         );
         assert!(rate.check(&ParamValue::Float(0.5)).is_ok());
+    }
+
+    #[test]
+    fn non_finite_floats_are_refused_alone_and_in_lists() {
+        // Issue 14: `gain.scale=nan`, `max_range=inf` were accepted.
+        let scale = ParamSpec::required("scale", ParamKind::Float, "");
+        for (x, shown) in [
+            (f64::NAN, "NaN"),
+            (f64::INFINITY, "inf"),
+            (f64::NEG_INFINITY, "-inf"),
+        ] {
+            let e = scale.check(&ParamValue::Float(x)).unwrap_err();
+            assert_eq!(
+                e,
+                format!("param `scale` must be a finite number, found `{shown}`")
+            );
+        }
+        assert!(scale.check(&ParamValue::Float(-1e300)).is_ok());
+        let list = ParamSpec::required("extrinsics", ParamKind::FloatList, "");
+        let e = list
+            .check(&ParamValue::List(vec![
+                ParamValue::Float(1.0),
+                ParamValue::Float(f64::NAN),
+            ]))
+            .unwrap_err();
+        assert!(e.contains("`extrinsics` must be a finite number"), "{e}");
+        // Ranged params too (NaN is in no range, but said so plainly).
+        let p = ParamSpec::required("p", ParamKind::Float, "").with_range(0.0, 1.0);
+        assert!(
+            p.check(&ParamValue::Float(f64::NAN))
+                .unwrap_err()
+                .contains("finite")
+        );
     }
 
     #[test]

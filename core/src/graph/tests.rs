@@ -1215,3 +1215,51 @@ fn loading_and_reporting_are_linear_in_graph_size() {
         "5k nodes: {small:.2} s, 20k nodes: {large:.2} s (linear: 4x, quadratic: 16x)"
     );
 }
+
+#[test]
+fn non_utf8_graph_files_name_the_line_and_byte_offset() {
+    // Issue 14: "stream did not contain valid UTF-8", no line or offset.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("latin1.toml");
+    let mut bytes = b"[graph]\nname = \"demo\"\ndescription = \"caf".to_vec();
+    bytes.push(0xe9); // Latin-1 `é`
+    bytes.extend_from_slice(b"\"\n");
+    std::fs::write(&path, &bytes).unwrap();
+    let e = load_graph(&path, &mut registry(), &[]).unwrap_err();
+    assert_eq!(e.len(), 1, "{e}");
+    let d = &e.diagnostics[0];
+    assert_eq!((d.line, d.column), (3, 19), "{d}");
+    assert!(
+        d.message
+            .contains("is not valid UTF-8: byte 0xe9 at byte offset 40"),
+        "{d}"
+    );
+    let text = e.to_string();
+    assert!(text.contains("latin1.toml:3:19"), "{text}");
+    assert!(text.contains("3 | description = \"caf"), "{text}");
+}
+
+#[test]
+fn non_finite_float_params_are_refused_with_node_param_and_value() {
+    // Issue 14: `check` and `run` accepted NaN and inf floats.
+    let text = format!(
+        "{HEAD}\n[[node]]\nid = \"radar\"\nplugin = \"src\"\nparams = {{ shape = [2, 2, 2] }}\n\n[[node]]\nid = \"gain\"\nplugin = \"relay\"\nparams = {{ gain = nan }}\ninputs = {{ in = \"radar/tensor\" }}\n"
+    );
+    let e = errors(&text);
+    let d = find(&e, "must be a finite number");
+    assert_eq!(
+        d.message,
+        "node `gain`: param `gain` must be a finite number, found `NaN`"
+    );
+    assert_at(d, 12, 19, "node \"gain\" params.gain");
+    // From `--set`: the override is named.
+    let ok = text.replace("gain = nan", "gain = 1.0");
+    let o = ParamOverride::parse("gain.gain=inf").unwrap();
+    let e = load_with(&ok, &[o]).unwrap_err();
+    let d = find(&e, "must be a finite number");
+    assert_eq!(
+        d.message,
+        "`--set gain.gain`: param `gain` must be a finite number, found `inf`"
+    );
+    assert_eq!(d.key, "--set gain.gain");
+}
