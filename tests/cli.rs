@@ -463,3 +463,57 @@ fn check_and_run_refuse_non_finite_float_params() {
         "{err}"
     );
 }
+
+#[test]
+fn check_and_run_refuse_a_min_range_bin_past_the_volume() {
+    // Issue 14: `min_range_bin=100000` (cfar) silently detected nothing.
+    let dir = tempfile::tempdir().unwrap();
+    for cmd in ["check", "run"] {
+        let o = radarflow()
+            .args([
+                cmd,
+                "graphs/cfar_depth.toml",
+                "--set",
+                "depth.min_range_bin=100000",
+            ])
+            .env("TMPDIR", dir.path())
+            .output()
+            .unwrap();
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("node `depth`: plugin `cfar` cannot work out its outputs: param `min_range_bin` = 100000 leaves no range bin to test: the input volume has 128 range bins"),
+            "{cmd}: {err}"
+        );
+    }
+}
+
+#[test]
+fn check_runs_the_param_checks_that_run_runs() {
+    // Issue 14: `check` accepted what `run` rejected at once (extrinsics of
+    // the wrong length, a zero quaternion).
+    for value in ["[1, 2]", "[0, 0, 0, 0, 0, 0, 0]"] {
+        let o = radarflow()
+            .args(["check", "graphs/doppler_velocity.toml", "--set"])
+            .arg(format!("lsq.extrinsics={value}"))
+            .output()
+            .unwrap();
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{value}: {err}");
+        assert!(
+            err.contains("node `lsq`: plugin `doppler-velocity-imu` cannot work out its outputs:"),
+            "{value}: {err}"
+        );
+    }
+    // affine: a finite f64 that is an infinite f32.
+    let o = radarflow()
+        .args(["check", "graphs/demo.toml", "--set", "gain.scale=1e300"])
+        .output()
+        .unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("param `scale` must be a finite 32-bit float"),
+        "{err}"
+    );
+}

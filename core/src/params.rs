@@ -320,6 +320,19 @@ impl Params {
         }
     }
 
+    /// A float parameter for `f32` arithmetic: finite, and no larger than
+    /// `f32::MAX` (a `1e300` would become infinity in the cast).
+    pub fn f32(&self, name: &str) -> Result<f32, ParamError> {
+        let x = self.f64(name)?;
+        if !x.is_finite() || x.abs() > f64::from(f32::MAX) {
+            return Err(ParamError(format!(
+                "param `{name}` must be a finite 32-bit float (|x| <= {:e}), found {x}",
+                f32::MAX
+            )));
+        }
+        Ok(x as f32)
+    }
+
     /// A string parameter.
     pub fn str(&self, name: &str) -> Result<&str, ParamError> {
         match self.need(name)? {
@@ -453,6 +466,9 @@ mod tests {
             )
             .with("name", ParamValue::String("a".into()));
         assert_eq!(p.usize("n").unwrap(), 3);
+        assert_eq!(p.f32("n").unwrap(), 3.0);
+        let big = Params::new().with("x", ParamValue::Float(1e300));
+        assert!(big.f32("x").unwrap_err().0.contains("finite 32-bit float"));
         assert_eq!(p.f64("n").unwrap(), 3.0);
         assert_eq!(p.usize_list("shape").unwrap(), vec![2, 4]);
         assert!(p.int("name").is_err());

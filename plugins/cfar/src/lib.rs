@@ -72,6 +72,38 @@ fn config_from(params: &Params) -> Result<CfarConfig, String> {
     })
 }
 
+/// Extent of the input volume's axis `name` (`elevation`, `azimuth`,
+/// `range`), when the producer's schema fixes it.
+fn input_dim(inputs: &PortSchemas, name: &str) -> Option<usize> {
+    let t = inputs.get("radar")?.tensor(name)?;
+    t.shape.concrete().and_then(|s| s.first().copied())
+}
+
+/// `min_range_bin` against the volume's range bins: at or past the last,
+/// no cell is tested and the node detects nothing, frame after frame.
+fn check_range_bins(min_range_bin: usize, range_bins: usize) -> Result<(), String> {
+    if min_range_bin >= range_bins {
+        return Err(format!(
+            "param `min_range_bin` = {min_range_bin} leaves no range bin to test: the input volume has {range_bins} range bins (use 0..{range_bins})"
+        ));
+    }
+    Ok(())
+}
+
+/// Every param check of the node, against its input schemas where they fix
+/// the volume's size: the one function both `output_schemas` (what
+/// `radarflow check` runs) and `new` (what `run` runs) call, so that check
+/// refuses all that run would.
+fn validate(params: &Params, inputs: &PortSchemas) -> Result<Cfar, String> {
+    let cfar = Cfar::new(config_from(params)?)?;
+    if let Some(nr) = input_dim(inputs, "range") {
+        check_range_bins(cfar.config().min_range_bin, nr)?;
+    }
+    params.usize("threads").map_err(|e| e.0)?;
+    params.f32("empty_depth").map_err(|e| e.0)?;
+    Ok(cfar)
+}
+
 fn int_list(v: &[i64]) -> ParamValue {
     ParamValue::List(v.iter().map(|&x| ParamValue::Int(x)).collect())
 }
@@ -102,11 +134,8 @@ impl Plugin for CfarNode {
     }
 
     fn output_schemas(params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        Cfar::new(config_from(params)?)?;
-        let dim = |name: &str| -> Option<usize> {
-            let t = inputs.get("radar")?.tensor(name)?;
-            t.shape.concrete().and_then(|s| s.first().copied())
-        };
+        validate(params, inputs)?;
+        let dim = |name: &str| input_dim(inputs, name);
         let (e, a, r) = (dim("elevation"), dim("azimuth"), dim("range"));
         // Room for every cell; a volume of unknown size gets the cascade's
         // full 32 x 128 x 128.
@@ -117,9 +146,8 @@ impl Plugin for CfarNode {
         ]))
     }
 
-    fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
-        let cfar =
-            Cfar::new(config_from(params).map_err(PluginError::new)?).map_err(PluginError::new)?;
+    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let cfar = validate(params, &ctx.input_schemas).map_err(PluginError::new)?;
         let threads = match params.usize("threads")? {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,
@@ -127,7 +155,7 @@ impl Plugin for CfarNode {
         Ok(CfarNode {
             cfar,
             threads,
-            empty: params.f64("empty_depth")? as f32,
+            empty: params.f32("empty_depth")?,
             hits: Vec::new(),
             depth: Vec::new(),
             valid: Vec::new(),
@@ -139,6 +167,8 @@ impl Plugin for CfarNode {
         let vol = RadarVolume::view(radar)?;
         let dims = vol.dims();
         let (ne, na, _) = dims;
+        // A producer whose schema left the range axis open is checked here.
+        check_range_bins(self.cfar.config().min_range_bin, dims.2).map_err(PluginError::new)?;
         self.cfar
             .detect(vol.heat(), 2, dims, self.threads, &mut self.hits);
 
@@ -202,6 +232,50 @@ mod tests {
         first_peak_depth(&hits, (1, 3, 4), &range, 10.0, &mut d, &mut v);
         assert_eq!(d, [1.0, 10.0, 1.5]);
         assert_eq!(v, [1, 0, 1]);
+    }
+
+    fn defaults() -> Params {
+        let mut p = Params::new();
+        for s in CfarNode::descriptor().params {
+            if let Some(d) = s.default.clone() {
+                p.insert(&s.name, d);
+            }
+        }
+        p
+    }
+
+    #[test]
+    fn a_min_range_bin_past_the_volume_is_refused_by_check_and_by_new() {
+        // Issue 14: `min_range_bin=100000` silently detected nothing.
+        let mut p = defaults();
+        p.insert("min_range_bin", ParamValue::Int(100_000));
+        let inputs = PortSchemas::from([(
+            "radar".to_string(),
+            RadarVolume::schema(Some(4), Some(8), Some(128)),
+        )]);
+        let want = "param `min_range_bin` = 100000 leaves no range bin to test: the input volume has 128 range bins";
+        let e = CfarNode::output_schemas(&p, &inputs).unwrap_err();
+        assert!(e.contains(want), "{e}");
+        let ctx = NodeContext {
+            node_id: "cfar".into(),
+            graph_dir: ".".into(),
+            input_schemas: inputs.clone(),
+            output_schemas: PortSchemas::new(),
+        };
+        let e = CfarNode::new(&p, &ctx).err().expect("refused");
+        assert!(e.to_string().contains(want), "{e}");
+        // The last bin is still a bin to test; an open range axis is left
+        // to the first frame.
+        p.insert("min_range_bin", ParamValue::Int(127));
+        assert!(CfarNode::output_schemas(&p, &inputs).is_ok());
+        p.insert("min_range_bin", ParamValue::Int(100_000));
+        let open =
+            PortSchemas::from([("radar".to_string(), RadarVolume::schema(None, None, None))]);
+        assert!(CfarNode::output_schemas(&p, &open).is_ok());
+        assert_eq!(
+            check_range_bins(128, 128).unwrap_err(),
+            "param `min_range_bin` = 128 leaves no range bin to test: the input volume has 128 range bins (use 0..128)"
+        );
     }
 
     #[test]

@@ -73,6 +73,27 @@ fn config_from(params: &Params) -> Result<EstimatorConfig, PluginError> {
     })
 }
 
+impl<const IMU: bool> DopplerVelocityNode<IMU> {
+    /// The node, every param checked: the one function both
+    /// `output_schemas` (`radarflow check`) and `new` (`run`) call.
+    fn from_params(params: &Params) -> Result<Self, PluginError> {
+        let estimator = VelocityEstimator::new(config_from(params)?)
+            .map_err(|e| PluginError::new(e.to_string()))?;
+        let convention =
+            DopplerConvention::new(params.f64("doppler_sign")?, params.f64("doppler_scale")?)
+                .map_err(|e| PluginError::new(e.to_string()))?;
+        let extrinsics = Extrinsics::from_values(&params.f64_list("extrinsics")?)
+            .map_err(|e| PluginError::new(e.to_string()))?;
+        Ok(DopplerVelocityNode {
+            estimator,
+            convention,
+            extrinsics,
+            seed: params.int("seed")? as u64,
+            measurements: Vec::new(),
+        })
+    }
+}
+
 impl<const IMU: bool> Plugin for DopplerVelocityNode<IMU> {
     fn descriptor() -> PluginDescriptor {
         let d = EstimatorConfig::default();
@@ -146,21 +167,14 @@ impl<const IMU: bool> Plugin for DopplerVelocityNode<IMU> {
         ))
     }
 
+    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        // The checks `new` runs, so `radarflow check` refuses what `run` would.
+        Self::from_params(params).map_err(|e| e.message().to_string())?;
+        Ok(Self::descriptor().declared_outputs())
+    }
+
     fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
-        let estimator = VelocityEstimator::new(config_from(params)?)
-            .map_err(|e| PluginError::new(e.to_string()))?;
-        let convention =
-            DopplerConvention::new(params.f64("doppler_sign")?, params.f64("doppler_scale")?)
-                .map_err(|e| PluginError::new(e.to_string()))?;
-        let extrinsics = Extrinsics::from_values(&params.f64_list("extrinsics")?)
-            .map_err(|e| PluginError::new(e.to_string()))?;
-        Ok(DopplerVelocityNode {
-            estimator,
-            convention,
-            extrinsics,
-            seed: params.int("seed")? as u64,
-            measurements: Vec::new(),
-        })
+        Self::from_params(params)
     }
 
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {

@@ -96,7 +96,9 @@ impl Plugin for LidarDepth {
             .output(PortSpec::new("depth", DepthImage::schema(None, None), "depth image [elev, azim]"))
     }
 
-    fn output_schemas(_params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+    fn output_schemas(params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        // The param check `new` runs, so `radarflow check` refuses it too.
+        params.f32("empty_depth").map_err(|e| e.0)?;
         let dim = |name: &str| -> Option<usize> {
             let t = inputs.get("radar")?.tensor(name)?;
             t.shape.concrete().and_then(|s| s.first().copied())
@@ -109,7 +111,7 @@ impl Plugin for LidarDepth {
 
     fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
         Ok(LidarDepth {
-            empty: params.f64("empty_depth")? as f32,
+            empty: params.f32("empty_depth")?,
             mask: Vec::new(),
         })
     }

@@ -22,6 +22,29 @@ pub struct NoisyOdometry {
     odometry: DriftingOdometry,
 }
 
+/// The drift model's params, checked: the one function both
+/// `output_schemas` (`radarflow check`) and `new` (`run`) call.
+fn drift_params(params: &Params) -> Result<DriftParams, PluginError> {
+    let noise = |name: &str| -> Result<f64, PluginError> {
+        let v = params.f64(name)?;
+        if v < 0.0 {
+            return Err(PluginError::new(format!(
+                "param `{name}` must be >= 0, found {v}"
+            )));
+        }
+        Ok(v)
+    };
+    Ok(DriftParams {
+        scale_bias: params.f64("scale_bias")?,
+        yaw_bias_per_metre: params.f64("yaw_bias_per_metre")?,
+        rotation_scale_bias: params.f64("rotation_scale_bias")?,
+        bias_random_walk: noise("bias_random_walk")?,
+        translation_noise: noise("translation_noise")?,
+        rotation_noise: noise("rotation_noise")?,
+        seed: params.int("seed")? as u64,
+    })
+}
+
 fn float(name: &str, default: f64, doc: &str) -> ParamSpec {
     ParamSpec::optional(name, ParamKind::Float, ParamValue::Float(default), doc)
         .with_range(-1e3, 1e3)
@@ -94,27 +117,15 @@ impl Plugin for NoisyOdometry {
         ))
     }
 
+    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        // The checks `new` runs, so `radarflow check` refuses what `run` would.
+        drift_params(params).map_err(|e| e.message().to_string())?;
+        Ok(Self::descriptor().declared_outputs())
+    }
+
     fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
-        let noise = |name: &str| -> Result<f64, PluginError> {
-            let v = params.f64(name)?;
-            if v < 0.0 {
-                return Err(PluginError::new(format!(
-                    "param `{name}` must be >= 0, found {v}"
-                )));
-            }
-            Ok(v)
-        };
-        let drift = DriftParams {
-            scale_bias: params.f64("scale_bias")?,
-            yaw_bias_per_metre: params.f64("yaw_bias_per_metre")?,
-            rotation_scale_bias: params.f64("rotation_scale_bias")?,
-            bias_random_walk: noise("bias_random_walk")?,
-            translation_noise: noise("translation_noise")?,
-            rotation_noise: noise("rotation_noise")?,
-            seed: params.int("seed")? as u64,
-        };
         Ok(NoisyOdometry {
-            odometry: DriftingOdometry::new(drift),
+            odometry: DriftingOdometry::new(drift_params(params)?),
         })
     }
 

@@ -50,6 +50,44 @@ fn elevation_range(params: &Params) -> Result<Range<usize>, String> {
     }
 }
 
+/// The node's settings, read and checked from its params.
+struct Settings {
+    kind: SceneKind,
+    seed: u64,
+    options: SimOptions,
+    threads: usize,
+    frames: u64,
+    elev: Range<usize>,
+}
+
+/// Every param check of the node: the one function both `output_schemas`
+/// (what `radarflow check` runs) and `new` (what `run` runs) call, so that
+/// check refuses all that run would.
+fn settings(params: &Params) -> Result<Settings, String> {
+    let p = |e: radarflow_core::params::ParamError| e.0;
+    let kind: SceneKind = params.str("scene").map_err(p)?.parse()?;
+    let seed = params.int("seed").map_err(p)?;
+    let seed =
+        u64::try_from(seed).map_err(|_| format!("param `seed` must be >= 0, found {seed}"))?;
+    let mut options = SimOptions::default();
+    options.radar.noise_sigma = params.f64("noise_sigma").map_err(p)?;
+    options.radar.reflectivity_scale = params.f64("reflectivity_scale").map_err(p)?;
+    options.radar.multipath_gain = params.f64("multipath_gain").map_err(p)?;
+    options.radar.speckle = params.f64("speckle").map_err(p)?;
+    options.radar.channel_phase_error_deg = params.f64("channel_phase_error_deg").map_err(p)?;
+    options.radar.channel_gain_error_db = params.f64("channel_gain_error_db").map_err(p)?;
+    options.movers = params.usize("movers").map_err(p)?;
+    let threads = params.usize("threads").map_err(p)?;
+    Ok(Settings {
+        kind,
+        seed,
+        options,
+        threads,
+        frames: params.usize("frames").map_err(p)? as u64,
+        elev: elevation_range(params)?,
+    })
+}
+
 fn imu_schema() -> PortSchema {
     PortSchema::tensors(vec![
         TensorSchema::new("accel", DType::F64, Shape::fixed(&[3])),
@@ -214,7 +252,7 @@ impl Plugin for SimSource {
     }
 
     fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        let e = elevation_range(params)?;
+        let e = settings(params)?.elev;
         let mut out = Self::descriptor().declared_outputs();
         out.insert(
             "radar".into(),
@@ -224,26 +262,17 @@ impl Plugin for SimSource {
     }
 
     fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
-        let kind: SceneKind = params.str("scene")?.parse()?;
-        let seed = params.int("seed")? as u64;
-        let mut options = SimOptions::default();
-        options.radar.noise_sigma = params.f64("noise_sigma")?;
-        options.radar.reflectivity_scale = params.f64("reflectivity_scale")?;
-        options.radar.multipath_gain = params.f64("multipath_gain")?;
-        options.radar.speckle = params.f64("speckle")?;
-        options.radar.channel_phase_error_deg = params.f64("channel_phase_error_deg")?;
-        options.radar.channel_gain_error_db = params.f64("channel_gain_error_db")?;
-        options.movers = params.usize("movers")?;
-        let sim = Simulator::new(kind, seed, &options)?;
-        let threads = match params.usize("threads")? {
+        let s = settings(params).map_err(PluginError::new)?;
+        let sim = Simulator::new(s.kind, s.seed, &s.options)?;
+        let threads = match s.threads {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,
         };
         Ok(SimSource {
             sim,
-            frames: params.usize("frames")? as u64,
+            frames: s.frames,
             sent: 0,
-            elev: elevation_range(params)?,
+            elev: s.elev,
             threads,
         })
     }
