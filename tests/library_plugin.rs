@@ -199,3 +199,89 @@ fn a_plugin_found_by_name_through_radarflow_plugin_path() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(sums(dir.path())[0], 42.0);
 }
+
+// ---- Plugin load failures (issue 14) ----
+
+#[test]
+fn libraries_that_fail_to_load_are_named_when_a_plugin_is_unknown() {
+    // Issue 14: a library in a plugin folder that failed to load (ABI or
+    // layout mismatch, no entry symbol) was skipped without a word by check
+    // and run, and the user read "unknown plugin ... did you mean ...?".
+    let bad = build(
+        "tests/fixtures/bad-abi-plugin/Cargo.toml",
+        "radarflow_test_bad_abi",
+    );
+    let no_entry = build(
+        "tests/fixtures/no-entry-plugin/Cargo.toml",
+        "radarflow_test_no_entry",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let plugins = dir.path().join("plugins");
+    std::fs::create_dir(&plugins).unwrap();
+    std::fs::copy(&bad, plugins.join("libbad_abi.so")).unwrap();
+    std::fs::copy(&no_entry, plugins.join("libno_entry.so")).unwrap();
+    std::fs::write(
+        dir.path().join("g.toml"),
+        graph(
+            "gain",
+            "gain = 2.0",
+            "[runtime]\nplugin_path = [\"plugins\"]\n",
+        ),
+    )
+    .unwrap();
+    for cmd in ["check", "run"] {
+        let o = radarflow(&[cmd, "g.toml"], dir.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
+        assert!(err.contains("unknown plugin `gain`"), "{cmd}: {err}");
+        assert!(
+            err.contains("2 plugin libraries on the plugin path failed to load"),
+            "{cmd}: {err}"
+        );
+        assert!(
+            err.contains("libbad_abi.so was built for radarflow plugin ABI v999"),
+            "{cmd}: {err}"
+        );
+        assert!(
+            err.contains("libno_entry.so is not a radarflow plugin: no symbol"),
+            "{cmd}: {err}"
+        );
+        assert!(
+            err.contains("rebuild it against this radarflow"),
+            "{cmd}: {err}"
+        );
+    }
+}
+
+#[test]
+fn a_missing_plugin_path_folder_and_a_mistyped_library_path_are_explained() {
+    // Issue 14: a `plugin_path` folder that does not exist was ignored; a
+    // mistyped `.so` path said only "dlopen failed".
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("g.toml"),
+        graph(
+            "./libgian.so",
+            "gain = 2.0",
+            "[runtime]\nplugin_path = [\"plugns\"]\n",
+        ),
+    )
+    .unwrap();
+    for cmd in ["check", "run"] {
+        let o = radarflow(&[cmd, "g.toml"], dir.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("[runtime]: plugin_path folder \"plugns\"")
+                && err.contains("plugns) cannot be read: No such file or directory"),
+            "{cmd}: {err}"
+        );
+        assert!(
+            err.contains("libgian.so: dlopen failed:")
+                && err.contains(
+                    "libgian.so: cannot open shared object file: No such file or directory"
+                ),
+            "{cmd}: {err}"
+        );
+    }
+}

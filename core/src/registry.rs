@@ -25,6 +25,9 @@ pub enum ResolveError {
         name: String,
         /// Every plugin name that is known.
         known: Vec<String>,
+        /// The libraries of the search path that failed to load: one of
+        /// them may be the plugin asked for (built for another ABI, say).
+        failed: Vec<LoadError>,
     },
     /// The shared library at a path could not be loaded.
     Load(LoadError),
@@ -33,17 +36,45 @@ pub enum ResolveError {
 impl std::fmt::Display for ResolveError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            ResolveError::UnknownName { name, known } => write!(
-                f,
-                "unknown plugin `{name}` (known plugins: {})",
-                known.join(", ")
-            ),
+            ResolveError::UnknownName {
+                name,
+                known,
+                failed,
+            } => {
+                write!(
+                    f,
+                    "unknown plugin `{name}` (known plugins: {})",
+                    known.join(", ")
+                )?;
+                if !failed.is_empty() {
+                    write!(f, "; {}", failed_text(failed))?;
+                }
+                Ok(())
+            }
             ResolveError::Load(e) => write!(f, "{e}"),
         }
     }
 }
 
-impl std::error::Error for ResolveError {}
+impl std::error::Error for ResolveError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ResolveError::UnknownName { .. } => None,
+            ResolveError::Load(e) => Some(e),
+        }
+    }
+}
+
+/// `N plugin libraries on the plugin path failed to load: reason; reason`.
+pub fn failed_text(failed: &[LoadError]) -> String {
+    let reasons: Vec<String> = failed.iter().map(|e| e.to_string()).collect();
+    format!(
+        "{} plugin librar{} on the plugin path failed to load: {}",
+        failed.len(),
+        if failed.len() == 1 { "y" } else { "ies" },
+        reasons.join("; ")
+    )
+}
 
 /// Whether a `plugin =` value is a library path rather than a name.
 pub fn is_library_path(reference: &str) -> bool {
@@ -172,7 +203,17 @@ impl PluginRegistry {
         Err(ResolveError::UnknownName {
             name: reference.to_string(),
             known: self.known_names(),
+            failed: self.load_failures(),
         })
+    }
+
+    /// Why each library of the search path that does not load failed, in
+    /// search-path order.
+    pub fn load_failures(&self) -> Vec<LoadError> {
+        self.scan()
+            .into_iter()
+            .filter_map(|(_, r)| r.err())
+            .collect()
     }
 
     /// Names of the linked-in plugins and of those on the search path.

@@ -111,6 +111,23 @@ impl fmt::Display for LoadError {
 
 impl std::error::Error for LoadError {}
 
+/// An error's text followed by its sources': libloading says only "dlopen
+/// failed" and keeps the OS's reason ("cannot open shared object file: No
+/// such file or directory") in its source.
+fn with_sources(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut next = e.source();
+    while let Some(s) = next {
+        let part = s.to_string();
+        if !text.contains(&part) {
+            text.push_str(": ");
+            text.push_str(&part);
+        }
+        next = s.source();
+    }
+    text
+}
+
 /// Checks a plugin's ABI version.
 pub(crate) fn check_version(path: &Path, abi_version: u32) -> Result<(), LoadError> {
     if abi_version != ABI_VERSION {
@@ -148,7 +165,7 @@ pub fn load_library(path: &Path) -> Result<Arc<dyn PluginFactory>, LoadError> {
     // code the user chose to run in this process, trusted by design.
     let library = unsafe { libloading::Library::new(path) }.map_err(|e| LoadError::Open {
         path: shown(),
-        reason: e.to_string(),
+        reason: with_sources(&e),
     })?;
     // Never unloaded (module docs): leak it before anything can run.
     let library: &'static libloading::Library = Box::leak(Box::new(library));
@@ -722,6 +739,20 @@ unsafe extern "C" fn host_release(handle: *const c_void) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_missing_library_gives_the_os_reason() {
+        // Issue 14: a mistyped `.so` path said only "dlopen failed".
+        let e = load_library(Path::new("/nonexistent/radarflow/libnope.so"))
+            .err()
+            .expect("no such library");
+        let text = e.to_string();
+        assert!(
+            text.starts_with("cannot load plugin library /nonexistent/radarflow/libnope.so: "),
+            "{text}"
+        );
+        assert!(text.contains("No such file or directory"), "{text}");
+    }
 
     #[test]
     fn a_wrong_fingerprint_is_refused_naming_the_library() {

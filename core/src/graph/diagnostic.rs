@@ -289,7 +289,7 @@ pub(crate) const MAX_CANDIDATES: usize = 1_000;
 /// Most comparison work, in edit-distance table cells, that the suggestions
 /// of one graph load may cost together: a graph with 100,000 mistyped
 /// references gets suggestions for the first ones and plain errors after.
-pub(crate) const SUGGEST_BUDGET_CELLS: usize = 20_000_000;
+pub(crate) const SUGGEST_BUDGET_CELLS: usize = 4_000_000;
 
 /// "Did you mean" with a budget shared by every suggestion of one load, so
 /// that suggestions cost at most [`SUGGEST_BUDGET_CELLS`] whatever the graph.

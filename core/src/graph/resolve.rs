@@ -15,7 +15,7 @@ use super::parse::{RawGraph, RawNode, Span};
 use crate::node::PluginFactory;
 use crate::params::{ParamValue, Params};
 use crate::plugin::PortSchemas;
-use crate::registry::{PluginRegistry, ResolveError};
+use crate::registry::{PluginRegistry, ResolveError, failed_text};
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap, HashMap};
 use std::path::PathBuf;
@@ -89,6 +89,24 @@ pub(crate) fn resolve(
         .iter()
         .map(|p| base_dir.join(&p.value))
         .collect();
+    // A folder that is not there finds no plugin: an error, not a silence.
+    for (p, dir) in raw.plugin_path.iter().zip(&plugin_path) {
+        let problem = match std::fs::metadata(dir) {
+            Ok(m) if m.is_dir() => continue,
+            Ok(_) => "is not a folder".to_string(),
+            Err(e) => format!("cannot be read: {e}"),
+        };
+        r.push(
+            p.span.clone(),
+            "runtime.plugin_path".into(),
+            format!(
+                "[runtime]: plugin_path folder {:?} ({}) {problem}",
+                p.value,
+                dir.display()
+            ),
+            Some("plugin_path folders are relative to the graph file's folder".into()),
+        );
+    }
     registry.prepend_search_path(plugin_path.clone());
 
     // Ids: the first node with an id owns it.
@@ -153,18 +171,34 @@ pub(crate) fn resolve(
             .clone();
         match res {
             Ok(f) => factories.push(Some(f)),
-            Err(ResolveError::UnknownName { name, known }) => {
+            Err(ResolveError::UnknownName {
+                name,
+                known,
+                failed,
+            }) => {
                 let known_text = if known.is_empty() {
                     "no plugins are registered".to_string()
                 } else {
                     format!("known plugins: {}", known.join(", "))
                 };
-                r.push(
-                    p.span.clone(),
-                    node.key("plugin"),
-                    format!("{}: unknown plugin `{name}` ({known_text})", node.label()),
-                    did_you_mean(&name, known.iter().map(String::as_str)),
-                );
+                // A library that failed to load may be the plugin asked
+                // for: say so before suggesting another name.
+                let mut message =
+                    format!("{}: unknown plugin `{name}` ({known_text})", node.label());
+                if !failed.is_empty() {
+                    message.push_str("; ");
+                    message.push_str(&failed_text(&failed));
+                }
+                let help = if failed.is_empty() {
+                    did_you_mean(&name, known.iter().map(String::as_str))
+                } else {
+                    Some(format!(
+                        "if `{name}` is one of the libraries that failed to load, rebuild it against this radarflow{}",
+                        did_you_mean(&name, known.iter().map(String::as_str))
+                            .map_or(String::new(), |d| format!("; else {d}"))
+                    ))
+                };
+                r.push(p.span.clone(), node.key("plugin"), message, help);
                 factories.push(None);
             }
             Err(ResolveError::Load(e)) => {

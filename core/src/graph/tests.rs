@@ -631,17 +631,42 @@ fn runtime_table_and_plugin_path_are_read() {
     let text = format!(
         "{HEAD}[runtime]\nmode = \"processes\"\nplugin_path = [\"plugins/lib\"]\nlog_level = \"debug\"\n\n[[node]]\nid = \"radar\"\nplugin = \"src\"\nisolate = true\nsync = \"latest\"\n"
     );
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("graphs/demo.toml");
+    let lib = dir.path().join("graphs/plugins/lib");
+    std::fs::create_dir_all(&lib).unwrap();
     let mut reg = registry();
-    let g = load_graph_str(&text, Path::new(FILE), &mut reg, &[]).unwrap();
+    let g = load_graph_str(&text, &file, &mut reg, &[]).unwrap();
     assert_eq!(g.runtime.mode, RuntimeMode::Processes);
     assert_eq!(g.runtime.log_level, "debug");
-    assert_eq!(
-        g.runtime.plugin_path,
-        vec![Path::new("graphs/plugins/lib").to_path_buf()]
-    );
-    assert_eq!(reg.search_path()[0], Path::new("graphs/plugins/lib"));
+    assert_eq!(g.runtime.plugin_path, vec![lib.clone()]);
+    assert_eq!(reg.search_path()[0], lib);
     assert!(g.nodes[0].isolate);
     assert_eq!(g.nodes[0].sync, SyncPolicy::Latest);
+}
+
+#[test]
+fn a_plugin_path_folder_that_is_not_there_is_an_error_naming_it() {
+    // Issue 14: a `plugin_path` folder that does not exist was ignored.
+    let text = format!(
+        "{HEAD}[runtime]\nplugin_path = [\"plugins/lib\"]\n\n[[node]]\nid = \"radar\"\nplugin = \"src\"\n"
+    );
+    let e = errors(&text);
+    let d = find(&e, "plugin_path folder");
+    assert_eq!(
+        d.message,
+        "[runtime]: plugin_path folder \"plugins/lib\" (graphs/plugins/lib) cannot be read: No such file or directory (os error 2)"
+    );
+    assert_at(d, 4, 16, "runtime.plugin_path");
+    // A file where a folder should be.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("plugins")).unwrap();
+    std::fs::write(dir.path().join("plugins/lib"), "").unwrap();
+    let e = load_graph_str(&text, &dir.path().join("g.toml"), &mut registry(), &[]).unwrap_err();
+    assert!(
+        e.to_string().contains("plugins/lib) is not a folder"),
+        "{e}"
+    );
 }
 
 #[test]
