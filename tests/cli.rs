@@ -517,3 +517,38 @@ fn check_runs_the_param_checks_that_run_runs() {
         "{err}"
     );
 }
+
+#[test]
+fn check_and_run_refuse_threads_mode_queues_over_the_memory_budget() {
+    // Issue 14: `check` passed a threads-mode graph whose queues need
+    // 238 GiB; `run` aborted on a 32 GB allocation. 4 MiB messages
+    // (f32 [32, 128, 128, 2]) queued 60,000 deep: 234.4 GiB.
+    let dir = tempfile::tempdir().unwrap();
+    let body = "[graph]\nname = \"huge-queues\"\n\n[[node]]\nid = \"radar\"\nplugin = \"tensor-source\"\nparams = { shape = [32, 128, 128, 2], frames = 2 }\n\n[[node]]\nid = \"stats\"\nplugin = \"stats-sink\"\ninputs = { tensor = { from = \"radar/tensor\", depth = 60000 } }\n";
+    let g = write_graph(dir.path(), body);
+    for cmd in ["check", "run"] {
+        let o = radarflow().arg(cmd).arg(&g).output().unwrap();
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("the queues of this process need 234.4 GiB (251662434304 B), over [runtime] memory_budget = 4 GiB (4294967296 B, the default): radar/tensor -> stats/tensor 4 MiB x (60000 + 1) = 234.4 GiB"),
+            "{cmd}: {err}"
+        );
+        assert!(err.contains("graph.toml:12:30"), "{cmd}: {err}");
+    }
+    // Raised past the need, check passes and prints the budget.
+    let g = write_graph(
+        dir.path(),
+        &body.replace(
+            "name = \"huge-queues\"\n",
+            "name = \"huge-queues\"\n[runtime]\nmemory_budget = \"240GiB\"\n",
+        ),
+    );
+    let o = radarflow().arg("check").arg(&g).output().unwrap();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(
+        out.contains("; memory budget 240 GiB (257698037760 B)"),
+        "{out}"
+    );
+}

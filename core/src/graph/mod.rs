@@ -12,6 +12,7 @@
 //! plugin_path = ["plugins/lib"] # relative to the graph file's folder
 //! log_level = "info"
 //! shm_budget = "512MiB"         # most shared memory for edges between processes
+//! memory_budget = "4GiB"        # most memory for queues between threads (default 4 GiB)
 //!
 //! [[node]]
 //! id = "radar"                  # required, unique, [A-Za-z0-9_-]+
@@ -59,5 +60,5 @@ pub use model::*;
 pub use overrides::ParamOverride;
 pub use report::{
     EdgeMemory, MessageSize, SHM_IN_FLIGHT, SHM_LOANS, ShmMemory, check_report, crosses_processes,
-    crossing_ports, edge_memory, shm_memory, shm_problems,
+    crossing_ports, edge_memory, in_process_edges, queue_memory_problem, shm_memory, shm_problems,
 };

@@ -177,6 +177,23 @@ pub struct RuntimeConfig {
     pub log_level: String,
     /// Most shared memory the edges between processes may take, in bytes.
     pub shm_budget: Option<u64>,
+    /// Most memory the queues of the edges inside this process (threads
+    /// mode; in a mixed run, the edges between two threads) may take, in
+    /// bytes; `None`: [`DEFAULT_MEMORY_BUDGET`].
+    pub memory_budget: Option<u64>,
+}
+
+/// Default of `[runtime] memory_budget`: 4 GiB. A fixed figure rather than a
+/// share of this machine's memory, so that `radarflow check` gives the same
+/// answer on a workstation and on the robot; a graph that needs more says so
+/// with `memory_budget`.
+pub const DEFAULT_MEMORY_BUDGET: u64 = 4 << 30;
+
+impl RuntimeConfig {
+    /// The memory budget in force: as written, or the default.
+    pub fn memory_budget(&self) -> u64 {
+        self.memory_budget.unwrap_or(DEFAULT_MEMORY_BUDGET)
+    }
 }
 
 impl Default for RuntimeConfig {
@@ -186,6 +203,7 @@ impl Default for RuntimeConfig {
             plugin_path: Vec::new(),
             log_level: String::from("info"),
             shm_budget: None,
+            memory_budget: None,
         }
     }
 }

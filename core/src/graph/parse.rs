@@ -100,6 +100,8 @@ pub(crate) struct RawGraph {
     pub plugin_path: Vec<At<String>>,
     pub log_level: Option<String>,
     pub shm_budget: Option<u64>,
+    /// `memory_budget` and its span.
+    pub memory_budget: Option<At<u64>>,
     pub nodes: Vec<RawNode>,
 }
 
@@ -492,7 +494,13 @@ impl<'m, 'f> Reader<'m, 'f> {
         let t = t.value;
         self.check_keys(
             t,
-            &["mode", "plugin_path", "log_level", "shm_budget"],
+            &[
+                "mode",
+                "plugin_path",
+                "log_level",
+                "shm_budget",
+                "memory_budget",
+            ],
             &scope,
         );
         if let Field::Ok(m) = self.choice(t, "mode", &scope, &["threads", "processes"]) {
@@ -525,24 +533,36 @@ impl<'m, 'f> Reader<'m, 'f> {
         if let Field::Ok(l) = self.string(t, "log_level", &scope) {
             raw.log_level = Some(l.value);
         }
-        if let Some(v) = t.get("shm_budget") {
-            let bytes = match v.get_ref() {
-                DeValue::Integer(_) => match param_value(v.get_ref()) {
-                    Ok(ParamValue::Int(n)) if n > 0 => Ok(n as u64),
-                    _ => Err(format!("found {}", describe(v.get_ref()))),
-                },
-                DeValue::String(s) => parse_bytes(s),
-                other => Err(format!("found {}", describe(other))),
-            };
-            match bytes {
-                Ok(b) => raw.shm_budget = Some(b),
-                Err(e) if !recovered(v) => self.push(
-                    v.span(),
-                    (scope.key)("shm_budget"),
-                    format!("[runtime]: `shm_budget` must be a positive number of bytes or a size such as \"512MiB\": {e}"),
-                    None,
-                ),
-                Err(_) => {}
+        raw.shm_budget = self.bytes(t, "shm_budget", &scope).map(|b| b.value);
+        raw.memory_budget = self.bytes(t, "memory_budget", &scope);
+    }
+
+    /// A size in bytes: a positive integer or a string such as `"512MiB"`.
+    fn bytes(&mut self, table: &DeTable<'_>, key: &str, scope: &Scope<'_>) -> Option<At<u64>> {
+        let v = table.get(key)?;
+        let bytes = match v.get_ref() {
+            DeValue::Integer(_) => match param_value(v.get_ref()) {
+                Ok(ParamValue::Int(n)) if n > 0 => Ok(n as u64),
+                _ => Err(format!("found {}", describe(v.get_ref()))),
+            },
+            DeValue::String(s) => parse_bytes(s),
+            other => Err(format!("found {}", describe(other))),
+        };
+        match bytes {
+            Ok(b) => Some(At {
+                value: b,
+                span: v.span(),
+            }),
+            Err(e) => {
+                if !recovered(v) {
+                    self.push(
+                        v.span(),
+                        (scope.key)(key),
+                        format!("{}: `{key}` must be a positive number of bytes or a size such as \"512MiB\": {e}", scope.label),
+                        None,
+                    );
+                }
+                None
             }
         }
     }

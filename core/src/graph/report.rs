@@ -84,6 +84,84 @@ pub fn edge_memory(graph: &Graph) -> Vec<EdgeMemory> {
     out
 }
 
+/// The edges whose queues live in this process's memory (channels between
+/// two threads: every edge in threads mode, none in processes mode), with
+/// their sizes; the budget is `[runtime] memory_budget`.
+pub fn in_process_edges(graph: &Graph) -> Vec<EdgeMemory> {
+    let crossing = crossing_ports(graph);
+    edge_memory(graph)
+        .into_iter()
+        .filter(|e| !crossing.contains(&(e.from_node, e.from_port.as_str())))
+        .collect()
+}
+
+/// Most edges a memory problem lists by name (the largest).
+const MAX_EDGES_LISTED: usize = 10;
+
+/// `src/tensor -> stats/tensor 4 MiB x (4 + 1) = 20 MiB`.
+fn edge_text(graph: &Graph, e: &EdgeMemory) -> String {
+    let bytes = e.queue_bytes.unwrap_or(0);
+    format!(
+        "{}/{} -> {}/{} {} x ({} + 1) = {}",
+        graph.nodes[e.from_node].id,
+        e.from_port,
+        graph.nodes[e.to_node].id,
+        e.port,
+        message_text(e.message),
+        e.queue.depth,
+        human_bytes(bytes)
+    )
+}
+
+/// When the queues of the in-process edges need more than `[runtime]
+/// memory_budget`: the problem with the numbers (the total, the budget, the
+/// largest edges), and the index in `in_process_edges` of the largest edge.
+pub fn queue_memory_problem(graph: &Graph) -> Option<(String, usize)> {
+    let edges = in_process_edges(graph);
+    let total = edges
+        .iter()
+        .filter_map(|e| e.queue_bytes)
+        .fold(0u64, |t, b| t.saturating_add(b as u64));
+    let budget = graph.runtime.memory_budget();
+    if total <= budget {
+        return None;
+    }
+    let mut sized: Vec<usize> = (0..edges.len())
+        .filter(|&i| edges[i].queue_bytes.is_some())
+        .collect();
+    sized.sort_by_key(|&i| std::cmp::Reverse(edges[i].queue_bytes));
+    let mut parts: Vec<String> = sized
+        .iter()
+        .take(MAX_EDGES_LISTED)
+        .map(|&i| edge_text(graph, &edges[i]))
+        .collect();
+    if sized.len() > MAX_EDGES_LISTED {
+        let rest: u64 = sized[MAX_EDGES_LISTED..]
+            .iter()
+            .filter_map(|&i| edges[i].queue_bytes)
+            .fold(0u64, |t, b| t.saturating_add(b as u64));
+        parts.push(format!(
+            "and {} more edges, {}",
+            sized.len() - MAX_EDGES_LISTED,
+            human_bytes(rest as usize)
+        ));
+    }
+    let which = if graph.runtime.memory_budget.is_some() {
+        ""
+    } else {
+        ", the default"
+    };
+    Some((
+        format!(
+            "the queues of this process need {} ({total} B), over [runtime] memory_budget = {} ({budget} B{which}): {}",
+            human_bytes(total as usize),
+            human_bytes(budget as usize),
+            parts.join(", ")
+        ),
+        sized[0],
+    ))
+}
+
 /// Samples a consumer in another process may hold besides its queue: the one
 /// being processed, one handed over to the node's thread, one being received.
 pub const SHM_IN_FLIGHT: usize = 3;
@@ -549,6 +627,19 @@ pub fn check_report(graph: &Graph) -> String {
             s,
             ", plus {dynamic} edge{} of dynamic size",
             if dynamic == 1 { "" } else { "s" }
+        );
+    }
+    if graph.runtime.mode == RuntimeMode::Threads {
+        let budget = graph.runtime.memory_budget();
+        let _ = write!(
+            s,
+            "; memory budget {} ({budget} B{})",
+            human_bytes(budget as usize),
+            if graph.runtime.memory_budget.is_some() {
+                ""
+            } else {
+                ", the default"
+            }
         );
     }
     s.push('\n');

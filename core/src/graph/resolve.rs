@@ -12,6 +12,7 @@ use super::model::{
 };
 use super::overrides::ParamOverride;
 use super::parse::{RawGraph, RawNode, Span};
+use super::report::{in_process_edges, queue_memory_problem};
 use crate::node::PluginFactory;
 use crate::params::{ParamValue, Params};
 use crate::plugin::PortSchemas;
@@ -568,7 +569,7 @@ pub(crate) fn resolve(
             },
         });
     }
-    Ok(Graph {
+    let graph = Graph {
         name: raw.name,
         description: raw.description,
         file: map.file().to_path_buf(),
@@ -579,10 +580,37 @@ pub(crate) fn resolve(
                 .log_level
                 .unwrap_or_else(|| RuntimeConfig::default().log_level),
             shm_budget: raw.shm_budget,
+            memory_budget: raw.memory_budget.as_ref().map(|b| b.value),
         },
         nodes: graph_nodes,
         topo_order: topo,
-    })
+    };
+
+    // Queue memory inside this process, against the budget: refused here
+    // so that check and run refuse the same graphs.
+    if let Some((message, largest)) = queue_memory_problem(&graph) {
+        let e = &in_process_edges(&graph)[largest];
+        let span = edges_of[e.to_node]
+            .iter()
+            .map(|&k| &edges[k])
+            .find(|raw| raw.port == e.port)
+            .map_or(nodes[e.to_node].header.clone(), |raw| raw.span.clone());
+        let node = &nodes[e.to_node];
+        let budget_help = match &raw.memory_budget {
+            Some(_) => "or raise `memory_budget` under [runtime]",
+            None => "or set `memory_budget = \"8GiB\"` (say) under [runtime]",
+        };
+        r.push(
+            span,
+            node.key(&format!("inputs.{}", e.port)),
+            message,
+            Some(format!(
+                "lower the queue depths or message sizes (the largest queue is this input's), {budget_help}"
+            )),
+        );
+        return Err(r.diags);
+    }
+    Ok(graph)
 }
 
 /// Checks a node's params against its plugin's declaration, with overrides

@@ -1288,3 +1288,57 @@ fn non_finite_float_params_are_refused_with_node_param_and_value() {
     );
     assert_eq!(d.key, "--set gain.gain");
 }
+
+#[test]
+fn threads_mode_queues_over_the_memory_budget_are_refused_with_the_numbers() {
+    // Issue 14: `check` passed a threads-mode graph whose queues need
+    // 238 GiB; `run` aborted on a 32 GB allocation.
+    let text = format!(
+        "{HEAD}\n[[node]]\nid = \"radar\"\nplugin = \"src\"\nparams = {{ shape = [1024, 1024] }}\n\n[[node]]\nid = \"sink\"\nplugin = \"any-sink\"\ninputs = {{ tensor = {{ from = \"radar/tensor\", depth = 60000 }} }}\n\n[[node]]\nid = \"small\"\nplugin = \"any-sink\"\ninputs = {{ tensor = \"radar/tensor\" }}\n"
+    );
+    let e = errors(&text);
+    assert_eq!(e.len(), 1, "{e}");
+    let d = &e.diagnostics[0];
+    // 4 MiB x 60001 = 234.4 GiB, plus 4 MiB x 5 = 20 MiB.
+    let total: u64 = 4 * 1024 * 1024 * (60_001 + 5);
+    assert_eq!(
+        d.message,
+        format!(
+            "the queues of this process need 234.4 GiB ({total} B), over [runtime] memory_budget = 4 GiB (4294967296 B, the default): radar/tensor -> sink/tensor 4 MiB x (60000 + 1) = 234.4 GiB, radar/tensor -> small/tensor 4 MiB x (4 + 1) = 20 MiB"
+        )
+    );
+    // At the largest queue's input.
+    assert_at(d, 12, 30, "node \"sink\" inputs.tensor");
+    assert!(d.help.as_ref().unwrap().contains("memory_budget"), "{d}");
+
+    // A budget that holds it passes, and the report shows it.
+    let raised = text.replace(
+        HEAD,
+        &format!("{HEAD}[runtime]\nmemory_budget = \"300GiB\"\n"),
+    );
+    let g = load(&raised).unwrap();
+    assert_eq!(g.runtime.memory_budget(), 300 << 30);
+    assert!(
+        check_report(&g).contains("; memory budget 300 GiB (322122547200 B)\n"),
+        "{}",
+        check_report(&g)
+    );
+    // A written budget is named as such.
+    let lowered = text.replace(HEAD, &format!("{HEAD}[runtime]\nmemory_budget = 1000\n"));
+    let e = errors(&lowered);
+    assert!(
+        e.diagnostics[0]
+            .message
+            .contains("over [runtime] memory_budget = 1000 B (1000 B): "),
+        "{e}"
+    );
+    // Processes mode: the queues are shared memory, under shm_budget.
+    let processes = text.replace(HEAD, &format!("{HEAD}[runtime]\nmode = \"processes\"\n"));
+    let g = load(&processes).unwrap();
+    assert!(super::in_process_edges(&g).is_empty());
+    // A bad budget is a bad value, at its span.
+    let bad = text.replace(HEAD, &format!("{HEAD}[runtime]\nmemory_budget = -1\n"));
+    let e = errors(&bad);
+    let d = find(&e, "`memory_budget` must be a positive number of bytes");
+    assert_at(d, 4, 17, "runtime.memory_budget");
+}
