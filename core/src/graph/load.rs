@@ -11,23 +11,23 @@ use std::path::Path;
 /// and a path such as `/dev/zero` must not be read until memory runs out.
 pub const MAX_GRAPH_FILE_BYTES: u64 = 64 << 20;
 
-/// Why a graph file could not be read as text.
-enum ReadError {
-    /// Not readable, or too large: the message.
-    Io(String),
-    /// Not UTF-8 from byte `offset` (the byte there is `byte`); `valid` is
-    /// the text before it.
-    Utf8 {
-        valid: String,
-        offset: usize,
-        byte: u8,
-    },
+/// One error that is about the file as a whole, not a place in it.
+fn whole_file_error(path: &Path, message: String) -> GraphErrors {
+    let map = SourceMap::new(path, "");
+    GraphErrors {
+        file: path.to_path_buf(),
+        diagnostics: vec![map.command_line("", message)],
+    }
 }
 
-fn read_text(path: &Path) -> Result<String, ReadError> {
+/// The bytes of the graph file at `path`, at most [`MAX_GRAPH_FILE_BYTES`].
+fn read_bytes(path: &Path) -> Result<Vec<u8>, GraphErrors> {
     use std::io::Read;
     let io = |e: std::io::Error| {
-        ReadError::Io(format!("cannot read graph file {}: {e}", path.display()))
+        whole_file_error(
+            path,
+            format!("cannot read graph file {}: {e}", path.display()),
+        )
     };
     let file = std::fs::File::open(path).map_err(io)?;
     let mut bytes = Vec::new();
@@ -35,24 +35,16 @@ fn read_text(path: &Path) -> Result<String, ReadError> {
         .read_to_end(&mut bytes)
         .map_err(io)?;
     if bytes.len() as u64 > MAX_GRAPH_FILE_BYTES {
-        return Err(ReadError::Io(format!(
-            "graph file {} is larger than {} MiB: not a graph file",
-            path.display(),
-            MAX_GRAPH_FILE_BYTES >> 20
-        )));
+        return Err(whole_file_error(
+            path,
+            format!(
+                "graph file {} is larger than {} MiB: not a graph file",
+                path.display(),
+                MAX_GRAPH_FILE_BYTES >> 20
+            ),
+        ));
     }
-    String::from_utf8(bytes).map_err(|e| {
-        let offset = e.utf8_error().valid_up_to();
-        let mut bytes = e.into_bytes();
-        let byte = bytes[offset];
-        bytes.truncate(offset);
-        ReadError::Utf8 {
-            // The prefix is valid UTF-8 (valid_up_to).
-            valid: String::from_utf8(bytes).unwrap_or_default(),
-            offset,
-            byte,
-        }
-    })
+    Ok(bytes)
 }
 
 /// Reads, parses and validates the graph file at `path`.
@@ -66,35 +58,41 @@ pub fn load_graph(
     registry: &mut PluginRegistry,
     overrides: &[ParamOverride],
 ) -> Result<Graph, GraphErrors> {
-    match read_text(path) {
-        Ok(text) => load_graph_str(&text, path, registry, overrides),
-        Err(ReadError::Utf8 {
-            valid,
-            offset,
-            byte,
-        }) => {
-            // Pointed at in the text before the bad byte: its line, and the
-            // column just after the last good character.
-            let map = SourceMap::new(path, &valid);
+    let bytes = read_bytes(path)?;
+    load_graph_bytes(&bytes, path, registry, overrides)
+}
+
+/// Decodes, parses and validates the bytes of a graph file, as
+/// [`load_graph`] does after reading them: bytes that are not UTF-8 are one
+/// diagnostic at the line and column of the first bad byte, with its value
+/// and byte offset. Never panics, whatever the bytes (the entry point for
+/// fuzzing the parser and resolver).
+pub fn load_graph_bytes(
+    bytes: &[u8],
+    path: &Path,
+    registry: &mut PluginRegistry,
+    overrides: &[ParamOverride],
+) -> Result<Graph, GraphErrors> {
+    match std::str::from_utf8(bytes) {
+        Ok(text) => load_graph_str(text, path, registry, overrides),
+        Err(e) => {
+            let offset = e.valid_up_to();
+            // The prefix is valid UTF-8 (valid_up_to); pointed at in it: the
+            // bad byte's line, the column just after the last good character.
+            let valid = std::str::from_utf8(&bytes[..offset]).unwrap_or("");
+            let map = SourceMap::new(path, valid);
             let d = map.at(
                 offset..offset,
                 "",
                 format!(
-                    "graph file {} is not valid UTF-8: byte 0x{byte:02x} at byte offset {offset}",
-                    path.display()
+                    "graph file {} is not valid UTF-8: byte 0x{:02x} at byte offset {offset}",
+                    path.display(),
+                    bytes[offset]
                 ),
             );
             Err(GraphErrors {
                 file: path.to_path_buf(),
                 diagnostics: vec![d.with_help(Some("graph files are UTF-8 text".into()))],
-            })
-        }
-        Err(ReadError::Io(message)) => {
-            let map = SourceMap::new(path, "");
-            let d = map.command_line("", message);
-            Err(GraphErrors {
-                file: path.to_path_buf(),
-                diagnostics: vec![d],
             })
         }
     }

@@ -55,7 +55,7 @@ mod tests;
 
 pub use diagnostic::{Diagnostic, GraphErrors};
 pub use export::{to_dot, to_mermaid};
-pub use load::{load_graph, load_graph_str};
+pub use load::{MAX_GRAPH_FILE_BYTES, load_graph, load_graph_bytes, load_graph_str};
 pub use model::*;
 pub use overrides::ParamOverride;
 pub use report::{

@@ -1342,3 +1342,50 @@ fn threads_mode_queues_over_the_memory_budget_are_refused_with_the_numbers() {
     let d = find(&e, "`memory_budget` must be a positive number of bytes");
     assert_at(d, 4, 17, "runtime.memory_budget");
 }
+
+#[test]
+fn any_bytes_load_to_a_graph_or_diagnostics_without_a_panic() {
+    // The bytes entry point (what `load_graph` runs after reading): bad
+    // UTF-8 anywhere, truncated sequences, empty input.
+    for bytes in [
+        &b""[..],
+        b"\xff",
+        b"[graph]\nname = \"a\xe2\x82",
+        b"[graph]\nname = \"\xc3\xa9\"\n\xc3",
+        b"[[node]]\nid = \"\xf0\x9f\x98\x80\"\nplugin = \"src\"\n",
+        b"\x00\x00[graph",
+    ] {
+        match super::load_graph_bytes(bytes, Path::new(FILE), &mut registry(), &[]) {
+            Ok(g) => panic!("{bytes:?} made a graph: {g:?}"),
+            Err(e) => assert!(!e.is_empty() && !e.to_string().is_empty()),
+        }
+    }
+    let e = super::load_graph_bytes(
+        b"[graph]\nname = \"a\xe2\x82",
+        Path::new(FILE),
+        &mut registry(),
+        &[],
+    )
+    .unwrap_err();
+    assert!(
+        e.diagnostics[0]
+            .message
+            .contains("byte 0xe2 at byte offset 17"),
+        "{e}"
+    );
+    assert_eq!((e.diagnostics[0].line, e.diagnostics[0].column), (2, 10));
+}
+
+#[test]
+fn an_endless_graph_file_is_refused_at_the_size_cap() {
+    let path = Path::new("/dev/zero");
+    if !path.exists() {
+        return;
+    }
+    let e = load_graph(path, &mut registry(), &[]).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("graph file /dev/zero is larger than 64 MiB"),
+        "{e}"
+    );
+}
