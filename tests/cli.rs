@@ -426,3 +426,221 @@ fn an_interrupted_run_exits_130_on_sigint_and_143_on_sigterm_in_every_mode() {
         assert!(!err.contains("FAILED"), "{mode} {sig}: {err}");
     }
 }
+
+// ---- Graph loading hardening (issue 14): panics, slow paths, bad input ----
+
+/// `tensor-source -> affine x (n/2 - 2) -> stats-sink`, then `n/2` more
+/// stats-sinks on the source: a long chain and a wide fan-out in one file.
+fn big_graph(n: usize) -> String {
+    let mut s = String::from(
+        "[graph]\nname = \"big\"\n\n[[node]]\nid = \"n0\"\nplugin = \"tensor-source\"\nparams = { shape = [4], frames = 1 }\n",
+    );
+    let chain = n / 2;
+    for i in 1..chain - 1 {
+        let from = if i == 1 {
+            "n0/tensor".to_string()
+        } else {
+            format!("n{}/out", i - 1)
+        };
+        s.push_str(&format!(
+            "\n[[node]]\nid = \"n{i}\"\nplugin = \"affine\"\ninputs = {{ in = \"{from}\" }}\n"
+        ));
+    }
+    s.push_str(&format!(
+        "\n[[node]]\nid = \"n{}\"\nplugin = \"stats-sink\"\ninputs = {{ tensor = \"n{}/out\" }}\n",
+        chain - 1,
+        chain - 2
+    ));
+    for i in chain..n {
+        s.push_str(&format!(
+            "\n[[node]]\nid = \"n{i}\"\nplugin = \"stats-sink\"\ninputs = {{ tensor = \"n0/tensor\" }}\n"
+        ));
+    }
+    s
+}
+
+#[test]
+fn check_of_a_100k_node_graph_finishes_in_seconds() {
+    // Issue 14: a 40k-node chain took 17 s, 120k nodes over 120 s, 100k
+    // sinks on one source 77 s (a 40k graph of this shape: 318 s). Now 8 to
+    // 13 s in a debug build on a loaded 2-core machine; the bound is about
+    // three times that.
+    let dir = tempfile::tempdir().unwrap();
+    let g = write_graph(dir.path(), &big_graph(100_000));
+    let t = Instant::now();
+    let o = radarflow()
+        .arg("check")
+        .arg(&g)
+        .stdout(Stdio::piped())
+        .output()
+        .unwrap();
+    let took = t.elapsed();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(out.contains("100000 nodes, 99999 edges"), "{}", &out[..300]);
+    assert!(took < Duration::from_secs(40), "check took {took:?}");
+}
+
+#[test]
+fn check_of_a_65536_character_node_id_reports_instead_of_panicking() {
+    // Issue 14: rc 101, "Formatting argument out of range" in report.rs.
+    let dir = tempfile::tempdir().unwrap();
+    let id = "r".repeat(65_536);
+    let g = write_graph(
+        dir.path(),
+        &format!(
+            "[graph]\nname = \"long\"\n\n[[node]]\nid = \"{id}\"\nplugin = \"tensor-source\"\nparams = {{ shape = [4], frames = 1 }}\n\n[[node]]\nid = \"stats\"\nplugin = \"stats-sink\"\ninputs = {{ tensor = \"{id}/tensor\" }}\n"
+        ),
+    );
+    let o = radarflow().arg("check").arg(&g).output().unwrap();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(out.contains(&format!("{id}/tensor  stats/tensor")), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn a_non_utf8_graph_file_names_its_line_and_byte_offset() {
+    // Issue 14: "stream did not contain valid UTF-8", nothing else.
+    let dir = tempfile::tempdir().unwrap();
+    let g = dir.path().join("graph.toml");
+    let mut bytes = b"[graph]\nname = \"x\"\n\n[[node]]\nid = \"r\xffadar\"\n".to_vec();
+    bytes.extend_from_slice(b"plugin = \"tensor-source\"\n");
+    std::fs::write(&g, bytes).unwrap();
+    for cmd in ["check", "run"] {
+        let o = radarflow().arg(cmd).arg(&g).output().unwrap();
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("is not valid UTF-8: byte 0xff at byte offset 36"),
+            "{cmd}: {err}"
+        );
+        assert!(err.contains("graph.toml:5:8"), "{cmd}: {err}");
+    }
+}
+
+#[test]
+fn check_and_run_refuse_non_finite_float_params() {
+    // Issue 14: `--set gain.scale=nan` (and inf) passed `check` and `run`.
+    let dir = tempfile::tempdir().unwrap();
+    for (value, shown) in [("nan", "NaN"), ("inf", "inf"), ("-inf", "-inf")] {
+        for cmd in ["check", "run"] {
+            let o = radarflow()
+                .args([cmd, "graphs/demo.toml", "--set"])
+                .arg(format!("gain.scale={value}"))
+                .current_dir(env!("CARGO_MANIFEST_DIR"))
+                .env("TMPDIR", dir.path())
+                .output()
+                .unwrap();
+            let (_, err) = text(&o);
+            assert_eq!(o.status.code(), Some(2), "{cmd} {value}: {err}");
+            assert!(
+                err.contains(&format!(
+                    "`--set gain.scale`: param `scale` must be a finite number, found `{shown}`"
+                )),
+                "{cmd} {value}: {err}"
+            );
+        }
+    }
+    // In the file: the node, the param and the line.
+    let text_in = std::fs::read_to_string("graphs/demo.toml")
+        .unwrap()
+        .replace("scale = 0.5", "scale = inf");
+    let g = write_graph(dir.path(), &text_in);
+    let o = radarflow().arg("check").arg(&g).output().unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("node `gain`: param `scale` must be a finite number, found `inf`"),
+        "{err}"
+    );
+}
+
+#[test]
+fn check_and_run_refuse_a_min_range_bin_past_the_volume() {
+    // Issue 14: `min_range_bin=100000` (cfar) silently detected nothing.
+    let dir = tempfile::tempdir().unwrap();
+    for cmd in ["check", "run"] {
+        let o = radarflow()
+            .args([
+                cmd,
+                "graphs/cfar_depth.toml",
+                "--set",
+                "depth.min_range_bin=100000",
+            ])
+            .env("TMPDIR", dir.path())
+            .output()
+            .unwrap();
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("node `depth`: plugin `cfar` cannot work out its outputs: param `min_range_bin` = 100000 leaves no range bin to test: the input volume has 128 range bins"),
+            "{cmd}: {err}"
+        );
+    }
+}
+
+#[test]
+fn check_runs_the_param_checks_that_run_runs() {
+    // Issue 14: `check` accepted what `run` rejected at once (extrinsics of
+    // the wrong length, a zero quaternion).
+    for value in ["[1, 2]", "[0, 0, 0, 0, 0, 0, 0]"] {
+        let o = radarflow()
+            .args(["check", "graphs/doppler_velocity.toml", "--set"])
+            .arg(format!("lsq.extrinsics={value}"))
+            .output()
+            .unwrap();
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{value}: {err}");
+        assert!(
+            err.contains("node `lsq`: plugin `doppler-velocity-imu` cannot work out its outputs:"),
+            "{value}: {err}"
+        );
+    }
+    // affine: a finite f64 that is an infinite f32.
+    let o = radarflow()
+        .args(["check", "graphs/demo.toml", "--set", "gain.scale=1e300"])
+        .output()
+        .unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("param `scale` must be a finite 32-bit float"),
+        "{err}"
+    );
+}
+
+#[test]
+fn check_and_run_refuse_threads_mode_queues_over_the_memory_budget() {
+    // Issue 14: `check` passed a threads-mode graph whose queues need
+    // 238 GiB; `run` aborted on a 32 GB allocation. 4 MiB messages
+    // (f32 [32, 128, 128, 2]) queued 60,000 deep: 234.4 GiB.
+    let dir = tempfile::tempdir().unwrap();
+    let body = "[graph]\nname = \"huge-queues\"\n\n[[node]]\nid = \"radar\"\nplugin = \"tensor-source\"\nparams = { shape = [32, 128, 128, 2], frames = 2 }\n\n[[node]]\nid = \"stats\"\nplugin = \"stats-sink\"\ninputs = { tensor = { from = \"radar/tensor\", depth = 60000 } }\n";
+    let g = write_graph(dir.path(), body);
+    for cmd in ["check", "run"] {
+        let o = radarflow().arg(cmd).arg(&g).output().unwrap();
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("the queues of this process need 234.4 GiB (251662434304 B), over [runtime] memory_budget = 4 GiB (4294967296 B, the default): radar/tensor -> stats/tensor 4 MiB x (60000 + 1) = 234.4 GiB"),
+            "{cmd}: {err}"
+        );
+        assert!(err.contains("graph.toml:12:30"), "{cmd}: {err}");
+    }
+    // Raised past the need, check passes and prints the budget.
+    let g = write_graph(
+        dir.path(),
+        &body.replace(
+            "name = \"huge-queues\"\n",
+            "name = \"huge-queues\"\n[runtime]\nmemory_budget = \"240GiB\"\n",
+        ),
+    );
+    let o = radarflow().arg("check").arg(&g).output().unwrap();
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(
+        out.contains("; memory budget 240 GiB (257698037760 B)"),
+        "{out}"
+    );
+}

@@ -177,6 +177,22 @@ impl ParamSpec {
                 value.type_name()
             )
         })?;
+        // NaN and infinities pass every range test a plugin is likely to
+        // write (`x < 0.0` is false for NaN) and poison what they touch:
+        // refused for every float param.
+        let floats: &[ParamValue] = match &v {
+            ParamValue::List(items) => items,
+            one => std::slice::from_ref(one),
+        };
+        if let Some(bad) = floats.iter().find_map(|x| match x {
+            ParamValue::Float(x) if !x.is_finite() => Some(*x),
+            _ => None,
+        }) {
+            return Err(format!(
+                "param `{}` must be a finite number, found `{bad}`",
+                self.name
+            ));
+        }
         if !self.choices.is_empty()
             && let ParamValue::String(s) = &v
             && !self.choices.iter().any(|c| c == s)
@@ -304,6 +320,19 @@ impl Params {
         }
     }
 
+    /// A float parameter for `f32` arithmetic: finite, and no larger than
+    /// `f32::MAX` (a `1e300` would become infinity in the cast).
+    pub fn f32(&self, name: &str) -> Result<f32, ParamError> {
+        let x = self.f64(name)?;
+        if !x.is_finite() || x.abs() > f64::from(f32::MAX) {
+            return Err(ParamError(format!(
+                "param `{name}` must be a finite 32-bit float (|x| <= {:e}), found {x}",
+                f32::MAX
+            )));
+        }
+        Ok(x as f32)
+    }
+
     /// A string parameter.
     pub fn str(&self, name: &str) -> Result<&str, ParamError> {
         match self.need(name)? {
@@ -395,6 +424,39 @@ mod tests {
     }
 
     #[test]
+    fn non_finite_floats_are_refused_alone_and_in_lists() {
+        // Issue 14: `gain.scale=nan`, `max_range=inf` were accepted.
+        let scale = ParamSpec::required("scale", ParamKind::Float, "");
+        for (x, shown) in [
+            (f64::NAN, "NaN"),
+            (f64::INFINITY, "inf"),
+            (f64::NEG_INFINITY, "-inf"),
+        ] {
+            let e = scale.check(&ParamValue::Float(x)).unwrap_err();
+            assert_eq!(
+                e,
+                format!("param `scale` must be a finite number, found `{shown}`")
+            );
+        }
+        assert!(scale.check(&ParamValue::Float(-1e300)).is_ok());
+        let list = ParamSpec::required("extrinsics", ParamKind::FloatList, "");
+        let e = list
+            .check(&ParamValue::List(vec![
+                ParamValue::Float(1.0),
+                ParamValue::Float(f64::NAN),
+            ]))
+            .unwrap_err();
+        assert!(e.contains("`extrinsics` must be a finite number"), "{e}");
+        // Ranged params too (NaN is in no range, but said so plainly).
+        let p = ParamSpec::required("p", ParamKind::Float, "").with_range(0.0, 1.0);
+        assert!(
+            p.check(&ParamValue::Float(f64::NAN))
+                .unwrap_err()
+                .contains("finite")
+        );
+    }
+
+    #[test]
     fn typed_getters_read_values() {
         let p = Params::new()
             .with("n", ParamValue::Int(3))
@@ -404,6 +466,9 @@ mod tests {
             )
             .with("name", ParamValue::String("a".into()));
         assert_eq!(p.usize("n").unwrap(), 3);
+        assert_eq!(p.f32("n").unwrap(), 3.0);
+        let big = Params::new().with("x", ParamValue::Float(1e300));
+        assert!(big.f32("x").unwrap_err().0.contains("finite 32-bit float"));
         assert_eq!(p.f64("n").unwrap(), 3.0);
         assert_eq!(p.usize_list("shape").unwrap(), vec![2, 4]);
         assert!(p.int("name").is_err());

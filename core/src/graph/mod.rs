@@ -12,6 +12,7 @@
 //! plugin_path = ["plugins/lib"] # relative to the graph file's folder
 //! log_level = "info"
 //! shm_budget = "512MiB"         # most shared memory for edges between processes
+//! memory_budget = "4GiB"        # most memory for queues between threads (default 4 GiB)
 //!
 //! [[node]]
 //! id = "radar"                  # required, unique, [A-Za-z0-9_-]+
@@ -54,10 +55,10 @@ mod tests;
 
 pub use diagnostic::{Diagnostic, GraphErrors};
 pub use export::{to_dot, to_mermaid};
-pub use load::{load_graph, load_graph_str};
+pub use load::{MAX_GRAPH_FILE_BYTES, load_graph, load_graph_bytes, load_graph_str};
 pub use model::*;
 pub use overrides::ParamOverride;
 pub use report::{
     EdgeMemory, MessageSize, SHM_IN_FLIGHT, SHM_LOANS, ShmMemory, check_report, crosses_processes,
-    edge_memory, shm_memory, shm_problems,
+    crossing_ports, edge_memory, in_process_edges, queue_memory_problem, shm_memory, shm_problems,
 };

@@ -631,17 +631,42 @@ fn runtime_table_and_plugin_path_are_read() {
     let text = format!(
         "{HEAD}[runtime]\nmode = \"processes\"\nplugin_path = [\"plugins/lib\"]\nlog_level = \"debug\"\n\n[[node]]\nid = \"radar\"\nplugin = \"src\"\nisolate = true\nsync = \"latest\"\n"
     );
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("graphs/demo.toml");
+    let lib = dir.path().join("graphs/plugins/lib");
+    std::fs::create_dir_all(&lib).unwrap();
     let mut reg = registry();
-    let g = load_graph_str(&text, Path::new(FILE), &mut reg, &[]).unwrap();
+    let g = load_graph_str(&text, &file, &mut reg, &[]).unwrap();
     assert_eq!(g.runtime.mode, RuntimeMode::Processes);
     assert_eq!(g.runtime.log_level, "debug");
-    assert_eq!(
-        g.runtime.plugin_path,
-        vec![Path::new("graphs/plugins/lib").to_path_buf()]
-    );
-    assert_eq!(reg.search_path()[0], Path::new("graphs/plugins/lib"));
+    assert_eq!(g.runtime.plugin_path, vec![lib.clone()]);
+    assert_eq!(reg.search_path()[0], lib);
     assert!(g.nodes[0].isolate);
     assert_eq!(g.nodes[0].sync, SyncPolicy::Latest);
+}
+
+#[test]
+fn a_plugin_path_folder_that_is_not_there_is_an_error_naming_it() {
+    // Issue 14: a `plugin_path` folder that does not exist was ignored.
+    let text = format!(
+        "{HEAD}[runtime]\nplugin_path = [\"plugins/lib\"]\n\n[[node]]\nid = \"radar\"\nplugin = \"src\"\n"
+    );
+    let e = errors(&text);
+    let d = find(&e, "plugin_path folder");
+    assert_eq!(
+        d.message,
+        "[runtime]: plugin_path folder \"plugins/lib\" (graphs/plugins/lib) cannot be read: No such file or directory (os error 2)"
+    );
+    assert_at(d, 4, 16, "runtime.plugin_path");
+    // A file where a folder should be.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("plugins")).unwrap();
+    std::fs::write(dir.path().join("plugins/lib"), "").unwrap();
+    let e = load_graph_str(&text, &dir.path().join("g.toml"), &mut registry(), &[]).unwrap_err();
+    assert!(
+        e.to_string().contains("plugins/lib) is not a folder"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -1073,4 +1098,294 @@ fn byte_sizes_parse_with_binary_and_decimal_units() {
     assert_eq!(parse_bytes("2GB"), Ok(2_000_000_000));
     assert!(parse_bytes("0").is_err());
     assert!(parse_bytes("MiB").is_err());
+}
+
+/// A `src -> any-sink` graph whose nodes have the given ids.
+fn two_nodes(src: &str, sink: &str) -> String {
+    format!(
+        "{HEAD}\n[[node]]\nid = \"{src}\"\nplugin = \"src\"\n\n[[node]]\nid = \"{sink}\"\nplugin = \"any-sink\"\ninputs = {{ tensor = \"{src}/tensor\" }}\n"
+    )
+}
+
+#[test]
+fn a_node_id_of_65536_characters_is_reported_without_a_panic() {
+    // Issue 14: `check` panicked in the edge table ("Formatting argument
+    // out of range": a format width above u16::MAX).
+    let long = "a".repeat(65_536);
+    let g = load(&two_nodes(&long, "sink")).unwrap();
+    let report = check_report(&g);
+    let row = report
+        .lines()
+        .find(|l| l.contains("/tensor  sink/tensor"))
+        .unwrap_or_else(|| panic!("no edge row in the report"));
+    assert!(row.starts_with(&format!("  {long}/tensor  sink/tensor")));
+    // Other rows are padded to the column cap, not to the long id: the
+    // report stays about as large as its text.
+    let edges = report.split("\nedges:\n").nth(1).unwrap();
+    let header = edges.lines().next().unwrap();
+    assert!(header.len() < 200, "{header}");
+    assert!(report.len() < 5 * long.len(), "{}", report.len());
+    // The same id, badly referenced, makes a diagnostic that renders.
+    let bad = two_nodes(&long, "sink").replace(&format!("\"{long}/tensor\""), "\"x/tensor\"");
+    let e = errors(&bad);
+    let text = e.to_string();
+    assert!(text.contains("no node `x`"), "{text}");
+}
+
+#[test]
+fn suggestions_are_capped_in_word_length_and_candidates() {
+    use super::diagnostic::{MAX_CANDIDATES, MAX_SUGGEST_CHARS, Suggester, closest};
+    // Issue 14: a 100,000-character reference against an id of the same
+    // length took 34 s to compare.
+    let id = "b".repeat(100_000);
+    let mut reference = id.clone();
+    reference.replace_range(..1, "c");
+    let t = std::time::Instant::now();
+    assert_eq!(closest(&reference, [id.as_str()]), None);
+    let word = "x".repeat(MAX_SUGGEST_CHARS + 1);
+    assert_eq!(closest(&word, [&word[1..]]), None);
+    // A word at the cap still gets its suggestion.
+    let word = "x".repeat(MAX_SUGGEST_CHARS);
+    assert_eq!(closest(&word, [&word[1..]]), Some(&word[1..]));
+    // Past MAX_CANDIDATES plausible candidates, no more are compared.
+    let mut many: Vec<String> = (0..MAX_CANDIDATES + 10)
+        .map(|i| format!("q{i:08}"))
+        .collect();
+    many.push("target-id".into());
+    let last = many.last().unwrap().clone();
+    let typo = "targt-id";
+    assert_eq!(closest(typo, many.iter().map(String::as_str)), None);
+    assert_eq!(
+        closest(typo, many.iter().rev().map(String::as_str)),
+        Some(last.as_str())
+    );
+    // One budget for a whole load: spent, no more suggestions.
+    let s = Suggester::new();
+    let ids: Vec<String> = (0..MAX_CANDIDATES).map(|i| format!("{i:060}")).collect();
+    let mut answered = 0;
+    for _ in 0..100 {
+        if s.closest(&format!("{:059}", 1), ids.iter().map(String::as_str))
+            .is_some()
+        {
+            answered += 1;
+        }
+    }
+    assert!((1..100).contains(&answered), "{answered}");
+    assert!(t.elapsed().as_secs_f64() < 5.0, "{:?}", t.elapsed());
+
+    // End to end: the graph of the finding loads (with its error) at once.
+    let text = two_nodes(&id, "sink").replace(
+        &format!("\"{id}/tensor\""),
+        &format!("\"{reference}/tensor\""),
+    );
+    let t = std::time::Instant::now();
+    let e = errors(&text);
+    assert!(t.elapsed().as_secs_f64() < 5.0, "{:?}", t.elapsed());
+    let d = find(&e, "no node `c");
+    assert_eq!(d.help, None, "{d}");
+}
+
+/// `n` nodes: a chain `src -> relay x (n/2 - 2) -> any-sink`, then sinks
+/// fed by the source (fan-out), in one file.
+fn big_graph(n: usize) -> String {
+    let mut s = String::from(HEAD);
+    s.push_str("\n[[node]]\nid = \"n0\"\nplugin = \"src\"\nparams = { shape = [2, 2, 2] }\n");
+    let chain = n / 2;
+    for i in 1..chain - 1 {
+        let from = if i == 1 {
+            "n0/tensor".to_string()
+        } else {
+            format!("n{}/out", i - 1)
+        };
+        s.push_str(&format!(
+            "\n[[node]]\nid = \"n{i}\"\nplugin = \"relay\"\nparams = {{ gain = 1.0 }}\ninputs = {{ in = \"{from}\" }}\n"
+        ));
+    }
+    s.push_str(&format!(
+        "\n[[node]]\nid = \"n{}\"\nplugin = \"any-sink\"\ninputs = {{ tensor = \"n{}/out\" }}\n",
+        chain - 1,
+        chain - 2
+    ));
+    for i in chain..n {
+        s.push_str(&format!(
+            "\n[[node]]\nid = \"n{i}\"\nplugin = \"any-sink\"\ninputs = {{ tensor = \"n0/tensor\" }}\n"
+        ));
+    }
+    s
+}
+
+#[test]
+fn loading_and_reporting_are_linear_in_graph_size() {
+    // Issue 14: a 40k-node chain took 17 s, 100k sinks on one source 77 s
+    // (per-node scans of every edge). Four times the nodes must cost about
+    // four times the time (quadratic: sixteen); each size is timed as the
+    // best of three to steady the ratio.
+    let time = |n: usize| {
+        let text = big_graph(n);
+        (0..3)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                let g = load(&text).unwrap();
+                assert_eq!(g.nodes.len(), n);
+                let report = check_report(&g);
+                assert!(report.contains(&format!("{n} nodes")));
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let small = time(5_000);
+    let large = time(20_000);
+    assert!(
+        large < 8.0 * small,
+        "5k nodes: {small:.2} s, 20k nodes: {large:.2} s (linear: 4x, quadratic: 16x)"
+    );
+}
+
+#[test]
+fn non_utf8_graph_files_name_the_line_and_byte_offset() {
+    // Issue 14: "stream did not contain valid UTF-8", no line or offset.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("latin1.toml");
+    let mut bytes = b"[graph]\nname = \"demo\"\ndescription = \"caf".to_vec();
+    bytes.push(0xe9); // Latin-1 `é`
+    bytes.extend_from_slice(b"\"\n");
+    std::fs::write(&path, &bytes).unwrap();
+    let e = load_graph(&path, &mut registry(), &[]).unwrap_err();
+    assert_eq!(e.len(), 1, "{e}");
+    let d = &e.diagnostics[0];
+    assert_eq!((d.line, d.column), (3, 19), "{d}");
+    assert!(
+        d.message
+            .contains("is not valid UTF-8: byte 0xe9 at byte offset 40"),
+        "{d}"
+    );
+    let text = e.to_string();
+    assert!(text.contains("latin1.toml:3:19"), "{text}");
+    assert!(text.contains("3 | description = \"caf"), "{text}");
+}
+
+#[test]
+fn non_finite_float_params_are_refused_with_node_param_and_value() {
+    // Issue 14: `check` and `run` accepted NaN and inf floats.
+    let text = format!(
+        "{HEAD}\n[[node]]\nid = \"radar\"\nplugin = \"src\"\nparams = {{ shape = [2, 2, 2] }}\n\n[[node]]\nid = \"gain\"\nplugin = \"relay\"\nparams = {{ gain = nan }}\ninputs = {{ in = \"radar/tensor\" }}\n"
+    );
+    let e = errors(&text);
+    let d = find(&e, "must be a finite number");
+    assert_eq!(
+        d.message,
+        "node `gain`: param `gain` must be a finite number, found `NaN`"
+    );
+    assert_at(d, 12, 19, "node \"gain\" params.gain");
+    // From `--set`: the override is named.
+    let ok = text.replace("gain = nan", "gain = 1.0");
+    let o = ParamOverride::parse("gain.gain=inf").unwrap();
+    let e = load_with(&ok, &[o]).unwrap_err();
+    let d = find(&e, "must be a finite number");
+    assert_eq!(
+        d.message,
+        "`--set gain.gain`: param `gain` must be a finite number, found `inf`"
+    );
+    assert_eq!(d.key, "--set gain.gain");
+}
+
+#[test]
+fn threads_mode_queues_over_the_memory_budget_are_refused_with_the_numbers() {
+    // Issue 14: `check` passed a threads-mode graph whose queues need
+    // 238 GiB; `run` aborted on a 32 GB allocation.
+    let text = format!(
+        "{HEAD}\n[[node]]\nid = \"radar\"\nplugin = \"src\"\nparams = {{ shape = [1024, 1024] }}\n\n[[node]]\nid = \"sink\"\nplugin = \"any-sink\"\ninputs = {{ tensor = {{ from = \"radar/tensor\", depth = 60000 }} }}\n\n[[node]]\nid = \"small\"\nplugin = \"any-sink\"\ninputs = {{ tensor = \"radar/tensor\" }}\n"
+    );
+    let e = errors(&text);
+    assert_eq!(e.len(), 1, "{e}");
+    let d = &e.diagnostics[0];
+    // 4 MiB x 60001 = 234.4 GiB, plus 4 MiB x 5 = 20 MiB.
+    let total: u64 = 4 * 1024 * 1024 * (60_001 + 5);
+    assert_eq!(
+        d.message,
+        format!(
+            "the queues of this process need 234.4 GiB ({total} B), over [runtime] memory_budget = 4 GiB (4294967296 B, the default): radar/tensor -> sink/tensor 4 MiB x (60000 + 1) = 234.4 GiB, radar/tensor -> small/tensor 4 MiB x (4 + 1) = 20 MiB"
+        )
+    );
+    // At the largest queue's input.
+    assert_at(d, 12, 30, "node \"sink\" inputs.tensor");
+    assert!(d.help.as_ref().unwrap().contains("memory_budget"), "{d}");
+
+    // A budget that holds it passes, and the report shows it.
+    let raised = text.replace(
+        HEAD,
+        &format!("{HEAD}[runtime]\nmemory_budget = \"300GiB\"\n"),
+    );
+    let g = load(&raised).unwrap();
+    assert_eq!(g.runtime.memory_budget(), 300 << 30);
+    assert!(
+        check_report(&g).contains("; memory budget 300 GiB (322122547200 B)\n"),
+        "{}",
+        check_report(&g)
+    );
+    // A written budget is named as such.
+    let lowered = text.replace(HEAD, &format!("{HEAD}[runtime]\nmemory_budget = 1000\n"));
+    let e = errors(&lowered);
+    assert!(
+        e.diagnostics[0]
+            .message
+            .contains("over [runtime] memory_budget = 1000 B (1000 B): "),
+        "{e}"
+    );
+    // Processes mode: the queues are shared memory, under shm_budget.
+    let processes = text.replace(HEAD, &format!("{HEAD}[runtime]\nmode = \"processes\"\n"));
+    let g = load(&processes).unwrap();
+    assert!(super::in_process_edges(&g).is_empty());
+    // A bad budget is a bad value, at its span.
+    let bad = text.replace(HEAD, &format!("{HEAD}[runtime]\nmemory_budget = -1\n"));
+    let e = errors(&bad);
+    let d = find(&e, "`memory_budget` must be a positive number of bytes");
+    assert_at(d, 4, 17, "runtime.memory_budget");
+}
+
+#[test]
+fn any_bytes_load_to_a_graph_or_diagnostics_without_a_panic() {
+    // The bytes entry point (what `load_graph` runs after reading): bad
+    // UTF-8 anywhere, truncated sequences, empty input.
+    for bytes in [
+        &b""[..],
+        b"\xff",
+        b"[graph]\nname = \"a\xe2\x82",
+        b"[graph]\nname = \"\xc3\xa9\"\n\xc3",
+        b"[[node]]\nid = \"\xf0\x9f\x98\x80\"\nplugin = \"src\"\n",
+        b"\x00\x00[graph",
+    ] {
+        match super::load_graph_bytes(bytes, Path::new(FILE), &mut registry(), &[]) {
+            Ok(g) => panic!("{bytes:?} made a graph: {g:?}"),
+            Err(e) => assert!(!e.is_empty() && !e.to_string().is_empty()),
+        }
+    }
+    let e = super::load_graph_bytes(
+        b"[graph]\nname = \"a\xe2\x82",
+        Path::new(FILE),
+        &mut registry(),
+        &[],
+    )
+    .unwrap_err();
+    assert!(
+        e.diagnostics[0]
+            .message
+            .contains("byte 0xe2 at byte offset 17"),
+        "{e}"
+    );
+    assert_eq!((e.diagnostics[0].line, e.diagnostics[0].column), (2, 10));
+}
+
+#[test]
+fn an_endless_graph_file_is_refused_at_the_size_cap() {
+    let path = Path::new("/dev/zero");
+    if !path.exists() {
+        return;
+    }
+    let e = load_graph(path, &mut registry(), &[]).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("graph file /dev/zero is larger than 64 MiB"),
+        "{e}"
+    );
 }
