@@ -61,6 +61,10 @@ export RADARFLOW_FUZZ_TMP
 trap 'rm -rf "$RADARFLOW_FUZZ_TMP"' EXIT
 
 build_flags=(-a -s "$sanitizer")
+# `weights` (and the learned-depth plugins in `graph`'s registry) need candle:
+# FUZZ_FEATURES=weights builds them; `all` runs the targets the build has.
+[ -n "${FUZZ_FEATURES:-}" ] && build_flags+=(--features "$FUZZ_FEATURES")
+[ "$what" = weights ] && [ -z "${FUZZ_FEATURES:-}" ] && build_flags+=(--features weights)
 
 run_one() {
     local t=$1
@@ -89,6 +93,10 @@ if [ "$what" = all ]; then
     "${cargo_fuzz[@]}" build "${build_flags[@]}"
     failed=()
     for t in $(targets); do
+        if [ "$t" = weights ] && [[ " ${build_flags[*]} " != *" weights "* ]]; then
+            echo "fuzz weights       skipped (FUZZ_FEATURES=weights builds it; it needs candle)"
+            continue
+        fi
         run_one "$t" "$@" || failed+=("$t")
     done
     if [ ${#failed[@]} -ne 0 ]; then

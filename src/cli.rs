@@ -199,10 +199,36 @@ fn init_logging(cli_filter: Option<&str>, graph_level: &str) {
         .try_init();
 }
 
-fn registry(cli: &Cli) -> PluginRegistry {
+/// The built-in plugins plus the `--plugin-path` folders, each of which must be a
+/// folder: a mistyped one is an error naming it (exit 2), not a silent skip. Folders
+/// of `RADARFLOW_PLUGIN_PATH` that do not exist are only warned about, as stale entries
+/// of `PATH` are.
+fn registry(cli: &Cli) -> Result<PluginRegistry, ExitCode> {
+    for p in &cli.plugin_path {
+        if !p.is_dir() {
+            let why = if p.exists() {
+                "is not a folder"
+            } else {
+                "does not exist"
+            };
+            eprintln!("error: --plugin-path {}: {why}", p.display());
+            return Err(ExitCode::from(2));
+        }
+    }
+    if let Some(v) = std::env::var_os(radarflow_core::registry::PLUGIN_PATH_ENV) {
+        for p in std::env::split_paths(&v).filter(|p| !p.as_os_str().is_empty()) {
+            if !p.is_dir() {
+                eprintln!(
+                    "warning: {}: folder {} does not exist",
+                    radarflow_core::registry::PLUGIN_PATH_ENV,
+                    p.display()
+                );
+            }
+        }
+    }
     let mut r = crate::builtin_registry();
     r.prepend_search_path(cli.plugin_path.iter().cloned());
-    r
+    Ok(r)
 }
 
 fn overrides(set: &[String]) -> Result<Vec<ParamOverride>, String> {
@@ -216,7 +242,7 @@ fn load(cli: &Cli, path: &Path, set: &[String]) -> Result<Graph, ExitCode> {
         eprintln!("error: {e}");
         ExitCode::from(2)
     })?;
-    let mut reg = registry(cli);
+    let mut reg = registry(cli)?;
     graph::load_graph(path, &mut reg, &overrides).map_err(|errors| {
         eprintln!("{errors}");
         ExitCode::from(2)
@@ -374,7 +400,10 @@ fn child_args(cli: &Cli, set: &[String]) -> Vec<std::ffi::OsString> {
 }
 
 fn plugins(cli: &Cli, name: Option<&str>) -> ExitCode {
-    let reg = registry(cli);
+    let reg = match registry(cli) {
+        Ok(r) => r,
+        Err(code) => return code,
+    };
     match name {
         None => {
             for f in reg.all() {

@@ -644,3 +644,43 @@ fn check_and_run_refuse_threads_mode_queues_over_the_memory_budget() {
         "{out}"
     );
 }
+
+#[test]
+fn a_plugin_path_folder_given_on_the_command_line_must_exist() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = write_graph(
+        dir.path(),
+        "[graph]\nname = \"p\"\n\n[[node]]\nid = \"src\"\nplugin = \"tensor-source\"\nparams = { shape = [4], frames = 1 }\n\n[[node]]\nid = \"sink\"\nplugin = \"stats-sink\"\ninputs = { tensor = \"src/tensor\" }\n",
+    );
+    let missing = dir.path().join("no-such-plugins");
+    for cmd in ["check", "run"] {
+        let o = radarflow()
+            .args(["--plugin-path"])
+            .arg(&missing)
+            .arg(cmd)
+            .arg(&g)
+            .output()
+            .unwrap();
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
+        assert!(
+            err.contains("--plugin-path")
+                && err.contains("no-such-plugins")
+                && err.contains("does not exist"),
+            "{cmd}: {err}"
+        );
+    }
+    // A stale folder in the environment variable is a warning, as in PATH.
+    let o = radarflow()
+        .env("RADARFLOW_PLUGIN_PATH", &missing)
+        .arg("check")
+        .arg(&g)
+        .output()
+        .unwrap();
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("warning") && err.contains("no-such-plugins"),
+        "{err}"
+    );
+}

@@ -69,7 +69,8 @@ pub fn ensure_writable_dir(dir: &Path) -> Result<(), OutputPathError> {
 }
 
 /// Proves that `file` can be written later: its directory is created and writable, and
-/// the file itself, if it already exists, can be opened for writing (it is not changed).
+/// the file itself, if it already exists, is a regular file that can be opened for writing
+/// (it is not changed).
 pub fn ensure_writable_file(file: &Path) -> Result<(), OutputPathError> {
     if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
         ensure_writable_dir(dir)?;
@@ -82,6 +83,18 @@ pub fn ensure_writable_file(file: &Path) -> Result<(), OutputPathError> {
         });
     }
     if file.exists() {
+        // A device or a pipe (`/dev/full`, a FIFO) would take the run's work and lose
+        // it at the end: outputs are files.
+        if !file.metadata().is_ok_and(|m| m.is_file()) {
+            return Err(OutputPathError {
+                path: file.to_path_buf(),
+                action: "write",
+                source: std::io::Error::new(
+                    std::io::ErrorKind::InvalidInput,
+                    "it exists and is not a regular file",
+                ),
+            });
+        }
         OpenOptions::new()
             .append(true)
             .open(file)
@@ -125,6 +138,9 @@ mod tests {
         assert!(e.to_string().contains("/proc/radarflow-out"), "{e}");
         let e = ensure_writable_file(tmp.path()).unwrap_err();
         assert!(e.to_string().contains("directory"), "{e}");
+        let e = ensure_writable_file(Path::new("/dev/full")).unwrap_err();
+        assert!(e.to_string().contains("/dev/full"), "{e}");
+        assert!(e.to_string().contains("not a regular file"), "{e}");
     }
 
     #[test]

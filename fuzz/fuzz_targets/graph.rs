@@ -1,4 +1,4 @@
-//! The graph file: parse + resolve against the built-in registry, then what
+//! The graph file: parse + resolve against the built-in registry (`radarflow_fuzz::registry`), then what
 //! `radarflow check` and `radarflow graph` print (the check report, the
 //! shared-memory problems, DOT and Mermaid), or the rendered diagnostics.
 //!
@@ -47,7 +47,7 @@ fn value_names_a_library(v: &DeValue<'_>) -> bool {
 
 thread_local! {
     static REGISTRY: RefCell<PluginRegistry> = RefCell::new({
-        let r = radarflow::builtin_registry();
+        let r = radarflow_fuzz::registry();
         assert!(
             r.search_path().is_empty(),
             "harness: unset RADARFLOW_PLUGIN_PATH, the graph target must not load libraries"

@@ -120,11 +120,44 @@ pub fn split_parts<'a>(data: &'a [u8], sep: &[u8], n: usize) -> Vec<&'a [u8]> {
     parts
 }
 
+/// The `radarflow` binary's built-in plugins (its `builtin_registry`), less the two
+/// learned-depth stages unless the `weights` feature is on: depending on the
+/// `radarflow` package itself would build candle for every target. Keep in step with
+/// `src/lib.rs` when a built-in plugin is added.
+pub fn registry() -> radarflow_core::PluginRegistry {
+    let mut r = radarflow_core::PluginRegistry::new();
+    r.register::<radarflow_plugin_tensor_source::TensorSource>()
+        .register::<radarflow_plugin_affine::Affine>()
+        .register::<radarflow_plugin_stats_sink::StatsSink>()
+        .register::<radarflow_plugin_coloradar::ColoradarSource>()
+        .register::<radarflow_plugin_lidar_depth::LidarDepth>()
+        .register::<radarflow_plugin_cascade_dsp::CascadeDsp>()
+        .register::<radarflow_plugin_render::RenderSink>()
+        .register::<radarflow_plugin_render::DepthPictures>()
+        .register::<radarflow_plugin_sim::SimSource>()
+        .register::<radarflow_plugin_cfar::CfarNode>()
+        .register::<radarflow_plugin_depth_eval::DepthEval>()
+        .register::<radarflow_plugin_occupancy_mapper::OccupancyMapper>()
+        .register::<radarflow_plugin_occupancy_mapper::MapEval>()
+        .register::<radarflow_plugin_doppler_velocity::DopplerVelocity>()
+        .register::<radarflow_plugin_doppler_velocity::DopplerVelocityImu>()
+        .register::<radarflow_plugin_velocity_eval::VelocityEval>()
+        .register::<radarflow_plugin_velocity_eval::PoseVelocity>()
+        .register::<radarflow_plugin_noisy_odometry::NoisyOdometry>()
+        .register::<radarflow_plugin_plane_slam::PlaneSlamPlugin>()
+        .register::<radarflow_plugin_plane_slam::PlaneDopplerSlamPlugin>()
+        .register::<radarflow_plugin_trajectory_eval::TrajectoryEval>();
+    #[cfg(feature = "weights")]
+    r.register::<radarflow_plugin_depth_net::DepthNetNode>()
+        .register::<radarflow_plugin_depth_net::RangeClassifierNode>();
+    r
+}
+
 /// The schemas a sample can be laid out by: every output port of every
 /// built-in plugin, in registry order (the first byte of a `shm_message`
 /// input picks one, modulo their count).
 pub fn output_schemas() -> Vec<radarflow_core::message::PortSchema> {
-    radarflow::builtin_registry()
+    registry()
         .all()
         .iter()
         .flat_map(|f| f.descriptor().outputs.iter().map(|p| p.schema.clone()))
