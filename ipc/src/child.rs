@@ -6,7 +6,8 @@
 use crate::io::{CONNECT_TIMEOUT, InputBridge, ShmOutPort, ShmOutputs};
 use crate::transport::{EdgeService, ServiceSpec, cleanup_dead_nodes, open_node};
 use radarflow_core::executor::{
-    NodeFailure, NodeMetrics, SingleInput, SingleNodeHooks, StopSignal, run_single_node_with,
+    HungNode, NodeFailure, NodeMetrics, SingleInput, SingleNodeHooks, StopSignal,
+    run_single_node_with,
 };
 use radarflow_core::graph::{Edge, Graph, QueuePolicy, RestartPolicy, ShmMemory, shm_memory};
 use serde::{Deserialize, Serialize};
@@ -154,6 +155,9 @@ pub struct InputReport {
     pub sequence_span: Option<(u64, u64)>,
     /// Most samples taken in one wake-up.
     pub max_queued: u64,
+    /// Silences longer than the input's `timeout_ms`.
+    #[serde(default)]
+    pub timeouts: u64,
 }
 
 /// What a child writes to its report file when it ends.
@@ -183,6 +187,42 @@ extern "C" fn on_finish_signal(_: libc::c_int) {
 /// [`read_live_counts`]).
 pub fn live_counts_path(report: &Path) -> PathBuf {
     report.with_extension("live")
+}
+
+/// The file beside a child's report where its watchdog writes why it
+/// killed the child (see [`read_watchdog_note`]).
+pub fn watchdog_note_path(report: &Path) -> PathBuf {
+    report.with_extension("watchdog")
+}
+
+/// Why a child's watchdog killed it (`watchdog: stuck in process for N ms
+/// on frame F ...`), if it did; the note is removed, so that a later
+/// incarnation's death is not blamed on it.
+pub fn read_watchdog_note(report: &Path) -> Option<String> {
+    let path = watchdog_note_path(report);
+    let note = std::fs::read_to_string(&path).ok()?;
+    let _ = std::fs::remove_file(&path);
+    let note = note.trim();
+    (!note.is_empty()).then(|| note.to_string())
+}
+
+/// The child's reaction to its node being declared hung: leave the note
+/// for the supervisor, then die as a crash does (the stuck thread cannot
+/// be stopped, and a restart, if allowed, needs a fresh process).
+fn die_hung(note: &Path, hung: &HungNode) -> ! {
+    if let Err(e) = std::fs::write(note, hung.to_string()) {
+        eprintln!("error: cannot write {}: {e}", note.display());
+    }
+    eprintln!(
+        "error: node `{}` ({}): {hung}; killing this process",
+        hung.node, hung.plugin
+    );
+    // SAFETY: kill(2) on our own pid with a valid signal number; SIGKILL
+    // cannot be caught, so the call does not return.
+    unsafe {
+        libc::kill(libc::getpid(), libc::SIGKILL);
+    }
+    std::process::abort()
 }
 
 /// What a child had done when it was last seen (see [`read_live_counts`]).
@@ -287,6 +327,7 @@ pub fn run_child(
     }
     let hooks = ChildHooks {
         live: live_counts_path(report),
+        watchdog_note: watchdog_note_path(report),
         incarnation,
     };
     match run(graph, index, run_id, stop, &hooks) {
@@ -310,6 +351,7 @@ pub fn run_child(
 
 struct ChildHooks {
     live: PathBuf,
+    watchdog_note: PathBuf,
     incarnation: u32,
 }
 
@@ -409,6 +451,10 @@ fn run(
         SingleNodeHooks {
             earlier_starts: hooks.incarnation,
             on_fire: Some(on_fire),
+            on_hung: Some({
+                let note = hooks.watchdog_note.clone();
+                Arc::new(move |h: &HungNode| die_hung(&note, h))
+            }),
         },
     );
     node_ended.store(true, Ordering::Release);
@@ -426,6 +472,7 @@ fn run(
             sequence_repeats: b.counters.sequence_repeats.load(Ordering::Relaxed),
             sequence_span: sequence_span(&b.counters),
             max_queued: b.counters.max_queued.load(Ordering::Relaxed),
+            timeouts: b.stats.timeouts.load(Ordering::Relaxed),
         });
     }
     let outputs: Vec<PortReport> = desc

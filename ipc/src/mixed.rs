@@ -173,6 +173,7 @@ fn prepare_and_run(
                 sequence_repeats: b.counters.sequence_repeats.load(Ordering::Relaxed),
                 sequence_span: None,
                 max_queued: b.counters.max_queued.load(Ordering::Relaxed),
+                timeouts: b.stats.timeouts.load(Ordering::Relaxed),
             },
         ));
     }

@@ -8,7 +8,7 @@
 
 use crate::child::{
     ChildReport, FINISH_SIGNAL, InputReport, LiveCounts, PortReport, live_counts_path,
-    read_live_counts, spec_for,
+    read_live_counts, read_watchdog_note, spec_for,
 };
 use crate::transport::{EdgeService, ShmPublisher, cleanup_dead_nodes, fnv1a, open_node};
 use radarflow_core::executor::{
@@ -546,8 +546,10 @@ fn watch(
                     p.reports.push(r);
                 }
                 None => {
-                    // A crash: the child died without a word.
-                    let what = describe_exit(status);
+                    // A crash: the child died without a report (its
+                    // watchdog may have left a note of why).
+                    let what =
+                        read_watchdog_note(&report_file).unwrap_or_else(|| describe_exit(status));
                     tracing::error!(node = %id, "{what}");
                     p.crashes.push(what.clone());
                     let ports = gnode.factory.descriptor().outputs.len();
@@ -687,6 +689,8 @@ fn merge(
                 throughput_hz: 0.0,
                 restarts: 0,
                 errors: Vec::new(),
+                deadline_misses: 0,
+                input_timeouts: 0,
             },
             |r| r.metrics.clone(),
         );
@@ -696,6 +700,8 @@ fn merge(
             + p.lost.iter().map(|c| c.fired).sum::<u64>();
         m.sent = p.reports.iter().map(|r| r.metrics.sent).sum::<u64>()
             + p.lost.iter().flat_map(|c| &c.sent).sum::<u64>();
+        m.deadline_misses = p.reports.iter().map(|r| r.metrics.deadline_misses).sum();
+        m.input_timeouts = p.reports.iter().map(|r| r.metrics.input_timeouts).sum();
         m.restarts = p.process_restarts + p.reports.iter().map(|r| r.metrics.restarts).sum::<u32>();
         let mut errors = p.crashes.clone();
         errors.extend(
@@ -779,6 +785,7 @@ fn merge(
                 // iceoryx2 does not expose a subscriber's queue length.
                 max_queued: 0,
                 blocked_ms: blocked_ns as f64 / 1e6,
+                timeouts: ins.iter().map(|i| i.timeouts).sum(),
                 sequence_gaps: ins.iter().map(|i| i.sequence_gaps).sum::<u64>()
                     + proc_of(to)
                         .and_then(|p| {

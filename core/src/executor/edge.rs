@@ -3,9 +3,14 @@
 
 use crate::graph::{QueueConfig, QueuePolicy};
 use crate::message::Message;
-use crossbeam_channel::{Receiver, Sender, TrySendError, bounded};
+use crossbeam_channel::{Receiver, SendTimeoutError, Sender, TrySendError, bounded};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+/// How often a producer waiting on a full queue looks whether its consumer
+/// is still there (a consumer declared hung never reads again).
+const FULL_QUEUE_POLL: Duration = Duration::from_millis(50);
 
 /// Counters of one edge, shared by its two ends.
 #[derive(Debug, Default)]
@@ -20,7 +25,11 @@ pub struct EdgeStats {
     pub max_queued: AtomicU64,
     /// Time producers spent waiting on a full queue (`block`), nanoseconds.
     pub blocked_ns: AtomicU64,
+    /// Times the consumer went longer than the input's `timeout_ms` without
+    /// a message while the stream was open (once per silence).
+    pub timeouts: AtomicU64,
     consumer_alive: AtomicBool,
+    producer_abandoned: AtomicBool,
 }
 
 impl EdgeStats {
@@ -41,6 +50,19 @@ impl EdgeStats {
     /// Marks the consumer gone: later sends are skipped instead of queued.
     pub fn consumer_gone(&self) {
         self.consumer_alive.store(false, Ordering::Release);
+    }
+
+    /// Marks the producer abandoned: it is stuck in a call that never
+    /// returns (the watchdog said so), so the consumer takes the end of
+    /// the messages already queued as end of stream. (Its channel never
+    /// disconnects: the sender is held by the stuck thread.)
+    pub fn abandon_producer(&self) {
+        self.producer_abandoned.store(true, Ordering::Release);
+    }
+
+    /// Whether the producer was abandoned (see [`EdgeStats::abandon_producer`]).
+    pub fn producer_abandoned(&self) -> bool {
+        self.producer_abandoned.load(Ordering::Acquire)
     }
 }
 
@@ -69,6 +91,11 @@ pub fn edge(queue: QueueConfig) -> (EdgeSender, Receiver<Message>, Arc<EdgeStats
 }
 
 impl EdgeSender {
+    /// The edge's counters.
+    pub fn stats(&self) -> &Arc<EdgeStats> {
+        &self.stats
+    }
+
     /// Whether the consumer is still running.
     pub fn alive(&self) -> bool {
         self.stats.consumer_alive.load(Ordering::Acquire)
@@ -87,7 +114,7 @@ impl EdgeSender {
                 Ok(()) => {}
                 Err(TrySendError::Full(m)) => {
                     let t0 = std::time::Instant::now();
-                    let sent = self.tx.send(m).is_ok();
+                    let sent = self.send_while_alive(m);
                     self.stats
                         .blocked_ns
                         .fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
@@ -114,5 +141,18 @@ impl EdgeSender {
         self.stats
             .max_queued
             .fetch_max(self.tx.len() as u64, Ordering::Relaxed);
+    }
+
+    /// Waits until the full queue takes `msg`; gives up (false) when the
+    /// consumer ends or is declared gone while waiting.
+    fn send_while_alive(&self, msg: Message) -> bool {
+        let mut msg = msg;
+        loop {
+            match self.tx.send_timeout(msg, FULL_QUEUE_POLL) {
+                Ok(()) => return true,
+                Err(SendTimeoutError::Timeout(m)) if self.alive() => msg = m,
+                Err(_) => return false,
+            }
+        }
     }
 }

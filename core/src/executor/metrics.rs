@@ -101,6 +101,14 @@ pub struct NodeMetrics {
     pub restarts: u32,
     /// Errors seen (each failure, restarted or not).
     pub errors: Vec<String>,
+    /// `process` calls that took longer than the node's `deadline_ms`
+    /// (own time, waits on full downstream queues left out).
+    #[serde(default)]
+    pub deadline_misses: u64,
+    /// Silences longer than an input's `timeout_ms`, all inputs (per edge
+    /// in [`EdgeMetrics::timeouts`]).
+    #[serde(default)]
+    pub input_timeouts: u64,
 }
 
 /// One edge's figures.
@@ -120,6 +128,10 @@ pub struct EdgeMetrics {
     pub max_queued: u64,
     /// Producer time spent waiting on a full queue (`block`), milliseconds.
     pub blocked_ms: f64,
+    /// Times the consumer went longer than this input's `timeout_ms`
+    /// without a message while the stream was open.
+    #[serde(default)]
+    pub timeouts: u64,
     /// Frames missing from the header sequence numbers that arrived on this
     /// edge (lost upstream or here, such as while a crashed stage restarted).
     /// Counted across processes; 0 in threads mode.
@@ -280,6 +292,25 @@ impl fmt::Display for RunReport {
                 e.blocked_ms
             )?;
         }
+        for n in self.nodes.iter().filter(|n| n.deadline_misses > 0) {
+            writeln!(
+                f,
+                "  deadline: {} missed its deadline {} time{} (process took longer than deadline_ms)",
+                n.id,
+                n.deadline_misses,
+                if n.deadline_misses == 1 { "" } else { "s" }
+            )?;
+        }
+        for e in self.edges.iter().filter(|e| e.timeouts > 0) {
+            writeln!(
+                f,
+                "  timeout: {} -> {} went silent past timeout_ms {} time{}",
+                e.from,
+                e.to,
+                e.timeouts,
+                if e.timeouts == 1 { "" } else { "s" }
+            )?;
+        }
         for e in self.edges.iter().filter(|e| e.sequence_gaps > 0) {
             writeln!(
                 f,
@@ -342,6 +373,8 @@ mod tests {
             throughput_hz: 0.0,
             restarts: 0,
             errors: Vec::new(),
+            deadline_misses: 0,
+            input_timeouts: 0,
         }
     }
 

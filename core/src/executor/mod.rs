@@ -11,16 +11,19 @@
 
 mod edge;
 mod input_sync;
+mod input_watch;
 mod metrics;
 mod node_thread;
 mod origin_stamp;
 mod reservoir;
 mod stop_signal;
 mod thread_outputs;
+mod watchdog;
 
 pub use edge::EdgeStats;
 pub use metrics::{EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport};
 pub use stop_signal::StopSignal;
+pub use watchdog::HungNode;
 
 use crate::graph::{Graph, RuntimeMode};
 use crate::message::Message;
@@ -75,10 +78,26 @@ pub struct SingleNodeHooks {
     /// process), so a supervisor can count the frames of a process that is
     /// killed before it can report.
     pub on_fire: Option<FireObserver>,
+    /// Called (on the watchdog's thread) when the node has been stuck in
+    /// one `process` call past its watchdog time. The node's thread cannot
+    /// be stopped: a child process reports this and ends itself, so that
+    /// its supervisor handles it as a crash. Without it, no watchdog runs.
+    pub on_hung: Option<HungObserver>,
 }
 
 /// See [`SingleNodeHooks::on_fire`].
 pub type FireObserver = Arc<dyn Fn(u64) + Send + Sync>;
+
+/// See [`SingleNodeHooks::on_hung`].
+pub type HungObserver = Arc<dyn Fn(&HungNode) + Send + Sync>;
+
+/// Per input of `node`, its producer as `node/port`.
+fn producers(graph: &Graph, node: &crate::graph::GraphNode) -> Vec<String> {
+    node.inputs
+        .iter()
+        .map(|e| format!("{}/{}", graph.nodes[e.from_node].id, e.from_port))
+        .collect()
+}
 
 pub use node_thread::node_restarts;
 
@@ -132,22 +151,40 @@ pub fn run_single_node_with<O: NodeOutputs>(
         input_names: node.inputs.iter().map(|e| e.port.clone()).collect(),
         output_names: desc.outputs.iter().map(|p| p.name.clone()).collect(),
         receivers,
-        input_stats,
+        input_stats: input_stats.clone(),
+        input_producers: producers(graph, node),
         sync_windows: node.inputs.iter().map(|e| e.queue.depth).collect(),
         outputs,
         stop: stop.clone(),
         shared: shared.clone(),
     };
     let (id, plugin) = (node.id.clone(), desc.name.clone());
+    let watcher = match (graph.watchdog(index), hooks.on_hung) {
+        (Some(limit), Some(on_hung)) => watchdog::spawn(
+            vec![watchdog::Watched {
+                shared: shared.clone(),
+                limit,
+                id: id.clone(),
+                plugin: plugin.clone(),
+                outputs: Vec::new(),
+                inputs: input_stats.clone(),
+            }],
+            Box::new(move |h| on_hung(h)),
+        ),
+        _ => None,
+    };
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_node(task)))
         .unwrap_or_else(|payload| {
             stop.request();
             NodeResult::crashed(&id, &plugin, payload.as_ref())
         });
+    shared.ended.store(true, Ordering::Release);
+    if let Some(w) = watcher {
+        let _ = w.join();
+    }
     let failure = r.failure.clone();
-    let fired = shared.fired.load(Ordering::Relaxed);
     SingleNodeReport {
-        metrics: node_metrics(id, plugin, r, fired, 0),
+        metrics: node_metrics(id, plugin, r, &shared, &input_stats, 0),
         failure,
     }
 }
@@ -156,7 +193,15 @@ fn summary(r: reservoir::Reservoir) -> LatencySummary {
     LatencySummary::from_samples(r.samples, r.seen, r.max)
 }
 
-fn node_metrics(id: String, plugin: String, r: NodeResult, fired: u64, sent: u64) -> NodeMetrics {
+fn node_metrics(
+    id: String,
+    plugin: String,
+    r: NodeResult,
+    shared: &NodeShared,
+    inputs: &[Arc<EdgeStats>],
+    sent: u64,
+) -> NodeMetrics {
+    let fired = shared.fired.load(Ordering::Relaxed);
     let active = match (r.first_fire, r.last_fire) {
         (Some(a), Some(b)) => b.duration_since(a).as_secs_f64(),
         _ => 0.0,
@@ -177,6 +222,11 @@ fn node_metrics(id: String, plugin: String, r: NodeResult, fired: u64, sent: u64
         },
         restarts: r.restarts,
         errors: r.errors,
+        deadline_misses: shared.deadline_misses.load(Ordering::Relaxed),
+        input_timeouts: inputs
+            .iter()
+            .map(|s| s.timeouts.load(Ordering::Relaxed))
+            .sum(),
     }
 }
 
@@ -245,6 +295,7 @@ pub struct RunningGraph {
     plugins: Vec<String>,
     threads: Vec<JoinHandle<NodeResult>>,
     shared: Vec<Arc<NodeShared>>,
+    in_stats: Vec<Vec<Arc<EdgeStats>>>,
     sent: Vec<Vec<Arc<std::sync::atomic::AtomicU64>>>,
     sources: Vec<usize>,
     sinks: Vec<usize>,
@@ -357,6 +408,7 @@ fn start_nodes(
             .collect(),
         threads: Vec::with_capacity(n),
         shared: Vec::with_capacity(n),
+        in_stats: Vec::with_capacity(n),
         sent: Vec::with_capacity(n),
         sources: Vec::new(),
         sinks: Vec::new(),
@@ -366,6 +418,7 @@ fn start_nodes(
     };
     let mut receivers = receivers.into_iter();
     let mut in_stats = in_stats.into_iter();
+    let mut watched = Vec::new();
     for (i, node) in graph.nodes.iter().enumerate() {
         let node_receivers = receivers.next().unwrap_or_default();
         let node_in_stats = in_stats.next().unwrap_or_default();
@@ -373,6 +426,11 @@ fn start_nodes(
             continue;
         }
         let desc = node.factory.descriptor();
+        let out_stats: Vec<Arc<EdgeStats>> = senders[i]
+            .values()
+            .flatten()
+            .map(|tx| tx.stats().clone())
+            .collect();
         let ports: Vec<OutputPort> = desc
             .outputs
             .iter()
@@ -393,6 +451,17 @@ fn start_nodes(
         let shared = Arc::new(NodeShared::default());
         let position = running.shared.len();
         running.shared.push(shared.clone());
+        running.in_stats.push(node_in_stats.clone());
+        if let Some(limit) = graph.watchdog(i) {
+            watched.push(watchdog::Watched {
+                shared: shared.clone(),
+                limit,
+                id: node.id.clone(),
+                plugin: desc.name.clone(),
+                outputs: out_stats,
+                inputs: node_in_stats.clone(),
+            });
+        }
         if node.inputs.is_empty() {
             running.sources.push(position);
         }
@@ -413,6 +482,7 @@ fn start_nodes(
             output_names: desc.outputs.iter().map(|p| p.name.clone()).collect(),
             receivers: node_receivers,
             input_stats: node_in_stats,
+            input_producers: producers(graph, node),
             sync_windows: node.inputs.iter().map(|e| e.queue.depth).collect(),
             outputs: (),
             stop: stop.clone(),
@@ -438,6 +508,9 @@ fn start_nodes(
             }
         }
     }
+    // A node declared hung stops the run; its thread is left behind.
+    let on_hung = stop.clone();
+    watchdog::spawn(watched, Box::new(move |_| on_hung.request()));
     Ok(running)
 }
 
@@ -451,16 +524,19 @@ fn spawn_node<O: NodeOutputs + Send + 'static>(
         task.node.factory.descriptor().name.clone(),
     );
     let node = id.clone();
+    let shared = task.shared.clone();
     std::thread::Builder::new()
         .name(format!("rf-{id}"))
         .spawn(move || {
             // Plugin calls are guarded already; this catches a fault of the
             // runtime itself, so the rest of the graph still shuts down.
-            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_node(task)))
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_node(task)))
                 .unwrap_or_else(|payload| {
                     node_stop.request();
                     NodeResult::crashed(&id, &plugin, payload.as_ref())
-                })
+                });
+            shared.ended.store(true, Ordering::Release);
+            r
         })
         .map_err(|e| {
             stop.request();
@@ -482,9 +558,13 @@ impl RunningGraph {
         &self.stop
     }
 
-    /// Whether every node thread has ended.
+    /// Whether every node thread has ended, or was declared hung by the
+    /// watchdog (its thread is never joined).
     pub fn is_finished(&self) -> bool {
-        self.threads.iter().all(|t| t.is_finished())
+        self.threads
+            .iter()
+            .zip(&self.shared)
+            .all(|(t, s)| t.is_finished() || s.hung.get().is_some())
     }
 
     /// Frames done so far and expected in all.
@@ -505,22 +585,36 @@ impl RunningGraph {
         Progress { done, total }
     }
 
-    /// Waits for every node to end and gathers the report.
+    /// Waits for every node to end (or be declared hung: its thread is
+    /// left behind, and ends with the process) and gathers the report.
     pub fn wait(self) -> RunReport {
+        while !self.is_finished() {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
         let mut nodes = Vec::new();
         let mut failures = Vec::new();
         for (i, t) in self.threads.into_iter().enumerate() {
             let id = self.ids[i].clone();
             let plugin = self.plugins[i].clone();
-            let r = t
-                .join()
-                .unwrap_or_else(|payload| NodeResult::crashed(&id, &plugin, payload.as_ref()));
-            let fired = self.shared[i].fired.load(Ordering::Relaxed);
+            let r = match self.shared[i].hung.get() {
+                // Joining would wait forever; dropping the handle detaches it.
+                Some(h) if !t.is_finished() => NodeResult::hung(h),
+                _ => t
+                    .join()
+                    .unwrap_or_else(|payload| NodeResult::crashed(&id, &plugin, payload.as_ref())),
+            };
             if let Some(f) = r.failure.clone() {
                 failures.push(f);
             }
             let sent = self.sent[i].iter().map(|s| s.load(Ordering::Relaxed)).sum();
-            nodes.push(node_metrics(id, plugin, r, fired, sent));
+            nodes.push(node_metrics(
+                id,
+                plugin,
+                r,
+                &self.shared[i],
+                &self.in_stats[i],
+                sent,
+            ));
         }
         let edges = self
             .edges
@@ -533,6 +627,7 @@ impl RunningGraph {
                 dropped_unmatched: e.stats.dropped_unmatched.load(Ordering::Relaxed),
                 max_queued: e.stats.max_queued.load(Ordering::Relaxed),
                 blocked_ms: e.stats.blocked_ns.load(Ordering::Relaxed) as f64 / 1e6,
+                timeouts: e.stats.timeouts.load(Ordering::Relaxed),
                 sequence_gaps: 0,
                 sequence_repeats: 0,
             })

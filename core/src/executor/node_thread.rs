@@ -6,16 +6,20 @@ use crate::executor::NodeOutputs;
 use crate::executor::StopSignal;
 use crate::executor::edge::EdgeStats;
 use crate::executor::input_sync::InputSync;
+use crate::executor::input_watch::InputWatch;
 use crate::executor::metrics::{NodeFailure, NodeOutcome};
 use crate::executor::origin_stamp::OriginStamp;
 use crate::executor::reservoir::Reservoir;
-use crate::graph::{GraphNode, QueuePolicy, RestartPolicy, SourceRate};
+use crate::executor::watchdog::HungNode;
+use crate::graph::{
+    DeadlineAction, GraphNode, NodeDeadline, QueuePolicy, RestartPolicy, SourceRate,
+};
 use crate::message::{FrameId, Message, MessageHeader, monotonic_now_ns, oldest_origin};
 use crate::node::{Node, PluginFactory};
-use crate::plugin::{Flow, Inputs, NodeContext, Outputs, PluginError};
-use crossbeam_channel::{Receiver, Select};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use crate::plugin::{Flow, Inputs, NodeContext, OutputBackend, Outputs, PluginError};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Select};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// Live counters of a node, read by the progress display while it runs.
@@ -29,6 +33,22 @@ pub struct NodeShared {
     pub on_fire: Option<crate::executor::FireObserver>,
     /// Starts of this node in earlier processes of the run.
     pub earlier_starts: u32,
+    /// Monotonic time (ns) the current `process` call began; 0 between
+    /// calls. Read by the watchdog.
+    pub busy_since_ns: AtomicU64,
+    /// Header sequence of the frame the current call was given.
+    pub busy_seq: AtomicU64,
+    /// While the current call waits to send (a full downstream queue):
+    /// since when, monotonic ns; 0 otherwise.
+    pub sending_since_ns: AtomicU64,
+    /// Time the current call has waited to send so far, ns.
+    pub send_wait_ns: AtomicU64,
+    /// `process` calls that took longer than the node's `deadline_ms`.
+    pub deadline_misses: AtomicU64,
+    /// Set when the node's thread has ended.
+    pub ended: AtomicBool,
+    /// Set once, when the watchdog declares the node hung.
+    pub hung: OnceLock<HungNode>,
 }
 
 impl Default for NodeShared {
@@ -38,7 +58,62 @@ impl Default for NodeShared {
             expected: AtomicU64::new(u64::MAX),
             on_fire: None,
             earlier_starts: 0,
+            busy_since_ns: AtomicU64::new(0),
+            busy_seq: AtomicU64::new(0),
+            sending_since_ns: AtomicU64::new(0),
+            send_wait_ns: AtomicU64::new(0),
+            deadline_misses: AtomicU64::new(0),
+            ended: AtomicBool::new(false),
+            hung: OnceLock::new(),
         }
+    }
+}
+
+impl NodeShared {
+    /// A `process` call on frame `seq` begins at `now_ns` (monotonic).
+    pub fn enter(&self, now_ns: u64, seq: u64) {
+        self.busy_seq.store(seq, Ordering::Relaxed);
+        self.send_wait_ns.store(0, Ordering::Relaxed);
+        self.sending_since_ns.store(0, Ordering::Relaxed);
+        self.busy_since_ns.store(now_ns.max(1), Ordering::Release);
+    }
+
+    /// The current call has returned.
+    pub fn leave(&self) {
+        self.busy_since_ns.store(0, Ordering::Release);
+    }
+
+    /// The current call starts waiting to send at `now_ns`.
+    pub fn sending(&self, now_ns: u64) {
+        self.sending_since_ns
+            .store(now_ns.max(1), Ordering::Release);
+    }
+
+    /// The current call is done sending at `now_ns`.
+    pub fn sent(&self, now_ns: u64) {
+        let since = self.sending_since_ns.swap(0, Ordering::AcqRel);
+        if since > 0 {
+            self.send_wait_ns
+                .fetch_add(now_ns.saturating_sub(since), Ordering::Relaxed);
+        }
+    }
+
+    /// While a call runs: its frame, and its own time at `now_ns` (time
+    /// waiting to send left out), ns. `None` between calls.
+    pub fn busy_for(&self, now_ns: u64) -> Option<(u64, u64)> {
+        let since = self.busy_since_ns.load(Ordering::Acquire);
+        if since == 0 {
+            return None;
+        }
+        let seq = self.busy_seq.load(Ordering::Relaxed);
+        let sending = self.sending_since_ns.load(Ordering::Acquire);
+        let waiting = self.send_wait_ns.load(Ordering::Relaxed)
+            + if sending > 0 {
+                now_ns.saturating_sub(sending)
+            } else {
+                0
+            };
+        Some((seq, now_ns.saturating_sub(since).saturating_sub(waiting)))
     }
 }
 
@@ -96,6 +171,27 @@ pub struct NodeResult {
 }
 
 impl NodeResult {
+    /// The result of a node the watchdog declared hung (its thread still
+    /// stuck in `process`).
+    pub fn hung(h: &HungNode) -> NodeResult {
+        NodeResult {
+            outcome: NodeOutcome::Failed,
+            process: Reservoir::default(),
+            arrival_age: Reservoir::default(),
+            completion_age: Reservoir::default(),
+            first_fire: None,
+            last_fire: None,
+            restarts: 0,
+            errors: vec![h.to_string()],
+            failure: Some(NodeFailure {
+                node: h.node.clone(),
+                plugin: h.plugin.clone(),
+                message: h.to_string(),
+                panicked: false,
+            }),
+        }
+    }
+
     /// The result of a node thread that died of a runtime fault.
     pub fn crashed(node: &str, plugin: &str, payload: &(dyn std::any::Any + Send)) -> NodeResult {
         let message = crate::node::panic_message(payload);
@@ -126,6 +222,8 @@ pub struct NodeTask<O> {
     pub output_names: Vec<String>,
     pub receivers: Vec<Receiver<Message>>,
     pub input_stats: Vec<Arc<EdgeStats>>,
+    /// Per input: the producer, `node/port` (for timeout messages).
+    pub input_producers: Vec<String>,
     /// Per input: most messages held back by `exact` sync awaiting partners.
     pub sync_windows: Vec<usize>,
     pub outputs: O,
@@ -143,6 +241,7 @@ impl<A> NodeTask<A> {
             output_names: self.output_names,
             receivers: self.receivers,
             input_stats: self.input_stats,
+            input_producers: self.input_producers,
             sync_windows: self.sync_windows,
             outputs,
             stop: self.stop,
@@ -202,6 +301,7 @@ struct Runner {
     params: crate::params::Params,
     ctx: NodeContext,
     restart: RestartPolicy,
+    deadline: NodeDeadline,
     restarts: u32,
     errors: Vec<String>,
     failure: Option<NodeFailure>,
@@ -233,18 +333,34 @@ impl Runner {
 
     /// What a firing's result means for the node: `None` to go on (after a
     /// restart, if the node failed and may restart), or how it ends.
+    /// A call that missed its deadline (`late`) is handled by
+    /// `on_deadline`: `restart` as a failure that may restart, `stop` as
+    /// one that may not (a plugin error of the same call comes first).
     fn after_fire(
         &mut self,
         r: Result<Flow, PluginError>,
+        late: Option<String>,
         node: &mut Option<Box<dyn Node>>,
         outputs: &impl NodeOutputs,
     ) -> Option<NodeOutcome> {
+        let action = self.deadline.on_deadline;
+        let (r, may_restart) = match (r, late) {
+            (Ok(Flow::EndOfStream), Some(_)) if action == DeadlineAction::Restart => {
+                // The stream ended with this call: nothing to restart for.
+                (Ok(Flow::EndOfStream), true)
+            }
+            (Ok(_), Some(late)) if action != DeadlineAction::Warn => (
+                Err(PluginError::new(late)),
+                action == DeadlineAction::Restart,
+            ),
+            (r, _) => (r, true),
+        };
         match r {
             Ok(Flow::Continue) if outputs.all_consumers_gone() => Some(self.no_consumers_left()),
             Ok(Flow::Continue) => None,
             Ok(Flow::EndOfStream) => Some(NodeOutcome::Finished),
             Err(e) => {
-                *node = self.fail(e, node.take());
+                *node = self.fail_with(e, node.take(), may_restart);
                 node.is_none().then(|| self.ended_without_node())
             }
         }
@@ -264,6 +380,16 @@ impl Runner {
     /// node), otherwise records the failure and raises the stop signal so the
     /// rest of the graph shuts down cleanly.
     fn fail(&mut self, err: PluginError, old: Option<Box<dyn Node>>) -> Option<Box<dyn Node>> {
+        self.fail_with(err, old, true)
+    }
+
+    /// [`Runner::fail`], never restarting unless `may_restart`.
+    fn fail_with(
+        &mut self,
+        err: PluginError,
+        old: Option<Box<dyn Node>>,
+        may_restart: bool,
+    ) -> Option<Box<dyn Node>> {
         tracing::error!(node = %self.task_id, plugin = %self.plugin, "{err}");
         self.errors.push(err.to_string());
         // Release what the failed instance holds (files, devices, ports)
@@ -279,6 +405,7 @@ impl Runner {
                 max_restarts,
                 backoff_ms,
             } = self.restart
+                && may_restart
                 && self.restarts < max_restarts
             {
                 let wait = backoff_ms.saturating_mul(1 << self.restarts.min(16));
@@ -325,18 +452,78 @@ fn fire(
     origin_ns: Option<u64>,
     rec: &mut Recorder,
     shared: &NodeShared,
-) -> Result<Flow, PluginError> {
-    let mut stamp = OriginStamp::new(outputs, origin_ns);
+    deadline: Option<(&str, Duration)>,
+) -> (Result<Flow, PluginError>, Option<String>) {
+    let mut timed = TimedSends {
+        inner: outputs,
+        shared,
+    };
+    let mut stamp = OriginStamp::new(&mut timed, origin_ns);
     let mut outs = Outputs::new(names, &mut stamp, header);
     let t0_mono = monotonic_now_ns();
     let t0 = Instant::now();
+    shared.enter(t0_mono, header.sequence);
     let r = node.process(inputs, &mut outs);
-    rec.record(t0, t0_mono, t0.elapsed().as_nanos() as u64, origin_ns);
+    let took = t0.elapsed();
+    let waited = Duration::from_nanos(shared.send_wait_ns.load(Ordering::Relaxed));
+    shared.leave();
+    rec.record(t0, t0_mono, took.as_nanos() as u64, origin_ns);
     let fired = shared.fired.fetch_add(1, Ordering::Relaxed) + 1;
     if let Some(observe) = &shared.on_fire {
         observe(fired);
     }
-    r
+    let own = took.saturating_sub(waited);
+    let late = deadline.filter(|(_, d)| own > *d).map(|(id, d)| {
+        shared.deadline_misses.fetch_add(1, Ordering::Relaxed);
+        let message = format!(
+            "deadline: process took {} ms on frame {}, over deadline_ms = {}",
+            own.as_millis(),
+            header.sequence,
+            d.as_millis()
+        );
+        tracing::warn!(node = %id, frame = header.sequence, took_ms = own.as_millis() as u64, "{message}");
+        message
+    });
+    (r, late)
+}
+
+/// A node's outputs during one call, noting in [`NodeShared`] the time it
+/// waits to lend or send (a full downstream queue), which is not its own.
+struct TimedSends<'a> {
+    inner: &'a mut dyn NodeOutputs,
+    shared: &'a NodeShared,
+}
+
+impl TimedSends<'_> {
+    fn timed<T>(&mut self, f: impl FnOnce(&mut dyn NodeOutputs) -> T) -> T {
+        self.shared.sending(monotonic_now_ns());
+        let r = f(&mut *self.inner);
+        self.shared.sent(monotonic_now_ns());
+        r
+    }
+}
+
+impl OutputBackend for TimedSends<'_> {
+    fn lend(
+        &mut self,
+        port: usize,
+        shapes: Option<&[&[usize]]>,
+        header: MessageHeader,
+    ) -> Result<crate::message::OutputMessage, PluginError> {
+        self.timed(|o| o.lend(port, shapes, header))
+    }
+
+    fn send(
+        &mut self,
+        port: usize,
+        message: crate::message::OutputMessage,
+    ) -> Result<(), PluginError> {
+        self.timed(|o| o.send(port, message))
+    }
+
+    fn forward(&mut self, port: usize, message: &Message) -> Result<(), PluginError> {
+        self.timed(|o| o.forward(port, message))
+    }
 }
 
 /// Runs a node to its end. Called on the node's own thread.
@@ -348,6 +535,7 @@ pub fn run_node<O: NodeOutputs>(task: NodeTask<O>) -> NodeResult {
         output_names,
         receivers,
         input_stats,
+        input_producers,
         sync_windows,
         mut outputs,
         stop,
@@ -360,6 +548,7 @@ pub fn run_node<O: NodeOutputs>(task: NodeTask<O>) -> NodeResult {
         params: gnode.params.clone(),
         ctx,
         restart: gnode.restart,
+        deadline: gnode.deadline,
         restarts: 0,
         errors: Vec::new(),
         failure: None,
@@ -391,6 +580,7 @@ pub fn run_node<O: NodeOutputs>(task: NodeTask<O>) -> NodeResult {
                 &output_names,
                 &receivers,
                 &input_stats,
+                &input_producers,
                 &sync_windows,
                 &mut outputs,
                 &mut rec,
@@ -469,7 +659,8 @@ fn run_source<O: NodeOutputs>(
         let Some(n) = node.as_mut() else {
             return runner.ended_without_node();
         };
-        let r = fire(
+        let deadline = runner.deadline.deadline().map(|d| (gnode.id.as_str(), d));
+        let (r, late) = fire(
             n.as_mut(),
             &Inputs::empty(),
             output_names,
@@ -478,9 +669,10 @@ fn run_source<O: NodeOutputs>(
             None,
             rec,
             &runner.shared,
+            deadline,
         );
         tick += 1;
-        if let Some(end) = runner.after_fire(r, node, outputs) {
+        if let Some(end) = runner.after_fire(r, late, node, outputs) {
             return end;
         }
     }
@@ -495,10 +687,24 @@ fn run_consumer<O: NodeOutputs>(
     output_names: &[String],
     receivers: &[Receiver<Message>],
     input_stats: &[Arc<EdgeStats>],
+    input_producers: &[String],
     sync_windows: &[usize],
     outputs: &mut O,
     rec: &mut Recorder,
 ) -> NodeOutcome {
+    let timeouts: Vec<Option<Duration>> = gnode
+        .inputs
+        .iter()
+        .map(|e| e.timeout_ms.map(Duration::from_millis))
+        .collect();
+    let mut watch = InputWatch::new(
+        &gnode.id,
+        input_names,
+        input_producers,
+        input_stats,
+        &timeouts,
+    );
+    let deadline = runner.deadline.deadline().map(|d| (gnode.id.as_str(), d));
     let lossless: Vec<bool> = gnode
         .inputs
         .iter()
@@ -513,8 +719,19 @@ fn run_consumer<O: NodeOutputs>(
     let single = receivers.len() == 1;
     let mut eligible = Vec::with_capacity(receivers.len());
     loop {
+        let wait = watch.wait();
         let (i, got) = if single {
-            (0, receivers[0].recv())
+            match receivers[0].recv_timeout(wait) {
+                Ok(m) => (0, Ok(m)),
+                Err(RecvTimeoutError::Disconnected) => (0, Err(())),
+                Err(RecvTimeoutError::Timeout) => {
+                    watch.check(receivers);
+                    if input_stats[0].producer_abandoned() && receivers[0].is_empty() {
+                        return NodeOutcome::Finished;
+                    }
+                    continue;
+                }
+            }
         } else {
             // Wait only on inputs that may take a message now: an input whose
             // partners lag is left in its channel, so that under `block` its
@@ -528,13 +745,33 @@ fn run_consumer<O: NodeOutputs>(
             for &j in &eligible {
                 select.recv(&receivers[j]);
             }
-            let op = select.select();
+            let Ok(op) = select.select_timeout(wait) else {
+                watch.check(receivers);
+                // A producer declared hung never closes its channel: take
+                // the end of what it queued as its end of stream.
+                for j in 0..receivers.len() {
+                    if !watch.is_closed(j)
+                        && input_stats[j].producer_abandoned()
+                        && receivers[j].is_empty()
+                    {
+                        watch.closed(j);
+                        if sync.close(j) {
+                            return NodeOutcome::Finished;
+                        }
+                    }
+                }
+                continue;
+            };
             let i = eligible[op.index()];
-            (i, op.recv(&receivers[i]))
+            (i, op.recv(&receivers[i]).map_err(|_| ()))
         };
         let ready = match got {
-            Ok(msg) => sync.push(i, msg),
-            Err(_) => {
+            Ok(msg) => {
+                watch.arrived(i, msg.header().sequence);
+                sync.push(i, msg)
+            }
+            Err(()) => {
+                watch.closed(i);
                 if single || sync.close(i) {
                     return NodeOutcome::Finished;
                 }
@@ -553,7 +790,7 @@ fn run_consumer<O: NodeOutputs>(
             };
             let origin = oldest_origin(set.iter().flatten().map(|m| m.origin_ns()));
             let inputs = Inputs::new(input_names, &set);
-            let r = fire(
+            let (r, late) = fire(
                 n.as_mut(),
                 &inputs,
                 output_names,
@@ -562,8 +799,9 @@ fn run_consumer<O: NodeOutputs>(
                 origin,
                 rec,
                 &runner.shared,
+                deadline,
             );
-            if let Some(end) = runner.after_fire(r, node, outputs) {
+            if let Some(end) = runner.after_fire(r, late, node, outputs) {
                 return end;
             }
         }

@@ -2,8 +2,8 @@
 
 use super::*;
 use crate::graph::{
-    Edge, GraphNode, QueueConfig, QueuePolicy, RestartPolicy, RuntimeConfig, SourceLocation,
-    SourceRate, SyncKey, SyncPolicy,
+    DeadlineAction, Edge, GraphNode, NodeDeadline, QueueConfig, QueuePolicy, RestartPolicy,
+    RuntimeConfig, SourceLocation, SourceRate, SyncKey, SyncPolicy,
 };
 use crate::message::{DType, Message, PortSchema, Shape, TensorSchema};
 use crate::node::{PluginFactory, StaticFactory};
@@ -281,6 +281,7 @@ impl Builder {
                 from_node,
                 from_port: from_port.to_string(),
                 queue: *queue,
+                timeout_ms: None,
             });
         }
         let output_schemas = factory.output_schemas(&p, &input_schemas).unwrap();
@@ -296,6 +297,7 @@ impl Builder {
             sync: SyncPolicy::Exact(SyncKey::Sequence),
             restart: RestartPolicy::Never,
             isolate: false,
+            deadline: Default::default(),
             location: SourceLocation::default(),
         });
         self.nodes.last_mut().unwrap()
@@ -800,4 +802,196 @@ fn a_restarted_node_knows_it_is_a_restart() {
         0,
         "outside a plugin's creation there is no restart to tell"
     );
+}
+
+/// Relays its input; sleeps `sleep_ms` first on frame `sleep_at`, and never
+/// returns on frame `hang_at` (-1: never).
+struct Stall {
+    sleep: Duration,
+    sleep_at: i64,
+    hang_at: i64,
+}
+
+impl Plugin for Stall {
+    fn descriptor() -> PluginDescriptor {
+        let int = |name: &str, default: i64| {
+            ParamSpec::optional(name, ParamKind::Int, ParamValue::Int(default), "")
+        };
+        PluginDescriptor::new("stall", "")
+            .param(int("sleep_ms", 0))
+            .param(int("sleep_at", -1))
+            .param(int("hang_at", -1))
+            .input(PortSpec::new("in", PortSchema::any(), ""))
+            .output(PortSpec::new("out", PortSchema::any(), ""))
+    }
+    fn new(p: &Params, _: &NodeContext) -> Result<Self, PluginError> {
+        Ok(Stall {
+            sleep: Duration::from_millis(p.usize("sleep_ms")? as u64),
+            sleep_at: p.int("sleep_at")?,
+            hang_at: p.int("hang_at")?,
+        })
+    }
+    fn process(&mut self, i: &Inputs, o: &mut Outputs) -> Result<Flow, PluginError> {
+        let input = i.require("in")?;
+        let seq = input.header().sequence as i64;
+        if seq == self.hang_at {
+            loop {
+                std::thread::park();
+            }
+        }
+        if seq == self.sleep_at {
+            std::thread::sleep(self.sleep);
+        }
+        o.forward("out", input)?;
+        Ok(Flow::Continue)
+    }
+}
+
+/// src (6 frames) -> stall (with `params`, `deadline`) -> sink `key`.
+fn stall_chain(key: &str, params: &[(&str, ParamValue)], deadline: NodeDeadline) -> Builder {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(6))], &[]);
+    b.add::<Stall>("stall", params, &[("in", "src", "out", Q)])
+        .deadline = deadline;
+    b.add::<Collect>(
+        "sink",
+        &[("key", ParamValue::String(key.into()))],
+        &[("a", "stall", "out", Q)],
+    );
+    b
+}
+
+fn sequences(key: &str) -> Vec<u64> {
+    collected(key)
+        .iter()
+        .map(|s| s[0].header().sequence)
+        .collect()
+}
+
+const SLOW_FRAME_2: [(&str, ParamValue); 2] = [
+    ("sleep_ms", ParamValue::Int(150)),
+    ("sleep_at", ParamValue::Int(2)),
+];
+
+fn deadline(action: DeadlineAction) -> NodeDeadline {
+    NodeDeadline {
+        deadline_ms: Some(50),
+        on_deadline: action,
+        watchdog_ms: None,
+    }
+}
+
+#[test]
+fn a_call_past_its_deadline_is_counted_and_the_run_goes_on_under_warn() {
+    let g = stall_chain("late-warn", &SLOW_FRAME_2, deadline(DeadlineAction::Warn)).graph();
+    let report = run_with_timeout(&g);
+    assert!(report.succeeded(), "{report}");
+    assert_eq!(report.node("stall").unwrap().deadline_misses, 1, "{report}");
+    assert_eq!(report.node("src").unwrap().deadline_misses, 0);
+    assert_eq!(sequences("late-warn"), vec![0, 1, 2, 3, 4, 5]);
+    assert!(
+        report
+            .to_string()
+            .contains("deadline: stall missed its deadline 1 time"),
+        "{report}"
+    );
+}
+
+#[test]
+fn on_deadline_stop_fails_the_node_naming_the_deadline_and_the_frame() {
+    let g = stall_chain("late-stop", &SLOW_FRAME_2, deadline(DeadlineAction::Stop)).graph();
+    let report = run_with_timeout(&g);
+    assert!(!report.succeeded(), "{report}");
+    let f = &report.failures[0];
+    assert_eq!(f.node, "stall");
+    assert!(
+        f.message.contains("on frame 2") && f.message.contains("deadline_ms = 50"),
+        "{f}"
+    );
+    // The late call's output was sent before the node failed; the sink
+    // drained what reached it and stopped cleanly.
+    let seen = sequences("late-stop");
+    assert_eq!(&seen[..3], &[0, 1, 2], "{seen:?}");
+    assert_eq!(report.node("sink").unwrap().outcome, NodeOutcome::Finished);
+}
+
+#[test]
+fn on_deadline_restart_recreates_the_instance_within_max_restarts() {
+    let mut b = stall_chain(
+        "late-restart",
+        &SLOW_FRAME_2,
+        deadline(DeadlineAction::Restart),
+    );
+    b.nodes[1].restart = RestartPolicy::OnFailure {
+        max_restarts: 2,
+        backoff_ms: 1,
+    };
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    let stall = report.node("stall").unwrap();
+    assert_eq!((stall.restarts, stall.deadline_misses), (1, 1), "{report}");
+    assert_eq!(sequences("late-restart"), vec![0, 1, 2, 3, 4, 5]);
+    // With no restart left, the same miss fails the node.
+    let mut b = stall_chain(
+        "late-no-restart",
+        &SLOW_FRAME_2,
+        deadline(DeadlineAction::Restart),
+    );
+    b.nodes[1].restart = RestartPolicy::OnFailure {
+        max_restarts: 0,
+        backoff_ms: 1,
+    };
+    let report = run_with_timeout(&b.graph());
+    assert_eq!(report.failures.len(), 1, "{report}");
+    assert!(report.failures[0].message.contains("deadline"), "{report}");
+}
+
+#[test]
+fn a_hung_node_stops_the_run_naming_its_frame_while_the_rest_drains() {
+    let params = [("hang_at", ParamValue::Int(3))];
+    let nd = NodeDeadline {
+        watchdog_ms: Some(200),
+        ..NodeDeadline::default()
+    };
+    let g = stall_chain("hung", &params, nd).graph();
+    let t0 = std::time::Instant::now();
+    let report = run_with_timeout(&g);
+    assert!(
+        t0.elapsed() < Duration::from_secs(5),
+        "took {:?}",
+        t0.elapsed()
+    );
+    assert_eq!(report.failures.len(), 1, "{report}");
+    let f = &report.failures[0];
+    assert_eq!((f.node.as_str(), f.plugin.as_str()), ("stall", "stall"));
+    assert!(
+        f.message.starts_with("watchdog: stuck in process for") && f.message.contains("on frame 3"),
+        "{f}"
+    );
+    // Everything before the hang reached the sink, which ended cleanly.
+    assert_eq!(sequences("hung"), vec![0, 1, 2]);
+    assert_eq!(report.node("sink").unwrap().outcome, NodeOutcome::Finished);
+    assert_ne!(report.node("src").unwrap().outcome, NodeOutcome::Failed);
+}
+
+#[test]
+fn a_silent_input_is_counted_once_per_silence() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(3))], &[])
+        .rate = SourceRate::Hz(4.0);
+    b.add::<Collect>(
+        "sink",
+        &[("key", ParamValue::String("silent".into()))],
+        &[("a", "src", "out", Q)],
+    )
+    .inputs[0]
+        .timeout_ms = Some(100);
+    let report = run_with_timeout(&b.graph());
+    assert!(report.succeeded(), "{report}");
+    assert_eq!(sequences("silent"), vec![0, 1, 2]);
+    // 250 ms between frames: the two gaps between the three frames are
+    // silences of 100 ms or more (and maybe the wait for the end).
+    let t = report.node("sink").unwrap().input_timeouts;
+    assert!((2..=3).contains(&t), "{t} timeouts\n{report}");
+    assert_eq!(report.edges[0].timeouts, t);
 }

@@ -25,6 +25,9 @@
 //! max_restarts = 3              # with on-failure
 //! restart_backoff_ms = 100      # with on-failure
 //! isolate = false               # own process
+//! deadline_ms = 50              # a longer `process` call is counted (see `deadline`)
+//! on_deadline = "warn"          # "warn" | "restart" | "stop"
+//! watchdog_ms = 5000            # hung after this long in one call ([runtime] watchdog_ms)
 //!
 //! [[node]]
 //! id = "stats"
@@ -34,12 +37,15 @@
 //! # inputs = { tensor = { from = "radar/tensor", depth = 8, policy = "drop_oldest" } }
 //! # across processes, `spin = true` busy-polls instead of sleeping until woken:
 //! # inputs = { tensor = { from = "radar/tensor", spin = true } }
+//! # a silence longer than `timeout_ms` on an open input is counted and logged:
+//! # inputs = { tensor = { from = "radar/tensor", timeout_ms = 500 } }
 //! ```
 //!
 //! [`load_graph`] checks everything at once (syntax, keys, types, ids,
 //! plugins, params, connections, cycles, schemas) and returns either a
 //! [`Graph`] or [`GraphErrors`] with every problem, rendered like rustc's.
 
+mod deadline;
 mod diagnostic;
 mod export;
 mod load;
@@ -52,6 +58,7 @@ mod resolve;
 #[cfg(test)]
 mod tests;
 
+pub use deadline::{DEADLINE_ACTIONS, DEFAULT_WATCHDOG_MS, DeadlineAction, NodeDeadline};
 pub use diagnostic::{Diagnostic, GraphErrors};
 pub use export::{to_dot, to_mermaid};
 pub use load::{load_graph, load_graph_str};

@@ -123,6 +123,9 @@ pub struct Edge {
     pub from_port: String,
     /// Queue on this edge.
     pub queue: QueueConfig,
+    /// Longest silence on this input (while its stream is open) before it is
+    /// counted and logged as a timeout, milliseconds.
+    pub timeout_ms: Option<u64>,
 }
 
 /// A node, resolved.
@@ -151,6 +154,8 @@ pub struct GraphNode {
     pub restart: RestartPolicy,
     /// Whether this node runs in its own process (process isolation).
     pub isolate: bool,
+    /// Deadline of `process` calls and the watchdog.
+    pub deadline: super::NodeDeadline,
     /// Where the node's table starts in the graph file.
     pub location: SourceLocation,
 }
@@ -177,6 +182,8 @@ pub struct RuntimeConfig {
     pub log_level: String,
     /// Most shared memory the edges between processes may take, in bytes.
     pub shm_budget: Option<u64>,
+    /// Default watchdog of every node, milliseconds (0: off).
+    pub watchdog_ms: u64,
 }
 
 impl Default for RuntimeConfig {
@@ -186,6 +193,7 @@ impl Default for RuntimeConfig {
             plugin_path: Vec::new(),
             log_level: String::from("info"),
             shm_budget: None,
+            watchdog_ms: super::DEFAULT_WATCHDOG_MS,
         }
     }
 }
@@ -216,6 +224,12 @@ impl Graph {
     /// Whether node `i` runs in a process of its own.
     pub fn is_isolated(&self, i: usize) -> bool {
         self.runtime.mode == RuntimeMode::Processes || self.nodes[i].isolate
+    }
+
+    /// The watchdog time of node `i`, `None` when off (see
+    /// [`super::NodeDeadline::watchdog`]).
+    pub fn watchdog(&self, i: usize) -> Option<std::time::Duration> {
+        self.nodes[i].deadline.watchdog(self.runtime.watchdog_ms)
     }
 
     /// Folder of the graph file, for resolving relative paths.

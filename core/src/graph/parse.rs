@@ -46,6 +46,8 @@ pub(crate) struct RawInput {
     /// The `"node/port"` text; `None` when missing or mistyped (reported).
     pub from: Option<At<String>>,
     pub queue: QueueConfig,
+    /// `timeout_ms` of an inline input table.
+    pub timeout_ms: Option<u64>,
 }
 
 /// A `[[node]]` table as written.
@@ -65,6 +67,7 @@ pub(crate) struct RawNode {
     pub sync: SyncPolicy,
     pub restart: RestartPolicy,
     pub isolate: bool,
+    pub deadline: super::NodeDeadline,
 }
 
 impl RawNode {
@@ -100,6 +103,7 @@ pub(crate) struct RawGraph {
     pub plugin_path: Vec<At<String>>,
     pub log_level: Option<String>,
     pub shm_budget: Option<u64>,
+    pub watchdog_ms: Option<u64>,
     pub nodes: Vec<RawNode>,
 }
 
@@ -492,7 +496,13 @@ impl<'m, 'f> Reader<'m, 'f> {
         let t = t.value;
         self.check_keys(
             t,
-            &["mode", "plugin_path", "log_level", "shm_budget"],
+            &[
+                "mode",
+                "plugin_path",
+                "log_level",
+                "shm_budget",
+                "watchdog_ms",
+            ],
             &scope,
         );
         if let Field::Ok(m) = self.choice(t, "mode", &scope, &["threads", "processes"]) {
@@ -524,6 +534,9 @@ impl<'m, 'f> Reader<'m, 'f> {
         }
         if let Field::Ok(l) = self.string(t, "log_level", &scope) {
             raw.log_level = Some(l.value);
+        }
+        if let Field::Ok(w) = self.integer(t, "watchdog_ms", &scope, 0, i64::MAX) {
+            raw.watchdog_ms = Some(w.value as u64);
         }
         if let Some(v) = t.get("shm_budget") {
             let bytes = match v.get_ref() {
@@ -617,6 +630,9 @@ impl<'m, 'f> Reader<'m, 'f> {
                 "max_restarts",
                 "restart_backoff_ms",
                 "isolate",
+                "deadline_ms",
+                "on_deadline",
+                "watchdog_ms",
             ],
             &scope,
         );
@@ -687,6 +703,7 @@ impl<'m, 'f> Reader<'m, 'f> {
                     port_span: k.span(),
                     from: None,
                     queue,
+                    timeout_ms: None,
                 };
                 match iv.get_ref() {
                     DeValue::String(s) => {
@@ -700,7 +717,15 @@ impl<'m, 'f> Reader<'m, 'f> {
                             label: format!("{}: input `{port}`", scope.label),
                             key: Box::new(|k| (scope.key)(&format!("{key}.{k}"))),
                         };
-                        self.check_keys(it, &["from", "depth", "policy", "spin"], &iscope);
+                        self.check_keys(
+                            it,
+                            &["from", "depth", "policy", "spin", "timeout_ms"],
+                            &iscope,
+                        );
+                        input.timeout_ms = self
+                            .integer(it, "timeout_ms", &iscope, 1, i64::MAX)
+                            .ok()
+                            .map(|t| t.value as u64);
                         match self.string(it, "from", &iscope) {
                             Field::Ok(f) => input.from = Some(f),
                             Field::Missing => self.push(
@@ -785,6 +810,40 @@ impl<'m, 'f> Reader<'m, 'f> {
             RestartPolicy::Never
         };
 
+        let deadline_ms = self.integer(t, "deadline_ms", &scope, 1, i64::MAX).ok();
+        let on_deadline = self.choice(t, "on_deadline", &scope, &super::DEADLINE_ACTIONS);
+        let watchdog_ms = self.integer(t, "watchdog_ms", &scope, 0, i64::MAX).ok();
+        if let (Field::Ok(a), None) = (&on_deadline, &deadline_ms) {
+            self.push(
+                a.span.clone(),
+                (scope.key)("on_deadline"),
+                format!(
+                    "{}: `on_deadline` only applies with `deadline_ms`",
+                    scope.label
+                ),
+                Some("add `deadline_ms = ...`".into()),
+            );
+        }
+        let deadline = super::NodeDeadline {
+            deadline_ms: deadline_ms.as_ref().map(|d| d.value as u64),
+            on_deadline: on_deadline
+                .ok()
+                .and_then(|a| super::DeadlineAction::from_name(a.value))
+                .unwrap_or_default(),
+            watchdog_ms: watchdog_ms.as_ref().map(|w| w.value as u64),
+        };
+        if let Some((key, message, help)) =
+            deadline.problem(matches!(restart, RestartPolicy::OnFailure { .. }))
+        {
+            let span = t.get(key).map_or(v.span(), |x| x.span());
+            self.push(
+                span,
+                (scope.key)(key),
+                format!("{}: {message}", scope.label),
+                Some(help),
+            );
+        }
+
         let isolate = self
             .boolean(t, "isolate", &scope)
             .ok()
@@ -803,6 +862,7 @@ impl<'m, 'f> Reader<'m, 'f> {
             sync,
             restart,
             isolate,
+            deadline,
         })
     }
 }

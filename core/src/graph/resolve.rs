@@ -29,6 +29,7 @@ struct RawEdge {
     from: String,
     span: Span,
     queue: super::model::QueueConfig,
+    timeout_ms: Option<u64>,
 }
 
 struct Resolver<'m, 'f> {
@@ -323,6 +324,7 @@ pub(crate) fn resolve(
                 from: from.value.clone(),
                 span: from.span.clone(),
                 queue: input.queue,
+                timeout_ms: input.timeout_ms,
             });
         }
         // Every declared input must be connected.
@@ -471,6 +473,7 @@ pub(crate) fn resolve(
                 from_node: e.producer,
                 from_port: e.from_port.clone(),
                 queue: e.queue,
+                timeout_ms: e.timeout_ms,
             })
             .collect();
         inputs.sort_by_key(|e| d.inputs.iter().position(|p| p.name == e.port));
@@ -490,6 +493,7 @@ pub(crate) fn resolve(
             sync: node.sync,
             restart: node.restart,
             isolate: node.isolate,
+            deadline: node.deadline,
             location: SourceLocation {
                 file: map.file().to_path_buf(),
                 line,
@@ -508,6 +512,7 @@ pub(crate) fn resolve(
                 .log_level
                 .unwrap_or_else(|| RuntimeConfig::default().log_level),
             shm_budget: raw.shm_budget,
+            watchdog_ms: raw.watchdog_ms.unwrap_or(super::DEFAULT_WATCHDOG_MS),
         },
         nodes: graph_nodes,
         topo_order: topo,
