@@ -199,3 +199,244 @@ fn a_plugin_found_by_name_through_radarflow_plugin_path() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(sums(dir.path())[0], 42.0);
 }
+
+fn stall_lib() -> &'static Path {
+    static LIB: OnceLock<PathBuf> = OnceLock::new();
+    LIB.get_or_init(|| {
+        build(
+            "tests/fixtures/stall-plugin/Cargo.toml",
+            "radarflow_test_stall",
+        )
+    })
+}
+
+/// src (`frames`, at `rate`) -> `s` (the stall fixture with `params` and
+/// the node keys `extra`) -> stats-sink writing stats.jsonl.
+fn stall_graph(mode: &str, frames: u64, rate: &str, params: &str, extra: &str) -> String {
+    let lib = stall_lib().display().to_string();
+    format!(
+        r#"
+[graph]
+name = "stall"
+[runtime]
+mode = "{mode}"
+[[node]]
+id = "src"
+plugin = "tensor-source"
+{rate}
+params = {{ shape = [6], frames = {frames}, value = 1.0, step = 1.0 }}
+
+[[node]]
+id = "s"
+plugin = "{lib}"
+inputs = {{ in = "src/tensor" }}
+params = {{ {params} }}
+{extra}
+
+[[node]]
+id = "stats"
+plugin = "stats-sink"
+inputs = {{ tensor = "s/out" }}
+params = {{ output = "stats.jsonl" }}
+"#
+    )
+}
+
+struct StallRun {
+    code: Option<i32>,
+    err: String,
+    metrics: serde_json::Value,
+    /// Lines of stats.jsonl, each parsed (a torn line fails the test).
+    lines: usize,
+    took: std::time::Duration,
+}
+
+fn run_stall(graph: &str) -> StallRun {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("g.toml"), graph).unwrap();
+    let t0 = std::time::Instant::now();
+    let o = radarflow(
+        &["run", "g.toml", "--no-progress", "--metrics", "m.json"],
+        dir.path(),
+    );
+    let took = t0.elapsed();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    let metrics = std::fs::read_to_string(dir.path().join("m.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_else(|| panic!("no metrics: {err}"));
+    let stats = std::fs::read_to_string(dir.path().join("stats.jsonl")).unwrap_or_default();
+    for l in stats.lines() {
+        serde_json::from_str::<serde_json::Value>(l)
+            .unwrap_or_else(|e| panic!("stats.jsonl line {l:?}: {e}\n{err}"));
+    }
+    StallRun {
+        code: o.status.code(),
+        err,
+        metrics,
+        lines: stats.lines().count(),
+        took,
+    }
+}
+
+fn stall_node(m: &serde_json::Value) -> &serde_json::Value {
+    m["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|n| n["id"] == "s")
+        .unwrap()
+}
+
+/// Frame 2 sleeps 300 ms, every other frame none.
+const SLOW_FRAME_2: &str = "sleep_ms = 300, sleep_from = 2, sleep_every = 1000000";
+
+#[test]
+fn a_library_stage_past_its_deadline_is_counted_and_logged_with_node_and_frame() {
+    for mode in ["threads", "processes"] {
+        let r = run_stall(&stall_graph(mode, 6, "", SLOW_FRAME_2, "deadline_ms = 100"));
+        assert_eq!(r.code, Some(0), "{mode}: {}", r.err);
+        assert_eq!(
+            stall_node(&r.metrics)["deadline_misses"],
+            1,
+            "{mode}: {}",
+            r.err
+        );
+        assert_eq!(r.lines, 6, "{mode}: warn goes on");
+        assert!(
+            r.err.contains("deadline: process took")
+                && r.err.contains("on frame 2, over deadline_ms = 100")
+                && r.err.contains("node=s"),
+            "{mode}: the log names node and frame: {}",
+            r.err
+        );
+        assert!(
+            r.err.contains("deadline: s missed its deadline 1 time"),
+            "{mode}: the printed report counts it: {}",
+            r.err
+        );
+    }
+}
+
+#[test]
+fn on_deadline_stop_fails_the_run_naming_deadline_node_and_frame() {
+    let r = run_stall(&stall_graph(
+        "threads",
+        6,
+        "",
+        SLOW_FRAME_2,
+        "deadline_ms = 100\non_deadline = \"stop\"",
+    ));
+    assert_eq!(r.code, Some(1), "{}", r.err);
+    assert!(
+        r.err
+            .contains("node `s` (stall) failed: deadline: process took")
+            && r.err.contains("on frame 2, over deadline_ms = 100"),
+        "{}",
+        r.err
+    );
+    assert_eq!(
+        r.lines, 3,
+        "frames 0-2 reached the sink, which ended cleanly"
+    );
+    assert_eq!(r.metrics["failures"].as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn on_deadline_restart_recreates_the_stage_and_the_run_completes() {
+    let r = run_stall(&stall_graph(
+        "threads",
+        6,
+        "",
+        SLOW_FRAME_2,
+        "deadline_ms = 100\non_deadline = \"restart\"\nrestart = \"on-failure\"\nmax_restarts = 2\nrestart_backoff_ms = 10",
+    ));
+    assert_eq!(r.code, Some(0), "{}", r.err);
+    let s = stall_node(&r.metrics);
+    assert_eq!(
+        (s["restarts"].as_u64(), s["deadline_misses"].as_u64()),
+        (Some(1), Some(1))
+    );
+    assert_eq!(r.lines, 6);
+}
+
+/// Never returns on frame 3; watchdog 300 ms.
+const HANG_AT_3: &str = "hang_at = 3";
+
+#[test]
+fn a_hung_stage_in_threads_mode_stops_the_run_naming_node_and_frame_and_the_sink_keeps_its_output()
+{
+    let r = run_stall(&stall_graph(
+        "threads",
+        8,
+        "",
+        HANG_AT_3,
+        "watchdog_ms = 300",
+    ));
+    assert_eq!(r.code, Some(1), "{}", r.err);
+    assert!(
+        r.took < std::time::Duration::from_secs(15),
+        "took {:?}",
+        r.took
+    );
+    assert!(
+        r.err
+            .contains("node `s` (stall) failed: watchdog: stuck in process for")
+            && r.err.contains("on frame 3 (watchdog_ms = 300)"),
+        "{}",
+        r.err
+    );
+    assert_eq!(r.lines, 3, "frames 0-2 written in full: {}", r.err);
+    let sink = r.metrics["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|n| n["id"] == "stats")
+        .unwrap();
+    assert_eq!(sink["outcome"], "finished", "{}", r.err);
+}
+
+#[test]
+fn a_hung_stage_in_processes_mode_is_killed_like_a_crash_and_restarted() {
+    // Without a restart policy: the run fails, naming the watchdog.
+    let r = run_stall(&stall_graph(
+        "processes",
+        8,
+        "",
+        HANG_AT_3,
+        "watchdog_ms = 300",
+    ));
+    assert_eq!(r.code, Some(1), "{}", r.err);
+    assert!(
+        r.err
+            .contains("node `s` (stall) failed: watchdog: stuck in process for")
+            && r.err.contains("on frame 3"),
+        "{}",
+        r.err
+    );
+    assert!(!r.err.contains("signal 9"), "{}", r.err);
+    assert_eq!(r.lines, 3, "{}", r.err);
+    // With restart = "on-failure": a fresh process takes the later frames.
+    let r = run_stall(&stall_graph(
+        "processes",
+        15,
+        "rate_hz = 10.0",
+        HANG_AT_3,
+        "watchdog_ms = 300\nrestart = \"on-failure\"\nrestart_backoff_ms = 10",
+    ));
+    assert_eq!(r.code, Some(0), "{}", r.err);
+    let s = stall_node(&r.metrics);
+    assert_eq!(s["restarts"], 1, "{}", r.err);
+    assert!(
+        s["errors"][0]
+            .as_str()
+            .is_some_and(|e| e.starts_with("watchdog: stuck in process for")),
+        "{s}"
+    );
+    assert!(
+        r.lines > 3 && r.lines < 15,
+        "frames after the restart arrived, the hung one did not: {} lines\n{}",
+        r.lines,
+        r.err
+    );
+}
