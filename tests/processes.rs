@@ -799,3 +799,68 @@ fn a_killed_stage_takes_nothing_of_the_mappers_finished_map_with_it() {
     assert_eq!(lines.lines().count() as u64, integrated, "{err}");
     assert_no_iceoryx_files();
 }
+
+#[test]
+fn a_silent_input_is_counted_once_per_silence_in_both_modes() {
+    let _g = serial();
+    for mode in ["threads", "processes"] {
+        let dir = tempfile::tempdir().unwrap();
+        let g = dir.path().join("graph.toml");
+        // Three frames 250 ms apart; the sink's input times out at 100 ms.
+        let graph_text = format!(
+            r#"
+[graph]
+name = "silent"
+[runtime]
+mode = "{mode}"
+[[node]]
+id = "src"
+plugin = "tensor-source"
+rate_hz = 4.0
+params = {{ shape = [4], frames = 3 }}
+[[node]]
+id = "stats"
+plugin = "stats-sink"
+inputs = {{ tensor = {{ from = "src/tensor", timeout_ms = 100 }} }}
+params = {{ output = "stats.jsonl" }}
+"#
+        );
+        std::fs::write(&g, graph_text).unwrap();
+        let metrics = dir.path().join("metrics.json");
+        let o = radarflow()
+            .arg("run")
+            .arg(&g)
+            .args(["--no-progress", "--metrics"])
+            .arg(&metrics)
+            .output()
+            .unwrap();
+        let (_, err) = text(&o);
+        assert!(o.status.success(), "{mode}: {err}");
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+        let timeouts = edge_to(&m, "stats/tensor")["timeouts"].as_u64().unwrap();
+        // The two gaps between frames, perhaps the start (a child connects
+        // before its producer sends) and the wait for the end: never one
+        // per wake-up.
+        assert!((2..=4).contains(&timeouts), "{mode}: {timeouts}\n{err}");
+        assert_eq!(node(&m, "stats")["input_timeouts"], timeouts, "{mode}");
+        assert!(
+            err.contains("input timeout: no message on `stats/tensor` from `src/tensor`")
+                && err.contains("(timeout_ms = 100)"),
+            "{mode}: {err}"
+        );
+        assert!(
+            err.contains("timeout: src/tensor -> stats/tensor went silent past timeout_ms"),
+            "{mode}: {err}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("stats.jsonl"))
+                .unwrap()
+                .lines()
+                .count(),
+            3,
+            "{mode}"
+        );
+    }
+    assert_no_iceoryx_files();
+}
