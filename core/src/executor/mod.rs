@@ -597,9 +597,15 @@ impl RunningGraph {
             let id = self.ids[i].clone();
             let plugin = self.plugins[i].clone();
             let r = match self.shared[i].hung.get() {
-                // Joining would wait forever; dropping the handle detaches it.
-                Some(h) if !t.is_finished() => NodeResult::hung(h),
-                _ => t
+                // Joining would wait forever; dropping the handle detaches
+                // it. (One that returned late is still the hung node.)
+                Some(h) => {
+                    if t.is_finished() {
+                        let _ = t.join();
+                    }
+                    NodeResult::hung(h)
+                }
+                None => t
                     .join()
                     .unwrap_or_else(|payload| NodeResult::crashed(&id, &plugin, payload.as_ref())),
             };

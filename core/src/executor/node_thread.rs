@@ -343,6 +343,11 @@ impl Runner {
         node: &mut Option<Box<dyn Node>>,
         outputs: &impl NodeOutputs,
     ) -> Option<NodeOutcome> {
+        if self.shared.hung.get().is_some() {
+            // Declared hung while in this call: the run has gone on without
+            // this node; it must not take up its inputs again.
+            return Some(NodeOutcome::Failed);
+        }
         let action = self.deadline.on_deadline;
         let (r, may_restart) = match (r, late) {
             (Ok(Flow::EndOfStream), Some(_)) if action == DeadlineAction::Restart => {

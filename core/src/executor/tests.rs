@@ -995,3 +995,27 @@ fn a_silent_input_is_counted_once_per_silence() {
     assert!((2..=3).contains(&t), "{t} timeouts\n{report}");
     assert_eq!(report.edges[0].timeouts, t);
 }
+
+#[test]
+fn a_call_that_returns_after_being_declared_hung_still_fails_the_run() {
+    let params = [
+        ("sleep_ms", ParamValue::Int(1000)),
+        ("sleep_at", ParamValue::Int(2)),
+    ];
+    let nd = NodeDeadline {
+        watchdog_ms: Some(100),
+        ..NodeDeadline::default()
+    };
+    let g = stall_chain("late-return", &params, nd).graph();
+    let report = run_with_timeout(&g);
+    assert_eq!(report.failures.len(), 1, "{report}");
+    assert!(
+        report.failures[0].message.contains("on frame 2"),
+        "{report}"
+    );
+    assert_eq!(
+        sequences("late-return"),
+        vec![0, 1],
+        "the sink did not wait for it"
+    );
+}
