@@ -32,6 +32,7 @@ struct RawEdge {
     from: String,
     span: Span,
     queue: super::model::QueueConfig,
+    timeout_ms: Option<u64>,
 }
 
 struct Resolver<'m, 'f> {
@@ -381,6 +382,7 @@ pub(crate) fn resolve(
                 from: from.value.clone(),
                 span: from.span.clone(),
                 queue: input.queue,
+                timeout_ms: input.timeout_ms,
             });
         }
         // Every declared input must be connected.
@@ -543,6 +545,7 @@ pub(crate) fn resolve(
                 from_node: e.producer,
                 from_port: e.from_port.clone(),
                 queue: e.queue,
+                timeout_ms: e.timeout_ms,
             })
             .collect();
         inputs.sort_by_key(|e| d.inputs.iter().position(|p| p.name == e.port));
@@ -562,6 +565,7 @@ pub(crate) fn resolve(
             sync: node.sync,
             restart: node.restart,
             isolate: node.isolate,
+            deadline: node.deadline,
             location: SourceLocation {
                 file: map.file().to_path_buf(),
                 line,
@@ -581,6 +585,7 @@ pub(crate) fn resolve(
                 .unwrap_or_else(|| RuntimeConfig::default().log_level),
             shm_budget: raw.shm_budget,
             memory_budget: raw.memory_budget.as_ref().map(|b| b.value),
+            watchdog_ms: raw.watchdog_ms.unwrap_or(super::DEFAULT_WATCHDOG_MS),
         },
         nodes: graph_nodes,
         topo_order: topo,
