@@ -162,8 +162,20 @@ pub fn check_writable(path: &Path) -> Result<(), ResultsFileError> {
     }
 }
 
+/// The field marking a row written by a run in which a node failed for good.
+pub const RUN_FAILED: &str = "run_failed";
+
+/// Whether `row` was written by a run in which a node failed (see [`RUN_FAILED`]).
+pub fn is_from_failed_run(row: &Value) -> bool {
+    row.get(RUN_FAILED).and_then(Value::as_bool) == Some(true)
+}
+
 /// Adds `row` to the results file at `path` (created with its directories if missing),
 /// replacing an earlier row with the same values of the `key` fields, and returns all rows.
+///
+/// When a node of the calling node's run has failed ([`crate::executor::run_has_failed`],
+/// asked from a plugin's `stop`), the row is marked [`RUN_FAILED`] and does not replace an
+/// earlier row of a complete run: a run cut short at frame 2 leaves the good row in place.
 /// `derived` runs while the file is still locked, with the rows, to write what depends on
 /// them (a table, a plot) consistently with the file.
 pub fn add_row<E>(
@@ -195,8 +207,22 @@ pub fn add_row<E>(
     file.lock().map_err(io("lock"))?;
     let text = read_bounded(path, &mut file)?;
     let mut rows = rows_of(path, &text)?;
+    let mut row = row;
+    let failed = crate::executor::run_has_failed();
+    if failed && let Some(obj) = row.as_object_mut() {
+        obj.insert(RUN_FAILED.into(), Value::Bool(true));
+    }
     let same = |r: &Value| key.iter().all(|k| r.get(*k) == row.get(*k));
-    match rows.iter_mut().find(|r| same(r)) {
+    let earlier = rows.iter().position(same);
+    match earlier.map(|i| &mut rows[i]) {
+        // A failed run's short row never replaces a complete one.
+        Some(r) if failed && !is_from_failed_run(r) => {
+            tracing::warn!(
+                "{}: a node of this run failed: its row is not written, the earlier complete row is kept",
+                path.display()
+            );
+            return Ok(derived(&rows).map(|()| rows));
+        }
         Some(r) => *r = row,
         None => rows.push(row),
     }
@@ -238,6 +264,37 @@ mod tests {
         assert_eq!(rows[0]["x"], 3);
         let on_disk: Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
         assert_eq!(on_disk["rows"].as_array().unwrap(), &rows);
+    }
+
+    #[test]
+    fn a_failed_runs_row_never_replaces_a_complete_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("results.json");
+        let ok = |_: &[Value]| Ok::<(), ()>(());
+        let key = ["method", "sequence"];
+        let good = json!({"method": "net", "sequence": "h7", "frames": 150});
+        add_row(&p, good, &key, ok).unwrap().unwrap();
+        let stop = crate::executor::StopSignal::new();
+        let _run = crate::executor::stop_signal::CurrentRunGuard::new(&stop);
+        stop.fail();
+        let short = json!({"method": "net", "sequence": "h7", "frames": 2});
+        let rows = add_row(&p, short, &key, ok).unwrap().unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0]["frames"], 150, "the complete row is kept");
+        // A key with no earlier row gets the failed run's row, marked as such ...
+        let other = json!({"method": "net", "sequence": "lab3", "frames": 2});
+        let rows = add_row(&p, other, &key, ok).unwrap().unwrap();
+        assert_eq!(rows.len(), 2);
+        assert!(is_from_failed_run(&rows[1]) && !is_from_failed_run(&rows[0]));
+        // ... which a later failed run may replace, and a complete one always does.
+        let again = json!({"method": "net", "sequence": "lab3", "frames": 3});
+        let rows = add_row(&p, again, &key, ok).unwrap().unwrap();
+        assert_eq!(rows[1]["frames"], 3);
+        drop(_run);
+        let complete = json!({"method": "net", "sequence": "lab3", "frames": 150});
+        let rows = add_row(&p, complete, &key, ok).unwrap().unwrap();
+        assert_eq!(rows[1]["frames"], 150);
+        assert!(!is_from_failed_run(&rows[1]));
     }
 
     #[test]

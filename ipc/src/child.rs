@@ -311,6 +311,9 @@ pub fn run_child(
         tracing::warn!("{e}");
     }
     let stop = StopSignal::new();
+    if let Some(dir) = report.parent() {
+        stop.set_failure_marker(dir.join(crate::supervisor::FAILURE_MARKER));
+    }
     let on_signal = stop.clone();
     // SIGINT (a terminal's Ctrl-C reaches the whole group) and SIGTERM (the
     // supervisor stopping sources): stop producing; the rest drains.

@@ -14,7 +14,7 @@ use crate::transport::{EdgeService, ShmPublisher, cleanup_dead_nodes, fnv1a, ope
 use radarflow_core::executor::{
     EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport, StopSignal,
 };
-use radarflow_core::graph::{Graph, RestartPolicy, crosses_processes, shm_memory, shm_problems};
+use radarflow_core::graph::{Graph, RestartPolicy, crossing_ports, shm_memory, shm_problems};
 use std::ffi::OsString;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -36,6 +36,9 @@ const STAND_IN_EVERY: Duration = Duration::from_millis(20);
 const RUN_DIR_PREFIX: &str = "radarflow-";
 /// The file in a run's folder that the run holds locked while it lives.
 const RUN_LOCK: &str = ".lock";
+/// The file in a run's folder that says a node of the run failed for good (see
+/// `StopSignal::set_failure_marker`).
+pub const FAILURE_MARKER: &str = "failed";
 
 fn drain_timeout() -> Duration {
     std::env::var("RADARFLOW_DRAIN_TIMEOUT_S")
@@ -168,6 +171,9 @@ pub fn run_processes(
     remove_stale_run_dirs(&std::env::temp_dir());
     let run_dir = std::env::temp_dir().join(format!("{RUN_DIR_PREFIX}{run_id}"));
     let lock = lock_run_dir(&run_dir)?;
+    // A node's final failure, in any process of the run, is one file that every
+    // process's `run_has_failed` sees (an evaluator keeps an earlier complete row).
+    stop.set_failure_marker(run_dir.join(FAILURE_MARKER));
     let mut result = supervise(graph, launch, &node, &run_id, &run_dir, &stop, &abort);
     let _ = std::fs::remove_dir_all(&run_dir);
     drop(lock);
@@ -498,7 +504,7 @@ fn watch(
                                     panicked: false,
                                 });
                                 p.state = State::Done;
-                                stop.request();
+                                stop.fail();
                             }
                         }
                     }
@@ -541,7 +547,7 @@ fn watch(
                 Some(r) => {
                     if let Some(f) = &r.failure {
                         p.failure = Some(f.clone());
-                        stop.request();
+                        stop.fail();
                     }
                     p.reports.push(r);
                 }
@@ -586,7 +592,7 @@ fn watch(
                             message: what,
                             panicked: false,
                         });
-                        stop.request();
+                        stop.fail();
                     }
                 }
             }
@@ -719,11 +725,13 @@ fn merge(
     let mut edges = Vec::new();
     let no_outputs = Vec::new();
     let no_inputs = Vec::new();
+    // One pass over the graph, not one per edge (that was quadratic in its size).
+    let crossing = crossing_ports(graph);
     for (to, node) in graph.nodes.iter().enumerate() {
         for e in &node.inputs {
             let from = format!("{}/{}", graph.nodes[e.from_node].id, e.from_port);
             let to_name = format!("{}/{}", node.id, e.port);
-            if !crosses_processes(graph, e.from_node, &e.from_port) {
+            if !crossing.contains(&(e.from_node, e.from_port.as_str())) {
                 // Between two of the parent's threads: a channel.
                 if let Some(m) = local.and_then(|l| {
                     l.report

@@ -16,13 +16,13 @@ mod metrics;
 mod node_thread;
 mod origin_stamp;
 mod reservoir;
-mod stop_signal;
+pub(crate) mod stop_signal;
 mod thread_outputs;
 mod watchdog;
 
 pub use edge::EdgeStats;
 pub use metrics::{EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport};
-pub use stop_signal::StopSignal;
+pub use stop_signal::{StopSignal, run_has_failed};
 pub use watchdog::HungNode;
 
 use crate::graph::{Graph, RuntimeMode};
@@ -175,7 +175,7 @@ pub fn run_single_node_with<O: NodeOutputs>(
     };
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_node(task)))
         .unwrap_or_else(|payload| {
-            stop.request();
+            stop.fail();
             NodeResult::crashed(&id, &plugin, payload.as_ref())
         });
     shared.ended.store(true, Ordering::Release);
@@ -510,7 +510,7 @@ fn start_nodes(
     }
     // A node declared hung stops the run; its thread is left behind.
     let on_hung = stop.clone();
-    watchdog::spawn(watched, Box::new(move |_| on_hung.request()));
+    watchdog::spawn(watched, Box::new(move |_| on_hung.fail()));
     Ok(running)
 }
 
@@ -532,7 +532,7 @@ fn spawn_node<O: NodeOutputs + Send + 'static>(
             // runtime itself, so the rest of the graph still shuts down.
             let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_node(task)))
                 .unwrap_or_else(|payload| {
-                    node_stop.request();
+                    node_stop.fail();
                     NodeResult::crashed(&id, &plugin, payload.as_ref())
                 });
             shared.ended.store(true, Ordering::Release);

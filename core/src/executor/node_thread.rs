@@ -438,7 +438,7 @@ impl Runner {
                 message: err.message().to_string(),
                 panicked: err.is_panic(),
             });
-            self.stop.request();
+            self.stop.fail();
             return None;
         }
     }
@@ -546,6 +546,8 @@ pub fn run_node<O: NodeOutputs>(task: NodeTask<O>) -> NodeResult {
         stop,
         shared,
     } = task;
+    // For `run_has_failed`, asked by the plugin's `stop`.
+    let _current_run = crate::executor::stop_signal::CurrentRunGuard::new(&stop);
     let mut runner = Runner {
         task_id: gnode.id.clone(),
         plugin: gnode.factory.descriptor().name.clone(),

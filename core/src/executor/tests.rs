@@ -241,6 +241,26 @@ impl Plugin for Collect {
         }
         Ok(Flow::Continue)
     }
+    fn stop(&mut self) -> Result<(), PluginError> {
+        STOP_SAW_FAILURE
+            .get_or_init(Default::default)
+            .lock()
+            .unwrap()
+            .insert(self.key.clone(), crate::executor::run_has_failed());
+        Ok(())
+    }
+}
+
+/// Per `Collect` key: what `run_has_failed` said in its `stop`.
+static STOP_SAW_FAILURE: OnceLock<Mutex<HashMap<String, bool>>> = OnceLock::new();
+
+fn stop_saw_failure(key: &str) -> Option<bool> {
+    STOP_SAW_FAILURE
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap()
+        .get(key)
+        .copied()
 }
 
 struct Builder {
@@ -621,6 +641,11 @@ fn a_panicking_node_fails_by_name_and_the_rest_shuts_down() {
         "the endless source was stopped"
     );
     assert_eq!(report.node("sink").unwrap().outcome, NodeOutcome::Finished);
+    assert_eq!(
+        stop_saw_failure("panic"),
+        Some(true),
+        "the sink's stop knows the run failed (an evaluator keeps its earlier complete row)"
+    );
 }
 
 #[test]
@@ -654,6 +679,11 @@ fn on_failure_restarts_and_the_run_completes() {
         seqs,
         vec![0, 1, 3, 4, 5, 6, 7],
         "the failed message is lost, the gap is visible"
+    );
+    assert_eq!(
+        stop_saw_failure("restart"),
+        Some(false),
+        "a failure that a restart recovered is not a failed run"
     );
     let stops = STOPS.get_or_init(Default::default).lock().unwrap()["flaky"];
     assert_eq!(
