@@ -126,15 +126,15 @@ fn check_refuses_bad_mapper_extrinsics_and_non_finite_ranges() {
         ("map.extrinsics=[0, 0, 0, 0, 0, 0, 0]", "quaternion is zero"),
         (
             "map.max_range=nan",
-            "`max_range` must be a finite number, found NaN",
+            "`max_range` must be a finite number, found `NaN`",
         ),
         (
             "map.max_range=inf",
-            "`max_range` must be a finite number, found inf",
+            "`max_range` must be a finite number, found `inf`",
         ),
         (
             "map.ceiling=-inf",
-            "`ceiling` must be a finite number, found -inf",
+            "`ceiling` must be a finite number, found `-inf`",
         ),
     ] {
         let mut registry = radarflow::builtin_registry();

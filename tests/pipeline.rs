@@ -88,7 +88,10 @@ fn the_readme_graph_example_is_valid() {
         + 8;
     let len = readme[start..].find("```").unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("readme.toml");
+    // The example's `plugin_path = ["../plugins-out"]` must name a folder that exists.
+    std::fs::create_dir_all(dir.path().join("graphs")).unwrap();
+    std::fs::create_dir_all(dir.path().join("plugins-out")).unwrap();
+    let path = dir.path().join("graphs/readme.toml");
     std::fs::write(&path, &readme[start..start + len]).unwrap();
     let mut registry = radarflow::builtin_registry();
     let g = load_graph(&path, &mut registry, &[]).unwrap_or_else(|e| panic!("README example: {e}"));

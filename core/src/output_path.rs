@@ -53,7 +53,10 @@ pub fn ensure_writable_dir(dir: &Path) -> Result<(), OutputPathError> {
         action: "create directory",
         source,
     })?;
-    let probe = dir.join(format!(".radarflow-write-probe-{}", std::process::id()));
+    // Unique per call: the nodes of one process probe the same folder at once.
+    static PROBES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = PROBES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let probe = dir.join(format!(".radarflow-write-probe-{}-{n}", std::process::id()));
     OpenOptions::new()
         .write(true)
         .create_new(true)
@@ -123,6 +126,26 @@ mod tests {
             "probe left behind"
         );
         ensure_writable_file(&tmp.path().join("x/out.json")).unwrap();
+    }
+
+    #[test]
+    fn nodes_probing_one_folder_at_once_all_succeed() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("shared");
+        std::thread::scope(|s| {
+            for _ in 0..8 {
+                s.spawn(|| {
+                    for _ in 0..50 {
+                        ensure_writable_dir(&dir).unwrap();
+                    }
+                });
+            }
+        });
+        assert_eq!(
+            std::fs::read_dir(&dir).unwrap().count(),
+            0,
+            "probes left behind"
+        );
     }
 
     #[test]
