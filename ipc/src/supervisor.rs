@@ -14,7 +14,10 @@ use crate::transport::{EdgeService, ShmPublisher, cleanup_dead_nodes, fnv1a, ope
 use radarflow_core::executor::{
     EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport, StopSignal,
 };
-use radarflow_core::graph::{Graph, RestartPolicy, crossing_ports, shm_memory, shm_problems};
+use radarflow_core::graph::{
+    Graph, RESTART_HEALTHY_MS, RestartPolicy, crossing_ports, restart_delay_ms, shm_memory,
+    shm_problems,
+};
 use std::ffi::OsString;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -78,6 +81,11 @@ struct Proc {
     state: State,
     incarnation: u32,
     process_restarts: u32,
+    /// Crashes in a row, each within [`RESTART_HEALTHY_MS`] of its start (the
+    /// restart delay doubles along such a series).
+    failures_in_a_row: u32,
+    /// When the current incarnation was started.
+    started: Instant,
     reports: Vec<ChildReport>,
     /// What crashed incarnations had done (from their live counts).
     lost: Vec<LiveCounts>,
@@ -397,6 +405,8 @@ fn watch(
             state,
             incarnation: 0,
             process_restarts: 0,
+            failures_in_a_row: 0,
+            started: Instant::now(),
             reports: Vec::new(),
             lost: Vec::new(),
             last_seen: vec![None; graph.nodes[index].inputs.len()],
@@ -495,6 +505,7 @@ fn watch(
                             Ok(c) => {
                                 tracing::warn!(node = %id, restart = p.process_restarts, "restarted");
                                 p.state = State::Running(c);
+                                p.started = Instant::now();
                             }
                             Err(e) => {
                                 p.failure = Some(NodeFailure {
@@ -567,6 +578,10 @@ fn watch(
                     cleanup_dead_nodes(node);
                     let gnode = &graph.nodes[p.index];
                     let is_source = gnode.inputs.is_empty();
+                    if p.started.elapsed() >= Duration::from_millis(RESTART_HEALTHY_MS) {
+                        p.failures_in_a_row = 0;
+                    }
+                    p.failures_in_a_row += 1;
                     let may_restart = match gnode.restart {
                         RestartPolicy::OnFailure {
                             max_restarts,
@@ -576,7 +591,7 @@ fn watch(
                             && finish_sent.is_none()
                             && !(is_source && stop.is_requested()) =>
                         {
-                            Some(backoff_ms.saturating_mul(1 << p.process_restarts.min(16)))
+                            Some(restart_delay_ms(backoff_ms, p.failures_in_a_row))
                         }
                         _ => None,
                     };

@@ -12,7 +12,8 @@ use crate::executor::origin_stamp::OriginStamp;
 use crate::executor::reservoir::Reservoir;
 use crate::executor::watchdog::HungNode;
 use crate::graph::{
-    DeadlineAction, GraphNode, NodeDeadline, QueuePolicy, RestartPolicy, SourceRate,
+    DeadlineAction, GraphNode, NodeDeadline, QueuePolicy, RESTART_HEALTHY_MS, RestartPolicy,
+    SourceRate, restart_delay_ms,
 };
 use crate::message::{FrameId, Message, MessageHeader, monotonic_now_ns, oldest_origin};
 use crate::node::{Node, PluginFactory};
@@ -303,6 +304,11 @@ struct Runner {
     restart: RestartPolicy,
     deadline: NodeDeadline,
     restarts: u32,
+    /// Failures in a row, each within `RESTART_HEALTHY_MS` of its instance's creation
+    /// (the restart delay doubles along such a series).
+    failures_in_a_row: u32,
+    /// When the current instance was created.
+    started: Instant,
     errors: Vec<String>,
     failure: Option<NodeFailure>,
     stop: StopSignal,
@@ -313,6 +319,7 @@ impl Runner {
     fn create(&mut self) -> Result<Box<dyn Node>, PluginError> {
         let _starting =
             StartingGuard::new(self.shared.earlier_starts.saturating_add(self.restarts));
+        self.started = Instant::now();
         let mut node = self.factory.create(&self.params, &self.ctx)?;
         node.start()?;
         if let Some(n) = node.expected_frames() {
@@ -413,7 +420,11 @@ impl Runner {
                 && may_restart
                 && self.restarts < max_restarts
             {
-                let wait = backoff_ms.saturating_mul(1 << self.restarts.min(16));
+                if self.started.elapsed() >= Duration::from_millis(RESTART_HEALTHY_MS) {
+                    self.failures_in_a_row = 0;
+                }
+                self.failures_in_a_row += 1;
+                let wait = restart_delay_ms(backoff_ms, self.failures_in_a_row);
                 self.restarts += 1;
                 tracing::warn!(node = %self.task_id, restart = self.restarts, "restarting in {wait} ms");
                 if self.stop.wait_timeout(Duration::from_millis(wait))
@@ -557,6 +568,8 @@ pub fn run_node<O: NodeOutputs>(task: NodeTask<O>) -> NodeResult {
         restart: gnode.restart,
         deadline: gnode.deadline,
         restarts: 0,
+        failures_in_a_row: 0,
+        started: Instant::now(),
         errors: Vec::new(),
         failure: None,
         stop: stop.clone(),

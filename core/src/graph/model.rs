@@ -76,14 +76,34 @@ pub enum SyncKey {
 pub enum RestartPolicy {
     /// A failure fails the run (after a clean shutdown of the rest).
     Never,
-    /// Recreate the node up to `max_restarts` times, waiting `backoff_ms` (doubled
-    /// after each restart) before each.
+    /// Recreate the node up to `max_restarts` times, waiting `backoff_ms` before each,
+    /// doubled for each failure in a row (see [`restart_delay_ms`]).
     OnFailure {
         /// Restarts allowed before the failure fails the run.
         max_restarts: u32,
         /// Initial wait before a restart.
         backoff_ms: u64,
     },
+}
+
+/// Longest wait before a restart, milliseconds (unless `backoff_ms` itself is longer):
+/// a node that keeps failing is retried every 30 s, not after hours.
+pub const MAX_RESTART_BACKOFF_MS: u64 = 30_000;
+
+/// An instance that ran this long, milliseconds, was healthy: its failure starts the
+/// doubling of the restart delay again from `backoff_ms`.
+pub const RESTART_HEALTHY_MS: u64 = 10_000;
+
+/// The wait before restarting a node after `failures_in_a_row` failures (1 for the first
+/// of a series): `backoff_ms` doubled for each failure after the first, at most
+/// [`MAX_RESTART_BACKOFF_MS`] (or `backoff_ms`, if longer). A failure of an instance that
+/// ran [`RESTART_HEALTHY_MS`] or longer counts as the first of a new series, so a robot
+/// running for hours with a rare crash keeps coming back within `backoff_ms`.
+pub fn restart_delay_ms(backoff_ms: u64, failures_in_a_row: u32) -> u64 {
+    let doublings = failures_in_a_row.saturating_sub(1).min(32);
+    backoff_ms
+        .saturating_mul(1u64 << doublings)
+        .min(backoff_ms.max(MAX_RESTART_BACKOFF_MS))
 }
 
 /// Where a source fires.
@@ -256,5 +276,26 @@ impl Graph {
             .parent()
             .map(|p| p.to_path_buf())
             .unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod restart_delay_tests {
+    use super::*;
+
+    #[test]
+    fn the_restart_delay_doubles_in_a_series_and_is_capped() {
+        assert_eq!(restart_delay_ms(100, 1), 100);
+        assert_eq!(restart_delay_ms(100, 2), 200);
+        assert_eq!(restart_delay_ms(100, 4), 800);
+        // The soak's 14th kill in a row waited 819 s before this cap.
+        assert_eq!(restart_delay_ms(100, 14), MAX_RESTART_BACKOFF_MS);
+        assert_eq!(restart_delay_ms(100, u32::MAX), MAX_RESTART_BACKOFF_MS);
+        assert_eq!(
+            restart_delay_ms(60_000, 3),
+            60_000,
+            "a longer backoff_ms is kept"
+        );
+        assert_eq!(restart_delay_ms(0, 9), 0);
     }
 }
