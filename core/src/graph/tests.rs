@@ -1379,9 +1379,10 @@ fn any_bytes_load_to_a_graph_or_diagnostics_without_a_panic() {
 #[test]
 fn an_endless_graph_file_is_refused_at_the_size_cap() {
     let path = Path::new("/dev/zero");
-    if !path.exists() {
-        return;
-    }
+    assert!(
+        path.exists(),
+        "this test needs /dev/zero (every Linux has it)"
+    );
     let e = load_graph(path, &mut registry(), &[]).unwrap_err();
     assert!(
         e.to_string()
