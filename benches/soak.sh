@@ -1,9 +1,17 @@
 #!/usr/bin/env bash
-# Soak test of process isolation: the demo pipeline (graphs/demo.toml: a
-# 4 MiB radar-sized tensor per frame -> affine -> stats-sink) in processes
-# mode at 5 Hz for SOAK_SECONDS (default 3600; CI: SOAK_SECONDS=120), every
-# node under restart = "on-failure", with a `kill -9` of a random child every
-# 20-60 s. Then it stops the run with SIGINT and checks:
+# Soak test of process isolation: a pipeline in processes mode at 5 Hz for
+# SOAK_SECONDS (default 3600; CI: SOAK_SECONDS=120), every node under
+# restart = "on-failure", with a `kill -9` of a random child every 20-60 s.
+# SOAK_PIPELINE picks the pipeline:
+#
+#   replay (default): a simulated ColoRadar sequence (`radarflow simulate`,
+#     50 frames, synthetic data) replayed without end by the `coloradar`
+#     source (`loop = true`, recorded rate: 5 Hz) -> `lidar-depth` labels ->
+#     `stats-sink`; kills hit `label` and `stats`;
+#   demo: graphs/demo.toml (a 4 MiB radar-sized tensor per frame -> affine
+#     -> stats-sink); kills hit `gain` and `stats`.
+#
+# Then it stops the run with SIGINT and checks:
 #
 #   - the run drained and exited 130 (interrupted), no node failed;
 #   - RSS flat: per node (and the supervisor) the largest RSS of the last
@@ -22,9 +30,14 @@
 # the frame accounting above does not model; SOAK_KILL_SOURCE=1 includes it
 # and then checks only that its repeats are reported.
 #
-#   SOAK_SECONDS=120 benches/soak.sh            # CI
-#   benches/soak.sh                              # an hour
+#   SOAK_SECONDS=120 benches/soak.sh                        # CI
+#   benches/soak.sh                                          # an hour, replay
+#   SOAK_PIPELINE=demo SOAK_SECONDS=600 benches/soak.sh
 #   RADARFLOW=target/debug/radarflow SOAK_SECONDS=60 benches/soak.sh
+#
+# The supervisor writes each child's pid to RADARFLOW_PID_DIR/<node>.pid
+# when that variable is set (README.md, "Process isolation"); the kills and
+# the RSS samples use it.
 #
 # Needs bash, python3 (for the JSON) and a built binary (default
 # target/release/radarflow, built if missing).
@@ -47,19 +60,63 @@ echo "soak: ${SOAK_SECONDS} s, a kill every ${KILL_MIN}-${KILL_MAX} s, SOAK_SEED
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 mkdir -p "$work/pids" "$work/tmp"
-victims=(gain stats)
-[[ ${SOAK_KILL_SOURCE:-0} == 1 ]] && victims+=(radar)
-
-# The demo graph, endless, at 5 Hz, in processes mode, every node restarted.
 restart='restart = "on-failure"\nmax_restarts = 100000\nrestart_backoff_ms = 100'
-sed -e 's/^mode = "threads"/mode = "processes"/' \
-    -e 's/^rate_hz = 20.0/rate_hz = 5.0/' \
-    -e 's/frames = 100,/frames = 0,/' \
-    -e "s#\"../out/demo_stats.jsonl\"#\"$work/stats.jsonl\"#" \
-    -e "s/^id = \"\\(radar\\|gain\\|stats\\)\"/&\\n$restart/" \
-    graphs/demo.toml >"$work/graph.toml"
-grep -q 'mode = "processes"' "$work/graph.toml" && grep -q 'rate_hz = 5.0' "$work/graph.toml" ||
-    { echo "soak: graphs/demo.toml changed; update this script" >&2; exit 2; }
+case ${SOAK_PIPELINE:-replay} in
+replay)
+    source_id=replay middle_id=label
+    "$RADARFLOW" simulate --scene hallway --seed 7 --frames 50 --out "$work/data" >/dev/null
+    cat >"$work/graph.toml" <<TOML
+[graph]
+name = "soak-replay"
+description = "A simulated ColoRadar sequence replayed without end -> LiDAR depth labels -> statistics."
+
+[runtime]
+mode = "processes"
+log_level = "info"
+
+[[node]]
+id = "replay"
+plugin = "coloradar"
+params = { sequence = "$work/data/hallway_seed7", rate = "recorded", speed = 1.0, loop = true }
+$(printf "$restart")
+
+[[node]]
+id = "label"
+plugin = "lidar-depth"
+inputs = { lidar = "replay/lidar", radar = "replay/radar" }
+sync = "exact"
+params = { empty_depth = 10.0 }
+$(printf "$restart")
+
+[[node]]
+id = "stats"
+plugin = "stats-sink"
+inputs = { tensor = "label/depth" }
+params = { output = "$work/stats.jsonl" }
+$(printf "$restart")
+TOML
+    ;;
+demo)
+    source_id=radar middle_id=gain
+    # The demo graph, endless, at 5 Hz, in processes mode, every node restarted.
+    sed -e 's/^mode = "threads"/mode = "processes"/' \
+        -e 's/^rate_hz = 20.0/rate_hz = 5.0/' \
+        -e 's/frames = 100,/frames = 0,/' \
+        -e "s#\"../out/demo_stats.jsonl\"#\"$work/stats.jsonl\"#" \
+        -e "s/^id = \"\\(radar\\|gain\\|stats\\)\"/&\\n$restart/" \
+        graphs/demo.toml >"$work/graph.toml"
+    grep -q 'mode = "processes"' "$work/graph.toml" && grep -q 'rate_hz = 5.0' "$work/graph.toml" ||
+        { echo "soak: graphs/demo.toml changed; update this script" >&2; exit 2; }
+    ;;
+*)
+    echo "soak: SOAK_PIPELINE must be replay or demo" >&2
+    exit 2
+    ;;
+esac
+victims=("$middle_id" stats)
+[[ ${SOAK_KILL_SOURCE:-0} == 1 ]] && victims+=("$source_id")
+echo "soak: pipeline ${SOAK_PIPELINE:-replay}, victims ${victims[*]}"
+"$RADARFLOW" check "$work/graph.toml" >/dev/null
 
 RADARFLOW_PID_DIR="$work/pids" TMPDIR="$work/tmp" \
     "$RADARFLOW" run "$work/graph.toml" --no-progress --metrics "$work/metrics.json" \
@@ -115,9 +172,9 @@ if [[ -n $leftover_shm$leftover_root$leftover_tmp ]]; then
     failed=1
 fi
 
-python3 - "$work" "${SOAK_KILL_SOURCE:-0}" <<'EOF' || failed=1
+python3 - "$work" "${SOAK_KILL_SOURCE:-0}" "$source_id" <<'EOF' || failed=1
 import collections, json, sys
-work, kill_source = sys.argv[1], sys.argv[2] == "1"
+work, kill_source, source = sys.argv[1], sys.argv[2] == "1", sys.argv[3]
 ok = True
 def fail(msg):
     global ok
@@ -162,12 +219,12 @@ if not (len(seqs) - kills["stats"] <= sink["fired"] <= len(seqs)):
 repeats = edges["stats/tensor"].get("sequence_repeats", 0)
 print(f"sink: {len(seqs)} lines, gaps reported {edges['stats/tensor']['sequence_gaps']}, repeats {repeats}")
 if kill_source:
-    if kills["radar"] and repeats == 0:
+    if kills[source] and repeats == 0:
         fail("the source restarted but no repeat was reported")
 else:
     if any(b <= a for a, b in zip(seqs, seqs[1:])):
         fail("stats: sequences out of order")
-    produced = nodes["radar"]["fired"]
+    produced = nodes[source]["fired"]
     gaps = edges["stats/tensor"]["sequence_gaps"]
     missing = produced - len(seqs)
     slack = 2 * kills["stats"]

@@ -26,8 +26,26 @@ pub struct ColoradarSource {
     speed: Option<f64>,
     first: usize,
     count: usize,
+    /// Under `loop`: the stamp shift of one pass (its span plus one frame
+    /// period), so time keeps moving forward from pass to pass.
+    pass_shift: Option<u64>,
     sent: usize,
     started: Option<(Instant, u64)>,
+}
+
+/// How far the stamps of a looped pass move on from the pass before: the
+/// pass' span plus one frame period (its mean, or 100 ms for a single frame),
+/// so the replayed clock never stands still or goes back.
+fn pass_shift(stamps: &[u64]) -> u64 {
+    let (Some(&a), Some(&b)) = (stamps.first(), stamps.last()) else {
+        return 0;
+    };
+    let span = b.saturating_sub(a);
+    let period = match stamps.len() {
+        0 | 1 => 100_000_000,
+        n => (span / (n as u64 - 1)).max(1),
+    };
+    span + period
 }
 
 /// Parses `elevation_bins = [lo, hi]` (half-open).
@@ -76,6 +94,7 @@ impl Plugin for ColoradarSource {
             .param(ParamSpec::optional("speed", ParamKind::Float, ParamValue::Float(1.0), "playback speed under `recorded` (2.0: twice as fast)").with_range(1e-3, 1e6))
             .param(ParamSpec::optional("frames", ParamKind::Int, ParamValue::Int(0), "frames to play (0: all)").with_range(0.0, 9e18))
             .param(ParamSpec::optional("start", ParamKind::Int, ParamValue::Int(0), "first frame").with_range(0.0, 9e18))
+            .param(ParamSpec::optional("loop", ParamKind::Bool, ParamValue::Bool(false), "play `start`.. `frames` again and again, without end (sequences keep counting; stamps move on by one pass plus one frame period per pass)"))
             .output(PortSpec::new("radar", RadarVolume::schema(None, Some(AZIMUTH_BINS), Some(RANGE_BINS)), "heat volume (cropped in elevation), frame `cascade`"))
             .output(PortSpec::new("lidar", PointCloud::schema(Some(MAX_LIDAR_POINTS)), "nearest LiDAR scan in the cascade frame"))
             .output(PortSpec::new("pose", Pose::schema(), "T_world<-cascade at the radar stamp, frame `world`"))
@@ -142,6 +161,12 @@ impl Plugin for ColoradarSource {
         if frames != 0 {
             count = count.min(frames);
         }
+        if count == 0 && params.bool("loop")? {
+            return Err("param `loop` = true but there are no frames to play (`start` is the end of the sequence)".into());
+        }
+        let pass_shift = params
+            .bool("loop")?
+            .then(|| pass_shift(&seq.radar_stamps[first..first + count]));
         let speed = match params.str("rate")? {
             "fast" => None,
             _ => Some(params.f64("speed")?),
@@ -160,17 +185,20 @@ impl Plugin for ColoradarSource {
             speed,
             first,
             count,
+            pass_shift,
             sent: 0,
             started: None,
         })
     }
 
     fn process(&mut self, _inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        if self.sent >= self.count {
+        if self.sent >= self.count && self.pass_shift.is_none() {
             return Ok(Flow::EndOfStream);
         }
-        let n = self.first + self.sent;
-        let stamp = self.seq.radar_stamps[n];
+        let pass = (self.sent / self.count) as u64;
+        let n = self.first + self.sent % self.count;
+        let shift = self.pass_shift.unwrap_or(0).saturating_mul(pass);
+        let stamp = self.seq.radar_stamps[n].saturating_add(shift);
         self.pace(stamp);
         let header = MessageHeader {
             sequence: self.sent as u64,
@@ -203,7 +231,8 @@ impl Plugin for ColoradarSource {
         outputs.send("radar", radar)?;
 
         // LiDAR: read into the lent buffer, then moved into the cascade frame in place.
-        let scan = nearest(&self.seq.lidar_stamps, stamp);
+        let recorded = self.seq.radar_stamps[n];
+        let scan = nearest(&self.seq.lidar_stamps, recorded);
         let npts = scan.map_or(0, |i| self.seq.lidar_points[i]);
         let mut lidar = outputs.lend_shaped("lidar", &[&[npts, 4]])?;
         *lidar.header_mut() = header;
@@ -226,7 +255,7 @@ impl Plugin for ColoradarSource {
         outputs.send("lidar", lidar)?;
 
         // Pose of the cascade in the world at the radar stamp.
-        let pose = self.seq.cascade_pose_at(stamp);
+        let pose = self.seq.cascade_pose_at(recorded);
         let mut msg = outputs.lend("pose")?;
         *msg.header_mut() = MessageHeader {
             frame_id: frame("world"),
@@ -242,7 +271,7 @@ impl Plugin for ColoradarSource {
         outputs.send("pose", msg)?;
 
         // IMU: nearest sample (a sequence has at least one, checked when opened).
-        let imu = nearest(&self.seq.imu_stamps, stamp).map_or([0.0; 6], |i| self.seq.imu[i]);
+        let imu = nearest(&self.seq.imu_stamps, recorded).map_or([0.0; 6], |i| self.seq.imu[i]);
         let mut msg = outputs.lend("imu")?;
         *msg.header_mut() = MessageHeader {
             frame_id: frame("imu"),
@@ -257,7 +286,7 @@ impl Plugin for ColoradarSource {
         outputs.send("imu", msg)?;
 
         self.sent += 1;
-        Ok(if self.sent >= self.count {
+        Ok(if self.sent >= self.count && self.pass_shift.is_none() {
             Flow::EndOfStream
         } else {
             Flow::Continue
@@ -265,7 +294,8 @@ impl Plugin for ColoradarSource {
     }
 
     fn expected_frames(&self) -> Option<u64> {
-        Some(self.count as u64)
+        // A looping replay has no end to show progress against.
+        self.pass_shift.is_none().then_some(self.count as u64)
     }
 }
 

@@ -23,6 +23,8 @@ struct Seen {
 }
 
 static SEEN: Mutex<Vec<Seen>> = Mutex::new(Vec::new());
+/// Held by each test that runs the `collect` sink, so they do not share SEEN.
+static SERIAL: Mutex<()> = Mutex::new(());
 
 struct Collect;
 
@@ -137,6 +139,7 @@ sync = "exact"
 // One test runs the graphs one after the other (they share the sink's store).
 #[test]
 fn replays_a_written_sequence_through_a_graph() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     write(dir.path(), 4);
 
@@ -226,6 +229,97 @@ fn bad_folders_fail_when_the_node_is_created() {
     };
     assert!(
         e.contains("heatmap_1.bin: 12 bytes, expected 4194304"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_looped_replay_plays_again_with_time_moving_on() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), 3);
+    let text = r#"
+[graph]
+name = "loop-test"
+
+[[node]]
+id = "replay"
+plugin = "coloradar"
+params = { sequence = "seq", rate = "fast", loop = true }
+
+[[node]]
+id = "sink"
+plugin = "collect"
+inputs = { radar = "replay/radar", lidar = "replay/lidar", pose = "replay/pose", imu = "replay/imu" }
+sync = "exact"
+"#;
+    let mut reg = PluginRegistry::new();
+    reg.register::<ColoradarSource>().register::<Collect>();
+    let g = load_graph_str(text, &dir.path().join("g.toml"), &mut reg, &[])
+        .unwrap_or_else(|e| panic!("{e}"));
+    SEEN.lock().unwrap().clear();
+    // An endless source: stop the run once the sink has seen three passes.
+    let stop = StopSignal::new();
+    let stopper = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let t = std::time::Instant::now();
+            while SEEN.lock().unwrap().len() < 9 && t.elapsed().as_secs() < 60 {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            stop.request();
+        })
+    };
+    let report = executor::run(&g, stop).unwrap();
+    stopper.join().unwrap();
+    let seen = std::mem::take(&mut *SEEN.lock().unwrap());
+    assert!(
+        seen.len() >= 9,
+        "{} frames in a minute: {report}",
+        seen.len()
+    );
+    // Pass p frame k: stamp T0 + k * 200 ms + p * (400 ms span + 200 ms period).
+    for (i, s) in seen.iter().enumerate() {
+        let (pass, k) = (i as u64 / 3, i % 3);
+        assert_eq!(s.headers[0].sequence, i as u64, "sequences keep counting");
+        assert_eq!(
+            s.headers[0].stamp_ns,
+            T0 + k as u64 * 200_000_000 + pass * 600_000_000,
+            "frame {i}"
+        );
+        assert_eq!(s.heat, heat_with(k)[8 * 128 * 128 * 2..24 * 128 * 128 * 2]);
+        assert_eq!(
+            s.points[0][3],
+            (2 * k) as f32,
+            "LiDAR of the recorded frame"
+        );
+        assert_eq!(
+            s.gyro[2],
+            k.saturating_sub(1) as f64,
+            "IMU of the recorded frame"
+        );
+    }
+    assert!(
+        seen.windows(2)
+            .all(|w| w[1].headers[0].stamp_ns > w[0].headers[0].stamp_ns),
+        "time moves forward across passes"
+    );
+}
+
+#[test]
+fn a_loop_with_nothing_to_play_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), 2);
+    let mut reg = PluginRegistry::new();
+    reg.register::<ColoradarSource>();
+    let text = "[graph]\nname = \"x\"\n[[node]]\nid = \"replay\"\nplugin = \"coloradar\"\nparams = { sequence = \"seq\", start = 2, loop = true }\n";
+    let g = load_graph_str(text, &dir.path().join("g.toml"), &mut reg, &[]).unwrap();
+    let e = match executor::run(&g, StopSignal::new()) {
+        Err(e) => e.to_string(),
+        Ok(r) => format!("{r}"),
+    };
+    assert!(
+        e.contains("param `loop` = true but there are no frames"),
         "{e}"
     );
 }
