@@ -1,9 +1,10 @@
 //! Decoding a sample received from shared memory: the [`ShmHeader`] as it
-//! lies in the sample (see `shm_header_from_bytes`), then the steps of the
-//! receiving thread in `radarflow-ipc`'s `InputBridge` (end-of-stream flag,
-//! schema fingerprint, the shapes carried in the header checked against the
-//! producer's schema and laid out, the message header, the message wrapped
-//! around the payload), then every tensor read as a consumer reads it.
+//! lies in the sample (see `shm_header_from_bytes`), then what the receiving
+//! thread of `radarflow-ipc`'s `InputBridge` does, through the same
+//! [`SampleDecoder`] (end-of-stream flag, schema fingerprint, the shapes
+//! carried in the header checked against the producer's schema and laid
+//! out, the message header, the message wrapped around the payload), then
+//! every tensor read as a consumer reads it.
 //!
 //! Input: one byte picking the producer's schema among the built-in plugins'
 //! output ports, the header's bytes, then the payload. The fingerprint check
@@ -11,18 +12,17 @@
 //! like a sample of another schema.
 //!
 //! [`ShmHeader`]: radarflow_ipc::transport::ShmHeader
+//! [`SampleDecoder`]: radarflow_ipc::io::SampleDecoder
 
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use radarflow_core::message::{
-    DType, Element, Message, MessageLayout, PooledBuffer, PortSchema, Storage,
-};
+use radarflow_core::message::{DType, Element, Message, PooledBuffer, PortSchema, Storage};
 use radarflow_fuzz::{output_schemas, report, shm_header_from_bytes};
-use radarflow_ipc::transport::fnv1a;
-use std::sync::{Arc, OnceLock};
+use radarflow_ipc::io::{DecodeError, SampleDecoder};
+use std::sync::OnceLock;
 
-static SCHEMAS: OnceLock<Vec<(PortSchema, u64)>> = OnceLock::new();
+static SCHEMAS: OnceLock<Vec<PortSchema>> = OnceLock::new();
 
 /// Reads tensor `name` typed, as a node does, and sums a few values so the
 /// read is not optimised away.
@@ -34,50 +34,28 @@ fn read_typed<T: Element + Copy + Into<f64>>(msg: &Message, name: &str) -> f64 {
 }
 
 fuzz_target!(|data: &[u8]| {
-    let schemas = SCHEMAS.get_or_init(|| {
-        output_schemas()
-            .into_iter()
-            .map(|s| {
-                let hash = fnv1a(&s.to_string());
-                (s, hash)
-            })
-            .collect()
-    });
+    let schemas = SCHEMAS.get_or_init(output_schemas);
     let Some((&pick, rest)) = data.split_first() else {
         return;
     };
-    let (schema, want_hash) = &schemas[usize::from(pick) % schemas.len()];
+    let schema = &schemas[usize::from(pick) % schemas.len()];
     let (h, payload) = shm_header_from_bytes(rest);
-    if h.is_eos() || h.schema_hash != *want_hash {
+    // A decoder per input, as the bridge has one per subscriber (its layout
+    // cache starts empty).
+    let mut decoder = SampleDecoder::new(schema.clone());
+    if h.is_eos() || decoder.accepts(&h).is_err() {
         return;
     }
-    let layout = match MessageLayout::for_schema(schema) {
-        Ok(l) => l,
-        Err(_) => {
-            let shapes = h.shapes();
-            let refs: Vec<&[usize]> = shapes.iter().map(|s| s.as_slice()).collect();
-            match MessageLayout::for_schema_with_shapes(schema, &refs) {
-                Ok(l) => l,
-                Err(e) => {
-                    report("shm_message", format_args!("bad shapes: {e}"));
-                    return;
-                }
-            }
-        }
-    };
-    let header = h.message_header();
     let mut buffer = PooledBuffer::unpooled(payload.len());
     buffer.bytes_mut().copy_from_slice(payload);
-    let msg = match Message::from_storage_with_origin(
-        header,
-        h.origin(),
-        Arc::new(layout),
-        Storage::Pooled(buffer),
-    ) {
+    let msg = match decoder.decode(&h, Storage::Pooled(buffer)) {
         Ok(m) => m,
-        Err(e) => {
-            report("shm_message", format_args!("torn sample: {e}"));
+        Err(e @ (DecodeError::Shapes(_) | DecodeError::Torn(_))) => {
+            report("shm_message", format_args!("{e}: {:?}", std::error::Error::source(&e)));
             return;
+        }
+        Err(e @ DecodeError::OtherSchema { .. }) => {
+            panic!("accepted above, refused now: {e}")
         }
     };
     let mut sum = 0.0;

@@ -3,15 +3,18 @@
 //! iceoryx2 samples, and input channels of messages whose storage is the
 //! received sample. Nothing is copied on either side.
 
-use crate::transport::{EdgeService, Loan, Received, ShmPublisher, ShmSubscriber, fnv1a};
+use crate::transport::{
+    EdgeService, Loan, Received, ShmHeader, ShmPublisher, ShmSubscriber, fnv1a,
+};
 use crossbeam_channel::{Receiver, bounded};
 use radarflow_core::executor::{EdgeStats, ExternalOutputs, NodeOutputs};
 use radarflow_core::message::{
-    BufferPool, ExternalStorage, Message, MessageHeader, MessageLayout, OutputMessage, PortSchema,
-    Storage,
+    BufferPool, ExternalStorage, LayoutError, Message, MessageError, MessageHeader, MessageLayout,
+    OutputMessage, PortLayouts, PortSchema, Storage,
 };
 use radarflow_core::plugin::{OutputBackend, PluginError};
 use std::any::Any;
+use std::fmt;
 use std::ops::ControlFlow;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -64,9 +67,8 @@ static NEXT_OWNER: AtomicU64 = AtomicU64::new(1);
 /// One output port of an isolated node.
 pub struct ShmOutPort {
     name: String,
-    schema: PortSchema,
-    fixed: Option<Arc<MessageLayout>>,
-    shaped: Option<(Vec<Vec<usize>>, Arc<MessageLayout>)>,
+    /// Its layouts and the fits check (shared with every transport).
+    layouts: PortLayouts,
     /// `None` for a port nobody consumes (its messages go nowhere).
     publisher: Option<ShmPublisher>,
     owner: u64,
@@ -98,9 +100,7 @@ impl ShmOutPort {
             .map_or_else(|| Arc::new(AtomicU64::new(0)), |p| p.sent.clone());
         Ok(ShmOutPort {
             name: name.to_string(),
-            fixed: MessageLayout::for_schema(&schema).ok().map(Arc::new),
-            schema,
-            shaped: None,
+            layouts: PortLayouts::new(name, schema),
             publisher,
             owner: NEXT_OWNER.fetch_add(1, Ordering::Relaxed),
             pool: BufferPool::new(2),
@@ -113,51 +113,6 @@ impl ShmOutPort {
     /// Time the publisher waited for full readers, nanoseconds.
     pub fn blocked_ns(&self) -> Option<Arc<AtomicU64>> {
         self.publisher.as_ref().map(|p| p.blocked_ns.clone())
-    }
-
-    fn layout(&mut self, shapes: Option<&[&[usize]]>) -> Result<Arc<MessageLayout>, PluginError> {
-        match shapes {
-            None => self.fixed.clone().ok_or_else(|| {
-                PluginError::new(format!(
-                    "output `{}` has open axes ({}): lend it with lend_shaped",
-                    self.name, self.schema
-                ))
-            }),
-            Some(shapes) => {
-                if let Some((s, l)) = &self.shaped
-                    && s.len() == shapes.len()
-                    && s.iter().zip(shapes).all(|(a, b)| a == b)
-                {
-                    return Ok(l.clone());
-                }
-                let l = Arc::new(
-                    MessageLayout::for_schema_with_shapes(&self.schema, shapes)
-                        .map_err(|e| PluginError::new(format!("output `{}`: {e}", self.name)))?,
-                );
-                self.shaped = Some((shapes.iter().map(|s| s.to_vec()).collect(), l.clone()));
-                Ok(l)
-            }
-        }
-    }
-
-    fn check_fits(&self, what: &str, layout: &MessageLayout) -> Result<(), PluginError> {
-        let Some(want) = &self.schema.tensors else {
-            return Ok(());
-        };
-        let fits = want.len() == layout.tensors().len()
-            && want.iter().all(|t| {
-                layout
-                    .tensor(&t.name)
-                    .is_some_and(|l| l.dtype == t.dtype && t.shape.admits(&l.shape))
-            });
-        if fits {
-            Ok(())
-        } else {
-            Err(PluginError::new(format!(
-                "{what} on `{}`: the message does not match the port schema {}",
-                self.name, self.schema
-            )))
-        }
     }
 
     /// Publishes bytes that are not a loan of this port: one copy into a
@@ -219,7 +174,7 @@ impl OutputBackend for ShmOutputs {
         header: MessageHeader,
     ) -> Result<OutputMessage, PluginError> {
         let p = self.port(port)?;
-        let layout = p.layout(shapes)?;
+        let layout = p.layouts.lend_layout(shapes)?;
         let n = layout.total_bytes();
         let storage = match &p.publisher {
             Some(publisher) => {
@@ -238,16 +193,7 @@ impl OutputBackend for ShmOutputs {
 
     fn send(&mut self, port: usize, message: OutputMessage) -> Result<(), PluginError> {
         let p = self.port(port)?;
-        let lent_here = p
-            .fixed
-            .as_ref()
-            .is_some_and(|l| Arc::ptr_eq(l, message.layout()))
-            || p.shaped
-                .as_ref()
-                .is_some_and(|(_, l)| Arc::ptr_eq(l, message.layout()));
-        if !lent_here {
-            p.check_fits("send", message.layout())?;
-        }
+        p.layouts.check_send(message.layout())?;
         let origin = message.origin_ns();
         let (header, layout, storage) = message.into_parts();
         match storage {
@@ -278,7 +224,7 @@ impl OutputBackend for ShmOutputs {
 
     fn forward(&mut self, port: usize, message: &Message) -> Result<(), PluginError> {
         let p = self.port(port)?;
-        p.check_fits("forward", message.layout())?;
+        p.layouts.check_fits("forward", message.layout())?;
         p.publish_copy(
             message.header(),
             message.origin_ns(),
@@ -307,6 +253,89 @@ impl ExternalOutputs for ShmOutputs {
 
     fn feeds_any(&self) -> bool {
         self.ports.iter().any(|p| p.service.is_some())
+    }
+}
+
+/// Why a received sample could not be turned into a message.
+#[derive(Debug)]
+pub enum DecodeError {
+    /// The sample's schema fingerprint is not the producer's schema's (a
+    /// sample of another graph, or a corrupt header).
+    OtherSchema {
+        /// The fingerprint in the sample.
+        got: u64,
+        /// The producer's schema's.
+        want: u64,
+    },
+    /// The shapes the sample carries do not lay out the schema.
+    Shapes(LayoutError),
+    /// The payload is shorter than its layout.
+    Torn(MessageError),
+}
+
+impl fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DecodeError::OtherSchema { got, want } => write!(
+                f,
+                "a sample of another schema (fingerprint {got:#018x}, expected {want:#018x})"
+            ),
+            DecodeError::Shapes(_) => f.write_str("bad shapes in a sample"),
+            DecodeError::Torn(_) => f.write_str("torn sample"),
+        }
+    }
+}
+
+impl std::error::Error for DecodeError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            DecodeError::OtherSchema { .. } => None,
+            DecodeError::Shapes(e) => Some(e),
+            DecodeError::Torn(e) => Some(e),
+        }
+    }
+}
+
+/// The receiving end of a port: turns a sample's header and payload into a
+/// message laid out by the producer's schema. The receiving thread of every
+/// shared-memory input uses it, and so does the `shm_message` fuzz target,
+/// so what is fuzzed is what runs.
+pub struct SampleDecoder {
+    layouts: PortLayouts,
+    want_hash: u64,
+}
+
+impl SampleDecoder {
+    /// A decoder for samples of a producer whose resolved schema is `schema`.
+    pub fn new(schema: PortSchema) -> SampleDecoder {
+        SampleDecoder {
+            want_hash: fnv1a(&schema.to_string()),
+            layouts: PortLayouts::new("", schema),
+        }
+    }
+
+    /// Checks the sample's schema fingerprint (before anything is counted).
+    pub fn accepts(&self, h: &ShmHeader) -> Result<(), DecodeError> {
+        if h.schema_hash == self.want_hash {
+            Ok(())
+        } else {
+            Err(DecodeError::OtherSchema {
+                got: h.schema_hash,
+                want: self.want_hash,
+            })
+        }
+    }
+
+    /// The message of a sample that [`accepts`](Self::accepts) passed:
+    /// laid out by the schema (with the shapes the header carries when the
+    /// schema has open axes) around `storage`, the sample's payload.
+    pub fn decode(&mut self, h: &ShmHeader, storage: Storage) -> Result<Message, DecodeError> {
+        let layout = self
+            .layouts
+            .receive_layout(&h.shapes())
+            .map_err(DecodeError::Shapes)?;
+        Message::from_storage_with_origin(h.message_header(), h.origin(), layout, storage)
+            .map_err(DecodeError::Torn)
     }
 }
 
@@ -360,8 +389,7 @@ impl InputBridge {
         let c = counters.clone();
         let stats = Arc::new(EdgeStats::live());
         let consumer = stats.clone();
-        let fixed = MessageLayout::for_schema(&schema).ok().map(Arc::new);
-        let want_hash = fnv1a(&schema.to_string());
+        let mut decoder = SampleDecoder::new(schema);
         let thread = std::thread::Builder::new()
             .name(format!("rf-in-{label}"))
             .spawn(move || {
@@ -369,7 +397,6 @@ impl InputBridge {
                 let mut origin = None;
                 let mut last_edge_seq: Option<u64> = None;
                 let mut last_seq: Option<u64> = None;
-                let mut shaped: Option<(Vec<Vec<usize>>, Arc<MessageLayout>)> = None;
                 let burst = std::cell::Cell::new(0u64);
                 // End of stream seen: what is still queued (from another
                 // publisher of the edge, such as the samples a crashed
@@ -390,8 +417,8 @@ impl InputBridge {
                             ended.set(true);
                             return ControlFlow::Continue(());
                         }
-                        if h.schema_hash != want_hash {
-                            tracing::error!(input = %label, "a sample of another schema arrived: skipped");
+                        if let Err(e) = decoder.accepts(&h) {
+                            tracing::error!(input = %label, "{e}: skipped");
                             return ControlFlow::Continue(());
                         }
                         let from = sample.origin();
@@ -429,43 +456,17 @@ impl InputBridge {
                         );
                         c.highest_seq_plus1
                             .fetch_max(h.sequence.saturating_add(1), Ordering::Relaxed);
-                        let layout = match &fixed {
-                            Some(l) => l.clone(),
-                            None => {
-                                let shapes = h.shapes();
-                                match &shaped {
-                                    Some((s, l)) if *s == shapes => l.clone(),
-                                    _ => {
-                                        let refs: Vec<&[usize]> =
-                                            shapes.iter().map(|s| s.as_slice()).collect();
-                                        match MessageLayout::for_schema_with_shapes(&schema, &refs) {
-                                            Ok(l) => {
-                                                let l = Arc::new(l);
-                                                shaped = Some((shapes, l.clone()));
-                                                l
-                                            }
-                                            Err(e) => {
-                                                tracing::error!(input = %label, "bad shapes in a sample: {e}");
-                                                return ControlFlow::Continue(());
-                                            }
-                                        }
-                                    }
-                                }
-                            }
-                        };
-                        let header = h.message_header();
-                        match Message::from_storage_with_origin(
-                            header,
-                            h.origin(),
-                            layout,
-                            Storage::External(Box::new(SampleStorage(sample))),
-                        ) {
+                        match decoder.decode(&h, Storage::External(Box::new(SampleStorage(sample)))) {
                             Ok(msg) => {
                                 if tx.send(msg).is_err() {
                                     return ControlFlow::Break(());
                                 }
                             }
-                            Err(e) => tracing::error!(input = %label, "torn sample skipped: {e}"),
+                            Err(e) => tracing::error!(
+                                input = %label,
+                                "{e}: skipped: {}",
+                                std::error::Error::source(&e).map(ToString::to_string).unwrap_or_default()
+                            ),
                         }
                         ControlFlow::Continue(())
                     },

@@ -4,7 +4,7 @@
 use crate::executor::ExternalOutputs;
 use crate::executor::edge::EdgeSender;
 use crate::message::{
-    BufferPool, Message, MessageHeader, MessageLayout, OutputMessage, PortSchema, Storage,
+    BufferPool, Message, MessageHeader, OutputMessage, PortLayouts, PortSchema, Storage,
 };
 use crate::plugin::{OutputBackend, PluginError};
 use std::sync::Arc;
@@ -12,13 +12,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 /// One output port of a node.
 pub struct OutputPort {
-    /// Port name.
-    pub name: String,
-    schema: PortSchema,
-    /// Layout of the fixed schema, if every axis is fixed.
-    fixed: Option<Arc<MessageLayout>>,
-    /// The last explicitly shaped layout, reused while shapes repeat.
-    shaped: Option<(Vec<Vec<usize>>, Arc<MessageLayout>)>,
+    /// Its name, layouts and the fits check (shared with every transport).
+    layouts: PortLayouts,
     pool: BufferPool,
     senders: Vec<EdgeSender>,
     /// Messages sent on this port.
@@ -28,60 +23,11 @@ pub struct OutputPort {
 impl OutputPort {
     /// A port with its resolved schema and the edges it feeds.
     pub fn new(name: &str, schema: PortSchema, senders: Vec<EdgeSender>, pool_keep: usize) -> Self {
-        let fixed = MessageLayout::for_schema(&schema).ok().map(Arc::new);
         OutputPort {
-            name: name.to_string(),
-            schema,
-            fixed,
-            shaped: None,
+            layouts: PortLayouts::new(name, schema),
             pool: BufferPool::new(pool_keep),
             senders,
             sent: Arc::new(AtomicU64::new(0)),
-        }
-    }
-
-    fn layout(&mut self, shapes: Option<&[&[usize]]>) -> Result<Arc<MessageLayout>, PluginError> {
-        match shapes {
-            None => self.fixed.clone().ok_or_else(|| {
-                PluginError::new(format!(
-                    "output `{}` has open axes ({}): lend it with lend_shaped",
-                    self.name, self.schema
-                ))
-            }),
-            Some(shapes) => {
-                if let Some((s, l)) = &self.shaped
-                    && s.len() == shapes.len()
-                    && s.iter().zip(shapes).all(|(a, b)| a == b)
-                {
-                    return Ok(l.clone());
-                }
-                let l = Arc::new(
-                    MessageLayout::for_schema_with_shapes(&self.schema, shapes)
-                        .map_err(|e| PluginError::new(format!("output `{}`: {e}", self.name)))?,
-                );
-                self.shaped = Some((shapes.iter().map(|s| s.to_vec()).collect(), l.clone()));
-                Ok(l)
-            }
-        }
-    }
-
-    /// Checks that a message not lent by this port matches its schema.
-    fn check_fits(&self, what: &str, layout: &MessageLayout) -> Result<(), PluginError> {
-        let Some(want) = &self.schema.tensors else {
-            return Ok(());
-        };
-        let fits = want.iter().all(|t| {
-            layout
-                .tensor(&t.name)
-                .is_some_and(|l| l.dtype == t.dtype && t.shape.admits(&l.shape))
-        });
-        if fits {
-            Ok(())
-        } else {
-            Err(PluginError::new(format!(
-                "{what} on `{}`: the message does not match the port schema {}",
-                self.name, self.schema
-            )))
         }
     }
 
@@ -186,30 +132,21 @@ impl OutputBackend for ThreadOutputs {
         header: MessageHeader,
     ) -> Result<OutputMessage, PluginError> {
         let p = self.port(port)?;
-        let layout = p.layout(shapes)?;
+        let layout = p.layouts.lend_layout(shapes)?;
         let buffer = p.pool.take(layout.total_bytes());
         Ok(OutputMessage::new(header, layout, Storage::Pooled(buffer)))
     }
 
     fn send(&mut self, port: usize, message: OutputMessage) -> Result<(), PluginError> {
         let p = self.port(port)?;
-        let lent_here = p
-            .fixed
-            .as_ref()
-            .is_some_and(|l| Arc::ptr_eq(l, message.layout()))
-            || p.shaped
-                .as_ref()
-                .is_some_and(|(_, l)| Arc::ptr_eq(l, message.layout()));
-        if !lent_here {
-            p.check_fits("send", message.layout())?;
-        }
+        p.layouts.check_send(message.layout())?;
         p.publish(message.freeze());
         Ok(())
     }
 
     fn forward(&mut self, port: usize, message: &Message) -> Result<(), PluginError> {
         let p = self.port(port)?;
-        p.check_fits("forward", message.layout())?;
+        p.layouts.check_fits("forward", message.layout())?;
         p.publish(message.clone());
         Ok(())
     }

@@ -36,8 +36,8 @@ pub(crate) fn dims(d: &[Option<usize>]) -> Shape {
 
 /// The error for a message whose tensors contradict its kind.
 pub(crate) fn inconsistent(kind: &str, what: String) -> MessageError {
-    MessageError::NoSuchTensor {
-        name: format!("{kind}: {what}"),
-        available: Vec::new(),
+    MessageError::Inconsistent {
+        kind: kind.to_string(),
+        what,
     }
 }

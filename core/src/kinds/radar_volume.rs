@@ -149,4 +149,26 @@ mod tests {
                 .is_err()
         );
     }
+
+    #[test]
+    fn a_shape_mismatch_is_reported_as_one() {
+        // heat laid out for 3 azimuth bins, the azimuth table holding 5.
+        let mut schema = RadarVolume::schema(Some(2), Some(3), Some(4));
+        let tensors = schema.tensors.as_mut().unwrap();
+        let az = tensors.iter_mut().find(|t| t.name == "azimuth").unwrap();
+        az.shape = crate::message::Shape::fixed(&[5]);
+        let layout = Arc::new(MessageLayout::for_schema(&schema).unwrap());
+        let msg = OutputMessage::new(
+            MessageHeader::default(),
+            layout.clone(),
+            Storage::Pooled(PooledBuffer::unpooled(layout.total_bytes())),
+        )
+        .freeze();
+        let e = RadarVolume::view(&msg).err().unwrap();
+        assert_eq!(
+            e.to_string(),
+            "inconsistent radar-volume message: heat [2, 3, 4, 2] does not match 2 elevation, \
+             5 azimuth, 4 range bins"
+        );
+    }
 }

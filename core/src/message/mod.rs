@@ -12,6 +12,7 @@ mod dtype;
 mod header;
 mod layout;
 mod origin;
+mod port_layouts;
 mod schema;
 mod tensor_view;
 
@@ -21,6 +22,7 @@ pub use dtype::{DType, Element};
 pub use header::{FRAME_ID_CAPACITY, FrameId, MessageHeader};
 pub use layout::{LayoutError, MessageLayout, TENSOR_ALIGN, TensorLayout};
 pub use origin::{monotonic_now_ns, oldest_origin};
+pub use port_layouts::{Misfit, PortLayouts, misfit};
 pub use schema::{Dim, MAX_MESSAGE_BYTES, PortSchema, Shape, TensorSchema};
 pub use tensor_view::{TensorView, TensorViewMut};
 
@@ -93,6 +95,14 @@ pub enum MessageError {
     },
     /// The storage is read-only.
     ReadOnly,
+    /// A message of a known kind whose tensors disagree with each other
+    /// (e.g. a radar volume whose angle table is not as long as its axis).
+    Inconsistent {
+        /// The kind, e.g. `radar-volume`.
+        kind: String,
+        /// What disagrees, with the numbers.
+        what: String,
+    },
     /// The storage is smaller than its layout (a corrupt or torn message).
     Truncated {
         /// Bytes the layout needs.
@@ -116,6 +126,9 @@ impl fmt::Display for MessageError {
                 requested,
             } => write!(f, "tensor `{name}` is {actual}, not {requested}"),
             MessageError::ReadOnly => f.write_str("message storage is read-only"),
+            MessageError::Inconsistent { kind, what } => {
+                write!(f, "inconsistent {kind} message: {what}")
+            }
             MessageError::Truncated { expected, actual } => write!(
                 f,
                 "message buffer holds {actual} bytes but its layout needs {expected}"
