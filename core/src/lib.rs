@@ -5,6 +5,9 @@
 //!   volume, depth image, point cloud, pose, velocity, planes).
 //! - [`plugin`], [`params`], [`node`], [`registry`]: what a stage implements
 //!   and how the runtime finds it.
+//! - [`testing`]: running a stage on a few messages without a graph.
+//! - [`stage`]: typed stages (`#[derive(Params)]`, `#[derive(Ports)]`) over
+//!   the same [`Plugin`] interface.
 //! - [`abi`]: the versioned C ABI for plugins in shared libraries.
 //! - [`graph`]: the TOML graph file, its validation and diagnostics.
 //! - [`executor`]: running a graph, one thread per node.
@@ -13,6 +16,9 @@
 //! - [`retained_heap`]: keeping freed memory for reuse (no page faults per frame).
 
 #![warn(missing_docs)]
+
+// The derives name `::radarflow_core`; this lets core's own tests use them.
+extern crate self as radarflow_core;
 
 pub mod abi;
 pub mod executor;
@@ -26,6 +32,11 @@ pub mod plugin;
 pub mod registry;
 pub mod results_file;
 pub mod retained_heap;
+pub mod stage;
+pub mod testing;
+
+/// `#[derive(Params)]` and `#[derive(Ports)]`: see [`stage`].
+pub use radarflow_derive::{Params, Ports};
 
 pub use message::Message;
 pub use node::{Node, PluginFactory, PluginOrigin};
@@ -45,4 +56,6 @@ pub mod prelude {
         Flow, Inputs, NodeContext, Outputs, Plugin, PluginDescriptor, PluginError, PortSchemas,
         PortSpec,
     };
+    pub use crate::stage::{Port, PortSet, Stage, input_tensor, schemas};
+    pub use radarflow_derive::{Params, Ports};
 }

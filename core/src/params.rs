@@ -131,6 +131,63 @@ pub struct ParamSpec {
     /// For numbers: inclusive lower and upper bounds, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub range: Option<(f64, f64)>,
+    /// The unit of a number (`m`, `s`, `Hz`), shown beside its doc.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub unit: String,
+    /// Checks beyond the range (every element, for lists).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rules: Vec<ParamRule>,
+    /// A check of the plugin's own, run after the others. It is code, so it
+    /// does not cross the plugin ABI: for a shared-library plugin the host
+    /// does not run it when the graph loads, and the plugin runs it itself
+    /// when it reads its params.
+    #[serde(skip)]
+    pub check: Option<ParamCheck>,
+}
+
+/// A check of a parameter's value that the declaration names (so it crosses
+/// the plugin ABI as data, and `radarflow plugins NAME` can show it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ParamRule {
+    /// Greater than zero.
+    Positive,
+    /// An odd integer (a window with a centre).
+    Odd,
+}
+
+impl ParamRule {
+    /// The rule as users read it: "must be ...".
+    pub fn describe(self) -> &'static str {
+        match self {
+            ParamRule::Positive => "greater than 0",
+            ParamRule::Odd => "odd",
+        }
+    }
+
+    fn admits(self, x: f64) -> bool {
+        match self {
+            ParamRule::Positive => x > 0.0,
+            ParamRule::Odd => x.fract() == 0.0 && x.rem_euclid(2.0) == 1.0,
+        }
+    }
+}
+
+/// A plugin's own check of a parameter's (type-checked) value: `Err` holds
+/// what is wrong with it, in words for the user.
+#[derive(Clone, Copy)]
+pub struct ParamCheck(pub fn(&ParamValue) -> Result<(), String>);
+
+impl fmt::Debug for ParamCheck {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("ParamCheck(..)")
+    }
+}
+
+impl PartialEq for ParamCheck {
+    fn eq(&self, other: &ParamCheck) -> bool {
+        std::ptr::fn_addr_eq(self.0, other.0)
+    }
 }
 
 impl ParamSpec {
@@ -143,6 +200,9 @@ impl ParamSpec {
             doc: doc.to_string(),
             choices: Vec::new(),
             range: None,
+            unit: String::new(),
+            rules: Vec::new(),
+            check: None,
         }
     }
 
@@ -163,6 +223,24 @@ impl ParamSpec {
     /// Bounds a numeric parameter (every element, for lists).
     pub fn with_range(mut self, min: f64, max: f64) -> ParamSpec {
         self.range = Some((min, max));
+        self
+    }
+
+    /// Sets the unit of a numeric parameter.
+    pub fn with_unit(mut self, unit: &str) -> ParamSpec {
+        self.unit = unit.to_string();
+        self
+    }
+
+    /// Adds a rule the value must follow.
+    pub fn with_rule(mut self, rule: ParamRule) -> ParamSpec {
+        self.rules.push(rule);
+        self
+    }
+
+    /// Adds the plugin's own check, run after type, choices, range and rules.
+    pub fn with_check(mut self, check: ParamCheck) -> ParamSpec {
+        self.check = Some(check);
         self
     }
 
@@ -224,7 +302,29 @@ impl ParamSpec {
                 ));
             }
         }
+        for rule in &self.rules {
+            if let Some(bad) = numbers(&v).into_iter().find(|x| !rule.admits(*x)) {
+                return Err(format!(
+                    "param `{}` = {bad} must be {}",
+                    self.name,
+                    rule.describe()
+                ));
+            }
+        }
+        if let Some(check) = self.check {
+            (check.0)(&v).map_err(|e| format!("param `{}` = {v}: {e}", self.name))?;
+        }
         Ok(v)
+    }
+}
+
+/// The numbers in a value (the value, or a list's elements).
+fn numbers(v: &ParamValue) -> Vec<f64> {
+    match v {
+        ParamValue::Int(i) => vec![*i as f64],
+        ParamValue::Float(x) => vec![*x],
+        ParamValue::List(items) => items.iter().flat_map(numbers).collect(),
+        _ => vec![],
     }
 }
 

@@ -307,6 +307,53 @@ pub trait Plugin: Send + Sized + 'static {
     }
 }
 
+/// What names a port for [`Inputs`] and [`Outputs`]: its name as a string,
+/// or a typed [`crate::stage::Port`] handle (which also knows its position).
+pub trait PortId {
+    /// The port's name.
+    fn port_name(&self) -> &str;
+    /// Its position in `names` (the ports of one side, in their order).
+    fn position_in(&self, names: &[String]) -> Option<usize> {
+        let name = self.port_name();
+        names.iter().position(|n| n == name)
+    }
+}
+
+impl PortId for str {
+    fn port_name(&self) -> &str {
+        self
+    }
+}
+
+impl PortId for String {
+    fn port_name(&self) -> &str {
+        self
+    }
+}
+
+impl PortId for crate::stage::Port {
+    fn port_name(&self) -> &str {
+        self.name()
+    }
+    fn position_in(&self, names: &[String]) -> Option<usize> {
+        // Outputs are in declared order, so the index is right; inputs are
+        // the connected ones only, so the name decides when it is not.
+        match names.get(self.index()) {
+            Some(n) if n == self.name() => Some(self.index()),
+            _ => names.iter().position(|n| n == self.name()),
+        }
+    }
+}
+
+impl<T: PortId + ?Sized> PortId for &T {
+    fn port_name(&self) -> &str {
+        (**self).port_name()
+    }
+    fn position_in(&self, names: &[String]) -> Option<usize> {
+        (**self).position_in(names)
+    }
+}
+
 /// The inputs of one firing: one message per connected port (or `None` for an
 /// unconnected or not yet filled port under `latest` synchronisation).
 pub struct Inputs<'a> {
@@ -328,16 +375,16 @@ impl<'a> Inputs<'a> {
         }
     }
 
-    /// The message on port `name`, if there is one.
-    pub fn get(&self, name: &str) -> Option<&'a Message> {
-        let i = self.names.iter().position(|n| n == name)?;
+    /// The message on `port` (a name or a [`crate::stage::Port`]), if there is one.
+    pub fn get(&self, port: impl PortId) -> Option<&'a Message> {
+        let i = port.position_in(self.names)?;
         self.messages[i].as_ref()
     }
 
-    /// The message on port `name`, or an error naming the port.
-    pub fn require(&self, name: &str) -> Result<&'a Message, PluginError> {
-        self.get(name)
-            .ok_or_else(|| PluginError::new(format!("no message on input `{name}`")))
+    /// The message on `port`, or an error naming the port.
+    pub fn require(&self, port: impl PortId) -> Result<&'a Message, PluginError> {
+        self.get(&port)
+            .ok_or_else(|| PluginError::new(format!("no message on input `{}`", port.port_name())))
     }
 
     /// Port names with their messages, in declaration order.
@@ -393,10 +440,11 @@ impl<'a> Outputs<'a> {
         }
     }
 
-    fn index(&self, port: &str) -> Result<usize, PluginError> {
-        self.names.iter().position(|n| n == port).ok_or_else(|| {
+    fn index(&self, port: &impl PortId) -> Result<usize, PluginError> {
+        port.position_in(self.names).ok_or_else(|| {
             PluginError::new(format!(
-                "no output port `{port}` (the plugin declares: {})",
+                "no output port `{}` (the plugin declares: {})",
+                port.port_name(),
                 self.names.join(", ")
             ))
         })
@@ -408,8 +456,8 @@ impl<'a> Outputs<'a> {
     }
 
     /// Lends a buffer for `port` laid out from its resolved (fixed) schema.
-    pub fn lend(&mut self, port: &str) -> Result<OutputMessage, PluginError> {
-        let i = self.index(port)?;
+    pub fn lend(&mut self, port: impl PortId) -> Result<OutputMessage, PluginError> {
+        let i = self.index(&port)?;
         self.backend.lend(i, None, self.header)
     }
 
@@ -417,22 +465,22 @@ impl<'a> Outputs<'a> {
     /// schema in order (for outputs whose size is known only now).
     pub fn lend_shaped(
         &mut self,
-        port: &str,
+        port: impl PortId,
         shapes: &[&[usize]],
     ) -> Result<OutputMessage, PluginError> {
-        let i = self.index(port)?;
+        let i = self.index(&port)?;
         self.backend.lend(i, Some(shapes), self.header)
     }
 
     /// Sends a filled buffer.
-    pub fn send(&mut self, port: &str, message: OutputMessage) -> Result<(), PluginError> {
-        let i = self.index(port)?;
+    pub fn send(&mut self, port: impl PortId, message: OutputMessage) -> Result<(), PluginError> {
+        let i = self.index(&port)?;
         self.backend.send(i, message)
     }
 
     /// Sends an input message on unchanged, without copying it.
-    pub fn forward(&mut self, port: &str, message: &Message) -> Result<(), PluginError> {
-        let i = self.index(port)?;
+    pub fn forward(&mut self, port: impl PortId, message: &Message) -> Result<(), PluginError> {
+        let i = self.index(&port)?;
         self.backend.forward(i, message)
     }
 }

@@ -1390,3 +1390,59 @@ fn an_endless_graph_file_is_refused_at_the_size_cap() {
         "{e}"
     );
 }
+
+/// A typed stage whose params carry a rule and a check of their own (the
+/// fields are only checked, never read).
+#[allow(dead_code)]
+#[derive(crate::Params)]
+struct Window {
+    /// window side
+    #[param(default = 3, odd)]
+    side: usize,
+    /// bins kept, [first, end)
+    #[param(default = [0, 4], check = first_below_end)]
+    bins: Vec<usize>,
+}
+
+fn first_below_end(v: &Vec<usize>) -> Result<(), String> {
+    match v[..] {
+        [a, b] if a < b => Ok(()),
+        _ => Err("must be [first, end) with first < end".into()),
+    }
+}
+
+impl crate::stage::Stage for Window {
+    const NAME: &'static str = "window";
+    const SUMMARY: &'static str = "test stage";
+    type Params = Window;
+    type Ports = ();
+    fn new(p: Window, _: &NodeContext) -> Result<Self, PluginError> {
+        Ok(p)
+    }
+    fn process(&mut self, _: &Inputs, _: &mut Outputs) -> Result<Flow, PluginError> {
+        Ok(Flow::EndOfStream)
+    }
+}
+
+#[test]
+fn a_typed_stages_rules_point_at_the_value_or_the_set() {
+    let mut reg = registry();
+    reg.register::<Window>();
+    let text = format!(
+        "{HEAD}\n[[node]]\nid = \"w\"\nplugin = \"window\"\nparams = {{ side = 4, bins = [5, 2] }}\n"
+    );
+    let e = load_graph_str(&text, Path::new(FILE), &mut reg, &[]).unwrap_err();
+    let d = find(&e, "param `side` = 4 must be odd");
+    assert_at(d, 7, 19, "node \"w\" params.side");
+    let d = find(
+        &e,
+        "param `bins` = [5, 2]: must be [first, end) with first < end",
+    );
+    assert_eq!(d.line, 7, "{d}");
+    let ok = format!("{HEAD}\n[[node]]\nid = \"w\"\nplugin = \"window\"\n");
+    let set = ParamOverride::parse("w.side=6").unwrap();
+    let e = load_graph_str(&ok, Path::new(FILE), &mut reg, &[set]).unwrap_err();
+    let d = find(&e, "`--set w.side`: param `side` = 6 must be odd");
+    assert_eq!(d.key, "--set w.side");
+    assert!(load_graph_str(&ok, Path::new(FILE), &mut reg, &[]).is_ok());
+}

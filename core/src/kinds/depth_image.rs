@@ -38,7 +38,7 @@ impl<'a> DepthImage<'a> {
     /// output this way, so they agree on the layout by construction.
     pub fn lend(
         outputs: &mut crate::plugin::Outputs<'_>,
-        port: &str,
+        port: impl crate::plugin::PortId,
         header: crate::message::MessageHeader,
         azimuth: &[f32],
         elevation: &[f32],
@@ -53,6 +53,80 @@ impl<'a> DepthImage<'a> {
             .data_mut()
             .copy_from_slice(elevation);
         Ok(out)
+    }
+
+    /// A depth-image message from its parts (row-major `[elev][azim]`), for
+    /// tests and tools; panics when the lengths disagree.
+    pub fn message(
+        header: crate::message::MessageHeader,
+        azimuth: &[f32],
+        elevation: &[f32],
+        depth: &[f32],
+        valid: &[u8],
+    ) -> Message {
+        let (ne, na) = (elevation.len(), azimuth.len());
+        assert!(
+            depth.len() == ne * na && valid.len() == ne * na,
+            "a {ne} x {na} depth image needs {} depths and flags",
+            ne * na
+        );
+        let layout = std::sync::Arc::new(
+            crate::message::MessageLayout::for_schema(&Self::schema(Some(ne), Some(na)))
+                .expect("a fixed schema lays out"),
+        );
+        let mut out = crate::message::OutputMessage::new(
+            header,
+            layout.clone(),
+            crate::message::Storage::Pooled(crate::message::PooledBuffer::unpooled(
+                layout.total_bytes(),
+            )),
+        );
+        let f32s: [(&str, &[f32]); 3] = [
+            ("depth", depth),
+            ("azimuth", azimuth),
+            ("elevation", elevation),
+        ];
+        for (name, values) in f32s {
+            out.tensor_mut::<f32>(name)
+                .expect("declared")
+                .data_mut()
+                .copy_from_slice(values);
+        }
+        out.tensor_mut::<u8>("valid")
+            .expect("declared")
+            .data_mut()
+            .copy_from_slice(valid);
+        out.freeze()
+    }
+
+    /// Sends a depth image with the bins of this one (a filter's output):
+    /// lends it on `port` with `header`, writes the bin tables, `depth` and
+    /// `valid` (row-major `[elev][azim]`, as long as this image), sends it.
+    pub fn send_like(
+        &self,
+        outputs: &mut crate::plugin::Outputs<'_>,
+        port: impl crate::plugin::PortId,
+        header: crate::message::MessageHeader,
+        depth: &[f32],
+        valid: &[u8],
+    ) -> Result<(), crate::plugin::PluginError> {
+        let n = self.depth.len();
+        if depth.len() != n || valid.len() != n {
+            return Err(crate::plugin::PluginError::new(format!(
+                "output `{}`: {} depths and {} flags for a {n}-pixel depth image",
+                port.port_name(),
+                depth.len(),
+                valid.len()
+            )));
+        }
+        let mut out = Self::lend(outputs, &port, header, self.azimuth, self.elevation)?;
+        out.tensor_mut::<f32>("depth")?
+            .data_mut()
+            .copy_from_slice(depth);
+        out.tensor_mut::<u8>("valid")?
+            .data_mut()
+            .copy_from_slice(valid);
+        outputs.send(port, out)
     }
 
     /// Views `msg` as a depth image, checking that its tensors agree.
