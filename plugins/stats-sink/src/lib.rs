@@ -104,37 +104,38 @@ fn open_output(path: &std::path::Path, restarted: bool) -> std::io::Result<File>
     }
 }
 
-impl Plugin for StatsSink {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new(
-            "stats-sink",
-            "Per-frame statistics of every tensor; JSON lines.",
-        )
-        .version(env!("CARGO_PKG_VERSION"))
-        .param(ParamSpec::optional(
-            "output",
-            ParamKind::String,
-            ParamValue::String(String::new()),
-            "JSON-lines file to write (relative to the graph file); empty: none",
-        ))
-        .param(
-            ParamSpec::optional(
-                "every",
-                ParamKind::Int,
-                ParamValue::Int(0),
-                "log a line every N frames (0: only the total)",
-            )
-            .with_range(0.0, 1e12),
-        )
-        .input(PortSpec::new("tensor", PortSchema::any(), "any message"))
-    }
+/// Params of `stats-sink`.
+#[derive(Params)]
+pub struct StatsParams {
+    /// JSON-lines file to write (relative to the graph file); empty: none
+    #[param(default = "")]
+    output: String,
+    /// log a line every N frames (0: only the total)
+    #[param(default = 0, range = 0..=1e12)]
+    every: u64,
+}
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let path = params.str("output")?;
-        let out = if path.is_empty() {
+/// Ports of `stats-sink`.
+#[derive(Ports)]
+pub struct StatsPorts {
+    /// any message
+    #[input]
+    tensor: Port,
+}
+const IO: StatsPorts = StatsPorts::PORTS;
+
+impl Stage for StatsSink {
+    const NAME: &'static str = "stats-sink";
+    const SUMMARY: &'static str = "Per-frame statistics of every tensor; JSON lines.";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = StatsParams;
+    type Ports = StatsPorts;
+
+    fn new(params: StatsParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let out = if params.output.is_empty() {
             None
         } else {
-            let p = ctx.resolve_path(path);
+            let p = ctx.resolve_path(&params.output);
             if let Some(dir) = p.parent() {
                 std::fs::create_dir_all(dir).map_err(|e| {
                     PluginError::new(format!("cannot create {}: {e}", dir.display()))
@@ -147,7 +148,7 @@ impl Plugin for StatsSink {
         Ok(StatsSink {
             id: ctx.node_id.clone(),
             out,
-            every: params.usize("every")? as u64,
+            every: params.every,
             frames: 0,
             last_seq: None,
             gaps: 0,
@@ -156,7 +157,7 @@ impl Plugin for StatsSink {
     }
 
     fn process(&mut self, inputs: &Inputs, _outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let msg = inputs.require("tensor")?;
+        let msg = inputs.require(IO.tensor)?;
         let h = msg.header();
         if let Some(last) = self.last_seq {
             if h.sequence <= last {
