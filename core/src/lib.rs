@@ -45,6 +45,11 @@ pub use plugin::{
 };
 pub use registry::PluginRegistry;
 
+/// The `tracing` crate, for plugins to log with (`radarflow_core::tracing::info!`):
+/// in a shared-library plugin its events reach the host's log through the
+/// ABI, inside the node's span.
+pub use tracing;
+
 /// Everything a plugin author needs, in one import.
 pub mod prelude {
     pub use crate::message::{

@@ -464,7 +464,7 @@ mod tests {
         path: String,
     }
 
-    fn ordered(v: &Vec<usize>) -> Result<(), String> {
+    fn ordered(v: &[usize]) -> Result<(), String> {
         if v.len() == 2 && v[0] < v[1] {
             Ok(())
         } else {

@@ -13,10 +13,10 @@ use radarflow_core::plugin::{OutputBackend, PortSchemas};
 use radarflow_core::{
     Flow, Inputs, NodeContext, Outputs, PluginError, PluginFactory, PluginOrigin,
 };
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
-use std::time::Instant;
+
+mod support;
 
 struct Built {
     gain: PathBuf,
@@ -24,42 +24,7 @@ struct Built {
     no_entry: PathBuf,
 }
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn build(manifest: &str, lib_name: &str) -> PathBuf {
-    let target = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .parent()
-        .expect("the target dir above target/tmp")
-        .join("out-of-tree");
-    let manifest = repo_root().join(manifest);
-    let started = Instant::now();
-    let status = Command::new(env!("CARGO"))
-        .arg("build")
-        .arg("--quiet")
-        .arg("--manifest-path")
-        .arg(&manifest)
-        .arg("--target-dir")
-        .arg(&target)
-        // The outer test build's settings are not the fixture's.
-        .env_remove("CARGO_TARGET_DIR")
-        .env_remove("RUSTFLAGS")
-        .env_remove("CARGO_ENCODED_RUSTFLAGS")
-        .status()
-        .expect("cargo runs");
-    assert!(status.success(), "building {} failed", manifest.display());
-    eprintln!(
-        "built {} in {:.1} s",
-        manifest.display(),
-        started.elapsed().as_secs_f64()
-    );
-    target.join("debug").join(format!(
-        "{}{lib_name}{}",
-        std::env::consts::DLL_PREFIX,
-        std::env::consts::DLL_SUFFIX
-    ))
-}
+use support::build;
 
 fn built() -> &'static Built {
     static BUILT: OnceLock<Built> = OnceLock::new();
@@ -331,7 +296,13 @@ fn an_abi_mismatch_is_refused_naming_the_library_and_both_versions() {
     );
     let text = e.to_string();
     assert!(text.contains(&path.display().to_string()), "{text}");
-    assert!(text.contains("ABI v999, this runtime speaks v1"), "{text}");
+    assert!(
+        text.contains(&format!(
+            "ABI v999, this runtime speaks v{}",
+            radarflow_core::abi::ABI_VERSION
+        )),
+        "{text}"
+    );
     assert!(
         text.contains("rebuild the plugin against radarflow-core"),
         "{text}"

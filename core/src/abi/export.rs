@@ -12,7 +12,7 @@ use super::marshal::{
     slice_from, status_error, str_from,
 };
 use super::types::{
-    ABI_VERSION, LAYOUT_FINGERPRINT, RfHostOutputs, RfInput, RfLentBuffer, RfMessageRef,
+    ABI_VERSION, LAYOUT_FINGERPRINT, RfHostOutputs, RfInput, RfLentBuffer, RfLogFn, RfMessageRef,
     RfPluginVTable, RfShape, RfStatus, RfStr, RfString,
 };
 use crate::message::{
@@ -23,6 +23,7 @@ use crate::params::Params;
 use crate::plugin::{Flow, Inputs, OutputBackend, Outputs, Plugin, PluginError, PortSchemas};
 use std::any::Any;
 use std::ffi::c_void;
+use std::fmt;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Arc, OnceLock};
 
@@ -77,7 +78,116 @@ pub const fn vtable<P: Plugin>(descriptor: DescriptorFn) -> RfPluginVTable {
         expected_frames: plugin_shim_expected_frames::<P>,
         destroy: plugin_shim_destroy::<P>,
         free_string: plugin_shim_free_string,
+        set_logger: plugin_shim_set_logger,
     }
+}
+
+/// The host's log function, once [`plugin_shim_set_logger`] has run.
+static HOST_LOG: OnceLock<RfLogFn> = OnceLock::new();
+/// The most verbose level the host logs (1 error .. 5 trace).
+static HOST_MAX_LEVEL: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+
+/// `tracing`'s levels as the ABI numbers them.
+fn level_number(level: &tracing::Level) -> u32 {
+    match *level {
+        tracing::Level::ERROR => 1,
+        tracing::Level::WARN => 2,
+        tracing::Level::INFO => 3,
+        tracing::Level::DEBUG => 4,
+        tracing::Level::TRACE => 5,
+    }
+}
+
+/// Formats an event as `message key=value ...`, as the host's log does.
+#[derive(Default)]
+struct EventText {
+    message: String,
+    fields: String,
+}
+
+impl tracing::field::Visit for EventText {
+    fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn fmt::Debug) {
+        use std::fmt::Write;
+        if field.name() == "message" {
+            let _ = write!(self.message, "{value:?}");
+        } else {
+            let _ = write!(self.fields, " {}={value:?}", field.name());
+        }
+    }
+    fn record_str(&mut self, field: &tracing::field::Field, value: &str) {
+        use std::fmt::Write;
+        if field.name() == "message" {
+            self.message.push_str(value);
+        } else {
+            let _ = write!(self.fields, " {}={value}", field.name());
+        }
+    }
+}
+
+/// The plugin library's `tracing` subscriber: every event goes to the host
+/// through [`HOST_LOG`]. Spans are the host's business (the node's span is
+/// current on the host side when the plugin logs), so the plugin's own are
+/// accepted and dropped.
+struct ForwardToHost;
+
+impl tracing::Subscriber for ForwardToHost {
+    fn enabled(&self, metadata: &tracing::Metadata<'_>) -> bool {
+        level_number(metadata.level()) <= HOST_MAX_LEVEL.load(std::sync::atomic::Ordering::Relaxed)
+    }
+    fn max_level_hint(&self) -> Option<tracing::level_filters::LevelFilter> {
+        Some(
+            match HOST_MAX_LEVEL.load(std::sync::atomic::Ordering::Relaxed) {
+                0 => tracing::level_filters::LevelFilter::OFF,
+                1 => tracing::level_filters::LevelFilter::ERROR,
+                2 => tracing::level_filters::LevelFilter::WARN,
+                3 => tracing::level_filters::LevelFilter::INFO,
+                4 => tracing::level_filters::LevelFilter::DEBUG,
+                _ => tracing::level_filters::LevelFilter::TRACE,
+            },
+        )
+    }
+    fn new_span(&self, _: &tracing::span::Attributes<'_>) -> tracing::span::Id {
+        tracing::span::Id::from_u64(1)
+    }
+    fn record(&self, _: &tracing::span::Id, _: &tracing::span::Record<'_>) {}
+    fn record_follows_from(&self, _: &tracing::span::Id, _: &tracing::span::Id) {}
+    fn event(&self, event: &tracing::Event<'_>) {
+        let Some(log) = HOST_LOG.get() else { return };
+        let mut text = EventText::default();
+        event.record(&mut text);
+        text.message.push_str(&text.fields);
+        let meta = event.metadata();
+        // SAFETY: the host's function, called with strings that live for
+        // the call, as the ABI says.
+        unsafe {
+            log(
+                level_number(meta.level()),
+                RfStr::new(meta.target()),
+                RfStr::new(&text.message),
+            )
+        };
+    }
+    fn enter(&self, _: &tracing::span::Id) {}
+    fn exit(&self, _: &tracing::span::Id) {}
+}
+
+/// Installs the host's log function as this library's `tracing` output.
+///
+/// # Safety
+/// `log` must stay callable for the life of the process (the host's
+/// function, in a binary that outlives the library).
+pub unsafe extern "C" fn plugin_shim_set_logger(log: RfLogFn, max_level: u32) {
+    // Only ever raised: the host filters again, and a host that loads the
+    // library twice (from threads under different subscribers) must not
+    // silence the other's.
+    HOST_MAX_LEVEL.fetch_max(max_level, std::sync::atomic::Ordering::Relaxed);
+    if HOST_LOG.set(log).is_ok() {
+        // Fails only if this copy of `tracing` has a subscriber already
+        // (the library was linked into the host itself): then its events
+        // reach the host's subscriber without help.
+        let _ = tracing::subscriber::set_global_default(ForwardToHost);
+    }
+    tracing::callsite::rebuild_interest_cache();
 }
 
 /// Writes `P`'s descriptor JSON into `*out`, computing it once into `cell`.

@@ -192,7 +192,44 @@ pub fn load_library(path: &Path) -> Result<Arc<dyn PluginFactory>, LoadError> {
     // SAFETY: same version and layouts: it is an `RfPluginVTable`, `'static`
     // in a library that is never unloaded.
     let vtable: &'static RfPluginVTable = unsafe { &*vtable };
+    // SAFETY: `host_log` is a function of this binary, callable for the
+    // life of the process, as `set_logger` requires.
+    unsafe { (vtable.set_logger)(host_log, host_max_level()) };
     Ok(Arc::new(LibraryFactory::from_vtable(path, vtable)?))
+}
+
+/// The most verbose level this process logs, as the ABI numbers levels.
+fn host_max_level() -> u32 {
+    use tracing::level_filters::LevelFilter;
+    match LevelFilter::current() {
+        LevelFilter::OFF => 0,
+        LevelFilter::ERROR => 1,
+        LevelFilter::WARN => 2,
+        LevelFilter::INFO => 3,
+        LevelFilter::DEBUG => 4,
+        _ => 5,
+    }
+}
+
+/// A plugin library's log event, re-emitted here: it reaches this
+/// process's subscriber inside the span current on this thread (the node's,
+/// when the plugin logs from one of its calls), under the target
+/// `radarflow_plugin` with the plugin's own module as `module`.
+unsafe extern "C" fn host_log(level: u32, target: RfStr, message: RfStr) {
+    // SAFETY: the plugin passes strings valid for the call (ABI).
+    let (target, message) = unsafe { (str_from(target), str_from(message)) };
+    let target = target.unwrap_or("?");
+    let message: std::borrow::Cow<str> = match message {
+        Ok(m) => m.into(),
+        Err(e) => e.into(),
+    };
+    match level {
+        1 => tracing::error!(target: "radarflow_plugin", module = target, "{message}"),
+        2 => tracing::warn!(target: "radarflow_plugin", module = target, "{message}"),
+        3 => tracing::info!(target: "radarflow_plugin", module = target, "{message}"),
+        4 => tracing::debug!(target: "radarflow_plugin", module = target, "{message}"),
+        _ => tracing::trace!(target: "radarflow_plugin", module = target, "{message}"),
+    }
 }
 
 /// A plugin loaded from a shared library.

@@ -24,7 +24,7 @@ use std::ffi::c_void;
 use std::mem::{align_of, size_of};
 
 /// Version of this ABI. A loader refuses a plugin with another version.
-pub const ABI_VERSION: u32 = 1;
+pub const ABI_VERSION: u32 = 2;
 
 /// Name of the symbol a plugin library exports:
 /// `extern "C" fn radarflow_plugin_entry() -> *const RfPluginVTable`.
@@ -35,6 +35,14 @@ pub const ENTRY_SYMBOL_NUL: &[u8] = b"radarflow_plugin_entry\0";
 
 /// Highest tensor rank the ABI carries.
 pub const MAX_RANK: usize = 8;
+
+/// The host's log function, handed to a plugin by
+/// [`RfPluginVTable::set_logger`]: `level` is 1 (error) to 5 (trace),
+/// `target` the plugin module that logged, `message` the formatted event
+/// (its message, then its fields as `key=value`). Both strings are borrowed
+/// for the call. Callable from any thread; a call made while the host runs
+/// one of the node's vtable functions is logged inside that node's span.
+pub type RfLogFn = unsafe extern "C" fn(level: u32, target: RfStr, message: RfStr);
 
 /// Type of the entry symbol.
 pub type RfEntryFn = unsafe extern "C" fn() -> *const RfPluginVTable;
@@ -283,6 +291,10 @@ pub struct RfPluginVTable {
     pub destroy: unsafe extern "C" fn(instance: *mut c_void),
     /// Frees a string the plugin allocated.
     pub free_string: unsafe extern "C" fn(s: RfString),
+    /// Called by the host each time it loads the library: from then on the
+    /// plugin's `tracing` events at `max_level` (1 error .. 5 trace; the
+    /// highest given so far) or more severe go to `log` (version 2 on).
+    pub set_logger: unsafe extern "C" fn(log: RfLogFn, max_level: u32),
 }
 
 const fn fnv1a(words: &[u64]) -> u64 {

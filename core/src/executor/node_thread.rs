@@ -557,6 +557,10 @@ pub fn run_node<O: NodeOutputs>(task: NodeTask<O>) -> NodeResult {
         stop,
         shared,
     } = task;
+    // Every log line of the node (the runtime's, its plugin's, a shared
+    // library's forwarded ones) carries the node id and the plugin.
+    let plugin_name = &gnode.factory.descriptor().name;
+    let _span = tracing::info_span!("node", id = %gnode.id, plugin = %plugin_name).entered();
     // For `run_has_failed`, asked by the plugin's `stop`.
     let _current_run = crate::executor::stop_signal::CurrentRunGuard::new(&stop);
     let mut runner = Runner {

@@ -1404,7 +1404,7 @@ struct Window {
     bins: Vec<usize>,
 }
 
-fn first_below_end(v: &Vec<usize>) -> Result<(), String> {
+fn first_below_end(v: &[usize]) -> Result<(), String> {
     match v[..] {
         [a, b] if a < b => Ok(()),
         _ => Err("must be [first, end) with first < end".into()),

@@ -53,6 +53,8 @@ impl Plugin for Gain {
     }
 
     fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
+        // Reaches the host's log through the ABI, in the node's span.
+        radarflow_core::tracing::info!(gain = params.f64("gain")?, "gain ready");
         Ok(Gain {
             gain: params.f64("gain")? as f32,
             panic_at: params.int("panic_at")?,
