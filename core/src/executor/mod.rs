@@ -233,7 +233,9 @@ fn node_metrics(
 /// Why a run could not start.
 #[derive(Debug)]
 pub enum RunError {
-    /// The graph asks for a mode this executor does not run.
+    /// The graph asks for processes mode, which this executor (threads
+    /// only) does not run: `radarflow_ipc::runner::Runner` runs every mode
+    /// (core cannot depend on the shared-memory transport).
     UnsupportedMode(RuntimeMode),
     /// An input of a local node of a mixed run is fed from another
     /// process, and the boundary offered no transport for it.
@@ -257,7 +259,7 @@ impl fmt::Display for RunError {
         match self {
             RunError::UnsupportedMode(m) => write!(
                 f,
-                "[runtime] mode = {m:?} is not available in this build; use mode = \"threads\""
+                "[runtime] mode = {m:?} is not run by the threads executor; run the graph with radarflow_ipc::runner::Runner, or use mode = \"threads\""
             ),
             RunError::NoTransport { node, input } => write!(
                 f,
@@ -305,6 +307,11 @@ pub struct RunningGraph {
 }
 
 /// Starts every node of `graph` on its own thread.
+///
+/// Threads mode only: a graph with `[runtime] mode = "processes"` is
+/// refused with [`RunError::UnsupportedMode`]. Nodes marked `isolate = true`
+/// run as threads here too; `radarflow_ipc::runner::Runner` is the entry that
+/// picks threads, processes or a mixed run from the graph.
 pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> {
     if graph.runtime.mode != RuntimeMode::Threads {
         return Err(RunError::UnsupportedMode(graph.runtime.mode));
@@ -547,7 +554,7 @@ fn spawn_node<O: NodeOutputs + Send + 'static>(
         })
 }
 
-/// Runs `graph` to its end and reports.
+/// Runs `graph` to its end and reports (threads mode only, as [`start`]).
 pub fn run(graph: &Graph, stop: StopSignal) -> Result<RunReport, RunError> {
     Ok(start(graph, stop)?.wait())
 }

@@ -55,6 +55,7 @@ mod overrides;
 mod parse;
 mod report;
 mod resolve;
+mod serialize;
 
 #[cfg(test)]
 mod tests;
@@ -69,3 +70,4 @@ pub use report::{
     EdgeMemory, MessageSize, SHM_IN_FLIGHT, SHM_LOANS, ShmMemory, check_report, crosses_processes,
     crossing_ports, edge_memory, in_process_edges, queue_memory_problem, shm_memory, shm_problems,
 };
+pub use serialize::to_toml;

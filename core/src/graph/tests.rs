@@ -1390,3 +1390,73 @@ fn an_endless_graph_file_is_refused_at_the_size_cap() {
         "{e}"
     );
 }
+
+#[test]
+fn to_toml_writes_a_graph_file_that_loads_back_into_the_same_graph() {
+    // A child process of a processes-mode run gets its graph this way.
+    let text = VALID
+        .replace(
+            "description = \"test graph\"\n",
+            "description = \"test graph\"\n\n[runtime]\nmode = \"processes\"\nlog_level = \"debug\"\nshm_budget = \"1GiB\"\nwatchdog_ms = 7000\n",
+        )
+        .replace(
+            "policy = \"drop_oldest\" } }",
+            "policy = \"drop_oldest\", spin = true, timeout_ms = 500 } }\nsync = \"latest\"\nisolate = true",
+        )
+        .replace(
+            "max_restarts = 5\n",
+            "max_restarts = 5\nrestart_backoff_ms = 250\ndeadline_ms = 40\non_deadline = \"restart\"\nwatchdog_ms = 0\n",
+        );
+    let g = load(&text).unwrap();
+    let written = to_toml(&g);
+    let back = load_graph_str(&written, Path::new(FILE), &mut registry(), &[])
+        .unwrap_or_else(|e| panic!("{e}\n{written}"));
+    assert_eq!(back.name, g.name);
+    assert_eq!(back.description, g.description);
+    assert_eq!(back.file, g.file);
+    assert_eq!(back.runtime.mode, RuntimeMode::Processes);
+    assert_eq!(back.runtime.log_level, "debug");
+    assert_eq!(back.runtime.shm_budget, Some(1 << 30));
+    assert_eq!(back.runtime.watchdog_ms, 7000);
+    assert_eq!(back.runtime.memory_budget, g.runtime.memory_budget);
+    assert_eq!(back.topo_order, g.topo_order);
+    assert_eq!(back.nodes.len(), g.nodes.len());
+    for (a, b) in g.nodes.iter().zip(&back.nodes) {
+        assert_eq!(a.id, b.id);
+        assert_eq!(a.plugin_ref, b.plugin_ref);
+        assert_eq!(a.params, b.params, "{}", a.id);
+        assert_eq!(a.input_schemas, b.input_schemas, "{}", a.id);
+        assert_eq!(a.output_schemas, b.output_schemas, "{}", a.id);
+        assert_eq!(a.rate, b.rate, "{}", a.id);
+        assert_eq!(a.sync, b.sync, "{}", a.id);
+        assert_eq!(a.restart, b.restart, "{}", a.id);
+        assert_eq!(a.isolate, b.isolate, "{}", a.id);
+        assert_eq!(a.deadline, b.deadline, "{}", a.id);
+        assert_eq!(a.inputs.len(), b.inputs.len(), "{}", a.id);
+        for (x, y) in a.inputs.iter().zip(&b.inputs) {
+            assert_eq!(
+                (&x.port, x.from_node, &x.from_port, x.queue, x.timeout_ms),
+                (&y.port, y.from_node, &y.from_port, y.queue, y.timeout_ms)
+            );
+        }
+    }
+    let stats = back.node("stats").unwrap();
+    assert!(stats.isolate && stats.inputs[0].queue.spin);
+    assert_eq!(stats.inputs[0].timeout_ms, Some(500));
+    assert_eq!(back.node("relay-1").unwrap().deadline.deadline_ms, Some(40));
+}
+
+#[test]
+fn to_toml_names_the_plugin_of_a_node_built_in_code_and_keeps_float_params_exact() {
+    let mut g = load(VALID).unwrap();
+    g.nodes[1].plugin_ref.clear();
+    g.nodes[1]
+        .params
+        .insert("gain", ParamValue::Float(0.1 + 0.2));
+    let back = load_graph_str(&to_toml(&g), Path::new(FILE), &mut registry(), &[]).unwrap();
+    assert_eq!(back.nodes[1].plugin_ref, "relay");
+    assert_eq!(
+        back.nodes[1].params.get("gain"),
+        Some(&ParamValue::Float(0.1 + 0.2))
+    );
+}
