@@ -5,12 +5,13 @@ use indicatif::{ProgressBar, ProgressStyle};
 use radarflow_core::PluginRegistry;
 use radarflow_core::executor::{self, StopSignal};
 use radarflow_core::graph::{self, Graph, ParamOverride};
+use radarflow_ipc::child::ChildArgs;
+use radarflow_ipc::runner::{Mode, Plan, RunError, Runner};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::OnceLock;
 use std::sync::atomic::Ordering;
-use std::time::Duration;
 
 /// Run, check, draw and document radarflow dataflow graphs.
 #[derive(Parser, Debug)]
@@ -88,12 +89,17 @@ pub enum Command {
         #[arg(long, default_value_t = 0)]
         frames: usize,
     },
-    /// Internal: run one isolated node of a graph (started by `run`).
+    /// Internal: run one isolated node of a graph (started by `run`; the
+    /// flags are `radarflow_ipc::child::ChildArgs`, plus the global
+    /// `--plugin-path` and `--log`).
     #[command(name = "__node", hide = true)]
     Node {
-        /// The graph file.
+        /// The resolved graph the supervisor wrote.
         #[arg(long)]
         graph: PathBuf,
+        /// The graph file it came from (base of relative paths), if any.
+        #[arg(long)]
+        origin: Option<PathBuf>,
         /// The node to run.
         #[arg(long)]
         node: String,
@@ -106,9 +112,6 @@ pub enum Command {
         /// Processes that ran this node before in this run (a restart).
         #[arg(long, default_value_t = 0)]
         incarnation: u32,
-        /// Parameter overrides, as given to `run`.
-        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
-        set: Vec<String>,
     },
     /// Simulate a sequence in the ColoRadar layout (DIR/calib, DIR/<scene>_seed<S>).
     Simulate {
@@ -199,11 +202,11 @@ fn init_logging(cli_filter: Option<&str>, graph_level: &str) {
         .try_init();
 }
 
-/// The built-in plugins plus the `--plugin-path` folders, each of which must be a
-/// folder: a mistyped one is an error naming it (exit 2), not a silent skip. Folders
-/// of `RADARFLOW_PLUGIN_PATH` that do not exist are only warned about, as stale entries
+/// Checks the `--plugin-path` folders, each of which must be a folder: a mistyped
+/// one is an error naming it (exit 2), not a silent skip. Folders of
+/// `RADARFLOW_PLUGIN_PATH` that do not exist are only warned about, as stale entries
 /// of `PATH` are.
-fn registry(cli: &Cli) -> Result<PluginRegistry, ExitCode> {
+fn check_plugin_paths(cli: &Cli) -> Result<(), ExitCode> {
     for p in &cli.plugin_path {
         if !p.is_dir() {
             let why = if p.exists() {
@@ -226,6 +229,13 @@ fn registry(cli: &Cli) -> Result<PluginRegistry, ExitCode> {
             }
         }
     }
+    Ok(())
+}
+
+/// The built-in plugins plus the `--plugin-path` folders (checked, see
+/// [`check_plugin_paths`]).
+fn registry(cli: &Cli) -> Result<PluginRegistry, ExitCode> {
+    check_plugin_paths(cli)?;
     let mut r = crate::builtin_registry();
     r.prepend_search_path(cli.plugin_path.iter().cloned());
     Ok(r)
@@ -302,24 +312,29 @@ pub fn main_with(cli: Cli) -> ExitCode {
         },
         Command::Node {
             graph,
+            origin,
             node,
             run_id,
             report,
             incarnation,
-            set,
-        } => match load(&cli, graph, set) {
-            Ok(g) => {
-                init_logging(cli.log.as_deref(), &g.runtime.log_level);
-                ExitCode::from(radarflow_ipc::child::run_child(
-                    &g,
-                    node,
-                    run_id,
-                    report,
-                    *incarnation,
-                ))
-            }
-            Err(code) => code,
-        },
+        } => {
+            // The same child entry as an embedding program's
+            // (`Runner::serve_child_if_requested`), with the built-in plugins.
+            let args = ChildArgs {
+                graph: graph.clone(),
+                origin: origin.clone(),
+                node: node.clone(),
+                run_id: run_id.clone(),
+                report: report.clone(),
+                incarnation: *incarnation,
+                plugin_paths: cli.plugin_path.clone(),
+                extra: Vec::new(),
+            };
+            let log = cli.log.clone();
+            Runner::new(crate::builtin_registry())
+                .on_child_start(move |g| init_logging(log.as_deref(), &g.runtime.log_level))
+                .serve_child(&args)
+        }
         Command::Simulate {
             scene,
             seed,
@@ -381,22 +396,13 @@ pub fn main_with(cli: Cli) -> ExitCode {
     }
 }
 
-/// The arguments that make a child load the graph as this process did.
-fn child_args(cli: &Cli, set: &[String]) -> Vec<std::ffi::OsString> {
-    let mut args = Vec::new();
-    for s in set {
-        args.push("--set".into());
-        args.push(s.into());
+/// The arguments a node process gets beyond its own (the plugin folders go
+/// through the runner): the log filter.
+fn child_args(cli: &Cli) -> Vec<std::ffi::OsString> {
+    match &cli.log {
+        Some(l) => vec!["--log".into(), l.into()],
+        None => Vec::new(),
     }
-    for p in &cli.plugin_path {
-        args.push("--plugin-path".into());
-        args.push(p.into());
-    }
-    if let Some(l) = &cli.log {
-        args.push("--log".into());
-        args.push(l.into());
-    }
-    args
 }
 
 fn plugins(cli: &Cli, name: Option<&str>) -> ExitCode {
@@ -439,18 +445,39 @@ fn run(
     metrics: Option<&Path>,
     no_progress: bool,
 ) -> ExitCode {
-    let g = match load(cli, path, set) {
+    if let Err(code) = check_plugin_paths(cli) {
+        return code;
+    }
+    let overrides = match overrides(set) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut runner = Runner::new(crate::builtin_registry())
+        .plugin_paths(cli.plugin_path.iter().cloned())
+        .child_args(child_args(cli));
+    if let Some(m) = metrics {
+        runner = runner.metrics_file(m);
+    }
+    if !no_progress {
+        runner = runner.on_progress(show_progress);
+    }
+    let g = match runner.load(path, &overrides) {
         Ok(g) => g,
-        Err(code) => return code,
+        Err(errors) => {
+            eprintln!("{errors}");
+            return ExitCode::from(2);
+        }
     };
     init_logging(cli.log.as_deref(), &g.runtime.log_level);
     let stop = StopSignal::new();
     let on_signal = stop.clone();
     // Processes mode, or threads mode with isolated nodes (mixed): the
     // supervisor runs the children (and, mixed, the other nodes as threads).
-    let processes =
-        g.runtime.mode == graph::RuntimeMode::Processes || g.nodes.iter().any(|n| n.isolate);
-    let abort = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let processes = Plan::of(&g).mode() != Mode::Threads;
+    let abort = runner.abort_handle();
     let on_abort = abort.clone();
     let handler = radarflow_ipc::signals::watch_stop_signals(move |n, sig| {
         if n == 0 {
@@ -473,67 +500,54 @@ fn run(
         tracing::warn!("Ctrl-C handling unavailable: {e}");
     }
     tracing::info!(graph = %g.name, nodes = g.nodes.len(), "starting");
-    if processes {
-        let launch = radarflow_ipc::supervisor::Launch {
-            exe: std::env::current_exe().unwrap_or_else(|_| PathBuf::from("radarflow")),
-            graph_file: path.to_path_buf(),
-            args: child_args(cli, set),
-            pid_dir: std::env::var_os("RADARFLOW_PID_DIR").map(PathBuf::from),
-        };
-        return match radarflow_ipc::supervisor::run_processes(&g, &launch, stop, abort.clone()) {
-            Ok(report) => finish(&report, metrics, abort.load(Ordering::SeqCst)),
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(2)
-            }
-        };
-    }
-    let running = match executor::start(&g, stop) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    if !no_progress {
-        while !running.is_finished() {
-            let p = running.progress();
-            if let Some(total) = p.total {
-                let pb = PROGRESS.get_or_init(|| {
-                    let pb = ProgressBar::new(total);
-                    pb.set_style(
-                        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} frames {per_sec} eta {eta}")
-                            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-                    );
-                    pb
-                });
-                pb.set_position(p.done.min(total));
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        }
-    }
-    let report = running.wait();
+    let result = runner.run(&g, stop);
     if let Some(pb) = PROGRESS.get() {
         pb.finish_and_clear();
     }
-    finish(&report, metrics, false)
-}
-
-/// Prints the report, writes the metrics file; the exit code: 128 + the
-/// signal for a run aborted by a second one, 1 when a node failed, else
-/// 128 + the signal when SIGINT / SIGTERM interrupted the run (130, 143),
-/// else 0.
-fn finish(report: &executor::RunReport, metrics: Option<&Path>, aborted: bool) -> ExitCode {
-    eprint!("{report}");
-    if let Some(m) = metrics {
-        let written = std::fs::File::create(m)
-            .map_err(|e| e.to_string())
-            .and_then(|f| serde_json::to_writer_pretty(f, report).map_err(|e| e.to_string()));
-        if let Err(e) = written {
-            eprintln!("error: cannot write metrics to {}: {e}", m.display());
-            return ExitCode::from(1);
+    match result {
+        Ok(report) => finish(&report, abort.load(Ordering::SeqCst)),
+        Err(RunError::Metrics {
+            path,
+            source,
+            report,
+        }) => {
+            eprint!("{report}");
+            eprintln!(
+                "error: cannot write metrics to {}: {source}",
+                path.display()
+            );
+            ExitCode::from(1)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
         }
     }
+}
+
+/// The progress bar of a threads-mode run, drawn once the sources say how
+/// many frames they will produce.
+fn show_progress(p: executor::Progress) {
+    let Some(total) = p.total else { return };
+    let pb = PROGRESS.get_or_init(|| {
+        let pb = ProgressBar::new(total);
+        pb.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} frames {per_sec} eta {eta}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        pb
+    });
+    pb.set_position(p.done.min(total));
+}
+
+/// Prints the report (the runner wrote the metrics file); the exit code: 128 +
+/// the signal for a run aborted by a second one, 1 when a node failed, else
+/// 128 + the signal when SIGINT / SIGTERM interrupted the run (130, 143),
+/// else 0.
+fn finish(report: &executor::RunReport, aborted: bool) -> ExitCode {
+    eprint!("{report}");
     let interrupted = radarflow_ipc::signals::received()
         .map(|sig| ExitCode::from(radarflow_ipc::signals::interrupted_exit_code(sig)));
     if aborted && let Some(code) = interrupted {

@@ -1,16 +1,24 @@
-//! One node in its own process: `radarflow __node --graph FILE --node ID
-//! --run-id R --report FILE`, started by the supervisor. It loads the same
-//! graph with the same overrides, opens the services of its edges, runs the
-//! node with the core executor's rules and writes its figures as JSON.
+//! One node in its own process, started by the supervisor as `PROGRAM
+//! __node --graph FILE --node ID --run-id R --report FILE ...` (see
+//! [`ChildArgs`]). `PROGRAM` is the `radarflow` binary, or an embedding
+//! program that calls [`crate::runner::Runner::serve_child_if_requested`]
+//! first thing in its `main`, so the child has the embedder's registry. It
+//! loads the resolved graph the supervisor wrote (overrides applied, a graph
+//! built in code included), opens the services of its edges, runs the node
+//! with the core executor's rules and writes its figures as JSON.
 
+use crate::error::TransportError;
+pub use crate::error::{ChildError, PortError};
 use crate::io::{CONNECT_TIMEOUT, InputBridge, ShmOutPort, ShmOutputs};
 use crate::transport::{EdgeService, ServiceSpec, cleanup_dead_nodes, open_node};
+use radarflow_core::PluginRegistry;
 use radarflow_core::executor::{
     HungNode, NodeFailure, NodeMetrics, SingleInput, SingleNodeHooks, StopSignal,
     run_single_node_with,
 };
 use radarflow_core::graph::{Edge, Graph, QueuePolicy, RestartPolicy, ShmMemory, shm_memory};
 use serde::{Deserialize, Serialize};
+use std::ffi::OsString;
 use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -51,8 +59,8 @@ pub fn output_ports(
     graph: &Graph,
     index: usize,
     services: &[ShmMemory],
-    open: impl Fn(&ShmMemory) -> Result<Arc<EdgeService>, String>,
-) -> Result<(Vec<ShmOutPort>, Vec<ReaderWait>), String> {
+    open: impl Fn(&ShmMemory) -> Result<Arc<EdgeService>, PortError>,
+) -> Result<(Vec<ShmOutPort>, Vec<ReaderWait>), PortError> {
     let gnode = &graph.nodes[index];
     let mut ports = Vec::new();
     let mut waits = Vec::new();
@@ -84,7 +92,13 @@ pub fn output_ports(
             }
             None => (None, false, false),
         };
-        ports.push(ShmOutPort::new(&p.name, schema, service, notify, restart)?);
+        let port = ShmOutPort::new(&p.name, schema, service, notify, restart).map_err(|e| {
+            PortError::Transport {
+                port: format!("{}/{}", gnode.id, p.name),
+                source: TransportError(e),
+            }
+        })?;
+        ports.push(port);
     }
     Ok((ports, waits))
 }
@@ -96,26 +110,35 @@ pub fn input_bridge(
     index: usize,
     e: &Edge,
     services: &[ShmMemory],
-    open: impl Fn(&ShmMemory) -> Result<Arc<EdgeService>, String>,
+    open: impl Fn(&ShmMemory) -> Result<Arc<EdgeService>, PortError>,
     done: Arc<AtomicBool>,
-) -> Result<(InputBridge, SingleInput), String> {
+) -> Result<(InputBridge, SingleInput), PortError> {
+    let input = format!("{}/{}", graph.nodes[index].id, e.port);
     let m = services
         .iter()
         .find(|m| m.from_node == e.from_node && m.from_port == e.from_port)
-        .ok_or_else(|| format!("input `{}` has no shared-memory service", e.port))?;
+        .ok_or_else(|| PortError::NoService {
+            input: input.clone(),
+        })?;
     let schema = graph.nodes[e.from_node]
         .output_schemas
         .get(&e.from_port)
         .cloned()
-        .ok_or_else(|| format!("input `{}`: no schema for its producer", e.port))?;
+        .ok_or_else(|| PortError::NoSchema {
+            input: input.clone(),
+        })?;
     let (bridge, receiver) = InputBridge::start(
         open(m)?,
         schema,
         e.queue.depth,
         e.queue.spin,
         done,
-        format!("{}/{}", graph.nodes[index].id, e.port),
-    )?;
+        input.clone(),
+    )
+    .map_err(|e| PortError::Transport {
+        port: input,
+        source: TransportError(e),
+    })?;
     let input = SingleInput {
         receiver,
         stats: bridge.stats.clone(),
@@ -288,20 +311,181 @@ pub fn read_live_counts(path: &Path, ports: usize, inputs: usize) -> Option<Live
     LiveCounts::from_bytes(&std::fs::read(path).ok()?, ports, inputs)
 }
 
-/// Runs node `node_id` of `graph` in this process. Returns the exit code:
-/// 0 when the node ended cleanly, 1 when it failed, 2 when it could not
-/// start. `incarnation` counts the processes that ran this node before in
-/// this run (0 at the first start).
+/// How a child's node ended (see [`run_child`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ChildOutcome {
+    /// The node ended cleanly: exit status 0.
+    Ended,
+    /// The node failed (its failure is in the report): exit status 1.
+    Failed,
+}
+
+impl ChildOutcome {
+    /// The exit status of the child process.
+    pub fn exit_code(self) -> u8 {
+        match self {
+            ChildOutcome::Ended => 0,
+            ChildOutcome::Failed => 1,
+        }
+    }
+}
+
+/// The command line with which the supervisor starts a child: after the
+/// program and [`ChildArgs::SUBCOMMAND`], `--graph FILE [--origin FILE]
+/// --node ID --run-id R --report FILE --incarnation N [--plugin-path DIR]...`
+/// and then any extra arguments of the parent (`--log` for the CLI). One
+/// type writes it ([`ChildArgs::to_args`]) and reads it
+/// ([`ChildArgs::parse`]), so the two cannot drift apart; the `radarflow`
+/// CLI reads the same flags with clap.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ChildArgs {
+    /// The resolved graph, as written by the supervisor
+    /// ([`radarflow_core::graph::to_toml`]).
+    pub graph: PathBuf,
+    /// The file the graph was loaded from, if any: the base of its relative
+    /// paths, and the file messages name. `None` for a graph built in code.
+    pub origin: Option<PathBuf>,
+    /// The node to run.
+    pub node: String,
+    /// The run, which names its shared-memory services.
+    pub run_id: String,
+    /// Where to write the node's figures (JSON).
+    pub report: PathBuf,
+    /// Processes that ran this node before in this run (a restart).
+    pub incarnation: u32,
+    /// Folders searched for shared-library plugins, before the registry's.
+    pub plugin_paths: Vec<PathBuf>,
+    /// Arguments this parser does not know, in order (the embedder's own).
+    pub extra: Vec<OsString>,
+}
+
+impl ChildArgs {
+    /// The first argument that marks a process as a node's child.
+    pub const SUBCOMMAND: &'static str = "__node";
+
+    /// The arguments after [`ChildArgs::SUBCOMMAND`].
+    pub fn to_args(&self) -> Vec<OsString> {
+        let mut a: Vec<OsString> = vec!["--graph".into(), self.graph.clone().into()];
+        if let Some(o) = &self.origin {
+            a.extend(["--origin".into(), o.clone().into()]);
+        }
+        a.extend([
+            "--node".into(),
+            self.node.clone().into(),
+            "--run-id".into(),
+            self.run_id.clone().into(),
+            "--report".into(),
+            self.report.clone().into(),
+            "--incarnation".into(),
+            self.incarnation.to_string().into(),
+        ]);
+        for p in &self.plugin_paths {
+            a.extend(["--plugin-path".into(), p.clone().into()]);
+        }
+        a.extend(self.extra.iter().cloned());
+        a
+    }
+
+    /// Reads the arguments after [`ChildArgs::SUBCOMMAND`]; unknown ones
+    /// go to [`ChildArgs::extra`].
+    pub fn parse(args: impl IntoIterator<Item = OsString>) -> Result<ChildArgs, ChildError> {
+        let mut out = ChildArgs::default();
+        let (mut graph, mut node, mut run_id, mut report) = (false, false, false, false);
+        let mut it = args.into_iter();
+        while let Some(a) = it.next() {
+            let key = a.to_str().unwrap_or("");
+            let known = matches!(
+                key,
+                "--graph"
+                    | "--origin"
+                    | "--node"
+                    | "--run-id"
+                    | "--report"
+                    | "--incarnation"
+                    | "--plugin-path"
+            );
+            if !known {
+                out.extra.push(a);
+                continue;
+            }
+            let value = it
+                .next()
+                .ok_or_else(|| ChildError::Usage(format!("{key} needs a value")))?;
+            let text = || {
+                value
+                    .to_str()
+                    .map(str::to_string)
+                    .ok_or_else(|| ChildError::Usage(format!("{key}: not UTF-8")))
+            };
+            match key {
+                "--graph" => (out.graph, graph) = (value.clone().into(), true),
+                "--origin" => out.origin = Some(value.clone().into()),
+                "--node" => (out.node, node) = (text()?, true),
+                "--run-id" => (out.run_id, run_id) = (text()?, true),
+                "--report" => (out.report, report) = (value.clone().into(), true),
+                "--incarnation" => {
+                    out.incarnation = text()?
+                        .parse()
+                        .map_err(|e| ChildError::Usage(format!("--incarnation: {e}")))?
+                }
+                _ => out.plugin_paths.push(value.clone().into()),
+            }
+        }
+        for (given, key) in [
+            (graph, "--graph"),
+            (node, "--node"),
+            (run_id, "--run-id"),
+            (report, "--report"),
+        ] {
+            if !given {
+                return Err(ChildError::Usage(format!(
+                    "{} needs {key}",
+                    ChildArgs::SUBCOMMAND
+                )));
+            }
+        }
+        Ok(out)
+    }
+
+    /// This process's own arguments when it was started as a child (its
+    /// first argument is [`ChildArgs::SUBCOMMAND`]); `None` otherwise.
+    pub fn from_env() -> Option<Result<ChildArgs, ChildError>> {
+        let mut args = std::env::args_os().skip(1);
+        if args.next()? != Self::SUBCOMMAND {
+            return None;
+        }
+        Some(ChildArgs::parse(args))
+    }
+
+    /// Loads the graph the supervisor wrote, with `registry` (after adding
+    /// [`ChildArgs::plugin_paths`] to its search path).
+    pub fn load_graph(&self, registry: &mut PluginRegistry) -> Result<Graph, ChildError> {
+        registry.prepend_search_path(self.plugin_paths.iter().cloned());
+        let bytes = std::fs::read(&self.graph).map_err(|source| ChildError::ReadGraph {
+            path: self.graph.clone(),
+            source,
+        })?;
+        let origin = self.origin.clone().unwrap_or_default();
+        radarflow_core::graph::load_graph_bytes(&bytes, &origin, registry, &[])
+            .map_err(ChildError::Graph)
+    }
+}
+
+/// Runs node `node_id` of `graph` in this process and writes its report to
+/// `report`: how the node ended, or why it could not run (the process then
+/// exits with [`ChildError::exit_code`]). `incarnation` counts the processes
+/// that ran this node before in this run (0 at the first start).
 pub fn run_child(
     graph: &Graph,
     node_id: &str,
     run_id: &str,
     report: &Path,
     incarnation: u32,
-) -> u8 {
+) -> Result<ChildOutcome, ChildError> {
     let Some(index) = graph.nodes.iter().position(|n| n.id == node_id) else {
-        eprintln!("error: the graph has no node `{node_id}`");
-        return 2;
+        return Err(ChildError::NoSuchNode {
+            node: node_id.to_string(),
+        });
     };
     // Signals land on a thread of their own, never on one waiting in
     // iceoryx2 (see crate::signals).
@@ -333,21 +517,43 @@ pub fn run_child(
         watchdog_note: watchdog_note_path(report),
         incarnation,
     };
-    match run(graph, index, run_id, stop, &hooks) {
-        Ok(r) => {
-            let failed = r.failure.is_some();
-            let written = std::fs::File::create(report)
-                .map_err(|e| e.to_string())
-                .and_then(|f| serde_json::to_writer(f, &r).map_err(|e| e.to_string()));
-            if let Err(e) = written {
-                eprintln!("error: cannot write {}: {e}", report.display());
-                return 2;
-            }
-            u8::from(failed)
+    let r = run(graph, index, run_id, stop, &hooks)?;
+    let failed = r.failure.is_some();
+    let write_error = |source| ChildError::WriteReport {
+        path: report.to_path_buf(),
+        source,
+    };
+    let f = std::fs::File::create(report).map_err(write_error)?;
+    serde_json::to_writer(f, &r).map_err(|e| write_error(e.into()))?;
+    Ok(if failed {
+        ChildOutcome::Failed
+    } else {
+        ChildOutcome::Ended
+    })
+}
+
+/// The whole child side: loads the graph of `args` with `registry`, calls
+/// `on_graph` with it (to set up logging at its `log_level`, say), runs the
+/// node and returns the process's exit status: 0 when the node ended
+/// cleanly, 1 when it failed, 2 when it could not run (the reason is
+/// printed, naming the node).
+pub fn serve(args: &ChildArgs, registry: &mut PluginRegistry, on_graph: impl FnOnce(&Graph)) -> u8 {
+    let result = args.load_graph(registry).and_then(|g| {
+        on_graph(&g);
+        run_child(&g, &args.node, &args.run_id, &args.report, args.incarnation)
+    });
+    match result {
+        Ok(outcome) => outcome.exit_code(),
+        Err(ChildError::Graph(e)) => {
+            eprintln!(
+                "error: node `{}`: the graph does not load here:\n{e}",
+                args.node
+            );
+            2
         }
         Err(e) => {
-            eprintln!("error: node `{node_id}`: {e}");
-            2
+            eprintln!("error: node `{}`: {e}", args.node);
+            e.exit_code()
         }
     }
 }
@@ -364,23 +570,36 @@ fn run(
     run_id: &str,
     stop: StopSignal,
     hooks: &ChildHooks,
-) -> Result<ChildReport, String> {
+) -> Result<ChildReport, ChildError> {
     let gnode = &graph.nodes[index];
-    let node = open_node(&format!("rf-{}", gnode.id))?;
+    let node = open_node(&format!("rf-{}", gnode.id)).map_err(|e| ChildError::Transport {
+        node: gnode.id.clone(),
+        source: TransportError(e),
+    })?;
     let services = shm_memory(graph);
-    let open = &|m: &ShmMemory| -> Result<Arc<EdgeService>, String> {
-        EdgeService::open(&node, &spec_for(graph, run_id, m)).map(Arc::new)
+    let open = &|m: &ShmMemory| -> Result<Arc<EdgeService>, PortError> {
+        EdgeService::open(&node, &spec_for(graph, run_id, m))
+            .map(Arc::new)
+            .map_err(|e| PortError::Transport {
+                port: format!("{}/{}", graph.nodes[m.from_node].id, m.from_port),
+                source: TransportError(e),
+            })
+    };
+    let port_error = |source| ChildError::Port {
+        node: gnode.id.clone(),
+        source,
     };
 
     // Publishers first, then inputs (each waits for its publisher), then
     // wait for our readers: no two children wait on each other.
     let desc = gnode.factory.descriptor();
-    let (ports, waits) = output_ports(graph, index, &services, open)?;
+    let (ports, waits) = output_ports(graph, index, &services, open).map_err(port_error)?;
     let done = Arc::new(AtomicBool::new(false));
     let mut bridges = Vec::new();
     let mut inputs = Vec::new();
     for e in &gnode.inputs {
-        let bridge = input_bridge(graph, index, e, &services, open, done.clone())?;
+        let bridge =
+            input_bridge(graph, index, e, &services, open, done.clone()).map_err(port_error)?;
         inputs.push(bridge.1);
         bridges.push((e.port.clone(), bridge.0));
     }
@@ -409,8 +628,10 @@ fn run(
 
     // Live counts after every firing, where the supervisor reads them if
     // this process dies without a report.
-    let live = std::fs::File::create(&hooks.live)
-        .map_err(|e| format!("cannot create {}: {e}", hooks.live.display()))?;
+    let live = std::fs::File::create(&hooks.live).map_err(|source| ChildError::CreateFile {
+        path: hooks.live.clone(),
+        source,
+    })?;
     let sent_counters: Vec<_> = port_stats.iter().map(|(s, _)| s.clone()).collect();
     let input_counters: Vec<_> = bridges.iter().map(|(_, b)| b.counters.clone()).collect();
     let on_fire: radarflow_core::executor::FireObserver = Arc::new(move |fired| {
@@ -442,7 +663,7 @@ fn run(
                     std::thread::sleep(std::time::Duration::from_millis(20));
                 }
             })
-            .map_err(|e| format!("cannot start a thread: {e}"))?
+            .map_err(ChildError::Thread)?
     };
 
     let single = run_single_node_with(
@@ -515,5 +736,43 @@ mod tests {
         assert_eq!(LiveCounts::from_bytes(&c.to_bytes()[..20], 2, 3), None);
         assert_eq!(LiveCounts::from_bytes(&c.to_bytes()[..60], 2, 3), None);
         assert_eq!(LiveCounts::from_bytes(&[], 0, 0), None);
+    }
+}
+
+#[cfg(test)]
+mod args_tests {
+    use super::*;
+
+    #[test]
+    fn child_args_read_back_what_the_supervisor_writes() {
+        let a = ChildArgs {
+            graph: "/tmp/radarflow-1/graph.toml".into(),
+            origin: Some("graphs/demo.toml".into()),
+            node: "stats".into(),
+            run_id: "abc".into(),
+            report: "/tmp/radarflow-1/stats.2.json".into(),
+            incarnation: 2,
+            plugin_paths: vec!["/opt/plugins".into(), "lib".into()],
+            extra: vec!["--log".into(), "debug".into()],
+        };
+        assert_eq!(ChildArgs::parse(a.to_args()).unwrap(), a);
+        let built_in_code = ChildArgs {
+            origin: None,
+            plugin_paths: Vec::new(),
+            extra: Vec::new(),
+            ..a
+        };
+        assert_eq!(
+            ChildArgs::parse(built_in_code.to_args()).unwrap(),
+            built_in_code
+        );
+    }
+
+    #[test]
+    fn child_args_name_what_is_missing() {
+        let e = ChildArgs::parse(["--graph".into(), "g.toml".into()]).unwrap_err();
+        assert!(e.to_string().contains("needs --node"), "{e}");
+        let e = ChildArgs::parse(["--node".into()]).unwrap_err();
+        assert!(e.to_string().contains("--node needs a value"), "{e}");
     }
 }

@@ -9,6 +9,8 @@
 //! child. Nothing is copied across the boundary.
 
 use crate::child::{InputReport, PortReport, input_bridge, output_ports};
+pub use crate::error::MixedError;
+use crate::error::PortError;
 use crate::io::{CONNECT_TIMEOUT, InputBridge, ShmOutputs};
 use crate::transport::EdgeService;
 use radarflow_core::executor::{
@@ -65,7 +67,7 @@ pub fn run_local(
     services: &[(usize, String, Arc<EdgeService>)],
     stop: StopSignal,
     children_done: Arc<AtomicBool>,
-) -> Result<LocalRun, String> {
+) -> Result<LocalRun, MixedError> {
     let r = prepare_and_run(graph, memory, services, &stop, children_done);
     if r.is_err() {
         stop.request();
@@ -79,13 +81,21 @@ fn prepare_and_run(
     services: &[(usize, String, Arc<EdgeService>)],
     stop: &StopSignal,
     children_done: Arc<AtomicBool>,
-) -> Result<LocalRun, String> {
-    let open = &|m: &ShmMemory| -> Result<Arc<EdgeService>, String> {
+) -> Result<LocalRun, MixedError> {
+    let open = &|m: &ShmMemory| -> Result<Arc<EdgeService>, PortError> {
         services
             .iter()
             .find(|(n, p, _)| *n == m.from_node && *p == m.from_port)
             .map(|(_, _, s)| s.clone())
-            .ok_or_else(|| format!("no service for `{}`", m.from_port))
+            .ok_or_else(|| PortError::NoService {
+                input: format!("{}/{}", graph.nodes[m.from_node].id, m.from_port),
+            })
+    };
+    let port_error = |i: usize| {
+        move |source| MixedError::Port {
+            node: graph.nodes[i].id.clone(),
+            source,
+        }
     };
     let local: Vec<bool> = (0..graph.nodes.len())
         .map(|i| !graph.is_isolated(i))
@@ -106,7 +116,7 @@ fn prepare_and_run(
         if !local[i] || !desc.outputs.iter().any(|p| crossing(i, &p.name)) {
             continue;
         }
-        let (ports, w) = output_ports(graph, i, memory, open)?;
+        let (ports, w) = output_ports(graph, i, memory, open).map_err(port_error(i))?;
         for (p, d) in ports.iter().zip(&desc.outputs) {
             if crossing(i, &d.name) {
                 port_counters.push((i, d.name.clone(), p.sent.clone(), p.blocked_ns()));
@@ -131,7 +141,8 @@ fn prepare_and_run(
             } else {
                 children_done.clone()
             };
-            let (bridge, input) = input_bridge(graph, i, e, memory, open, done)?;
+            let (bridge, input) =
+                input_bridge(graph, i, e, memory, open, done).map_err(port_error(i))?;
             inputs.insert((i, k), input);
             bridges.push((i, e.port.clone(), bridge));
         }
@@ -153,7 +164,7 @@ fn prepare_and_run(
         outputs,
         inputs,
     };
-    let running = start_with(graph, stop.clone(), &mut boundary).map_err(|e| e.to_string());
+    let running = start_with(graph, stop.clone(), &mut boundary).map_err(MixedError::Start);
     let report = running.map(|r| r.wait());
     // Every thread has ended (or none started): the receiving threads stop
     // as their consumer is gone; raise `done` for the ones of nodes that

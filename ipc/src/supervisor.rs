@@ -1,5 +1,6 @@
 //! The parent of a processes-mode run: starts every node as a child process
-//! of the same binary (in a mixed run, threads mode with `isolate = true`
+//! of the same binary or of a configured program, such as an embedding
+//! binary that serves as its own node process (in a mixed run, threads mode with `isolate = true`
 //! nodes, only those; the others run as its threads, see [`crate::mixed`]), watches them (`waitpid`), restarts crashed ones under
 //! `restart = "on-failure"`, stops sources on Ctrl-C / SIGTERM so the rest
 //! drains, reaps every child on every path, removes the shared memory of
@@ -7,9 +8,11 @@
 //! children's figures into one report.
 
 use crate::child::{
-    ChildReport, FINISH_SIGNAL, InputReport, LiveCounts, PortReport, live_counts_path,
+    ChildArgs, ChildReport, FINISH_SIGNAL, InputReport, LiveCounts, PortReport, live_counts_path,
     read_live_counts, read_watchdog_note, spec_for,
 };
+use crate::error::TransportError;
+pub use crate::error::{LaunchError, SuperviseError};
 use crate::transport::{EdgeService, ShmPublisher, cleanup_dead_nodes, fnv1a, open_node};
 use radarflow_core::executor::{
     EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport, StopSignal,
@@ -42,31 +45,50 @@ const RUN_LOCK: &str = ".lock";
 /// The file in a run's folder that says a node of the run failed for good (see
 /// `StopSignal::set_failure_marker`).
 pub const FAILURE_MARKER: &str = "failed";
+/// The file in a run's folder that holds the resolved graph the children
+/// load ([`radarflow_core::graph::to_toml`]).
+pub const GRAPH_FILE: &str = "graph.toml";
+/// The environment variable that overrides the drain timeout, in seconds.
+pub const DRAIN_TIMEOUT_ENV: &str = "RADARFLOW_DRAIN_TIMEOUT_S";
+/// The environment variable naming a folder where each child's pid is
+/// written (`<node>.pid`), for tests, soak scripts and operators.
+pub const PID_DIR_ENV: &str = "RADARFLOW_PID_DIR";
 
-fn drain_timeout() -> Duration {
-    std::env::var("RADARFLOW_DRAIN_TIMEOUT_S")
-        .ok()
-        .and_then(|s| s.trim().parse::<f64>().ok())
-        .and_then(|s| Duration::try_from_secs_f64(s).ok())
+/// The drain timeout in force: `configured`, else [`DRAIN_TIMEOUT_ENV`],
+/// else 15 s.
+fn drain_timeout(configured: Option<Duration>) -> Duration {
+    configured
+        .or_else(|| {
+            std::env::var(DRAIN_TIMEOUT_ENV)
+                .ok()
+                .and_then(|s| s.trim().parse::<f64>().ok())
+                .and_then(|s| Duration::try_from_secs_f64(s).ok())
+        })
         .unwrap_or(DRAIN_TIMEOUT)
 }
 /// How often children are polled.
 const TICK: Duration = Duration::from_millis(5);
 
-/// How to start a child: the binary, the graph file, and the arguments
-/// that make it load the graph as the parent did (`--set`, `--plugin-path`,
-/// `--log`).
+/// How to start a child: the program, and what it needs beyond the graph
+/// (which the supervisor writes to the run's folder, [`GRAPH_FILE`]) to
+/// build the same plugins as the parent. The child's command line is
+/// [`ChildArgs`].
 #[derive(Clone, Debug)]
 pub struct Launch {
-    /// The `radarflow` binary (usually `std::env::current_exe()`).
-    pub exe: PathBuf,
-    /// The graph file.
-    pub graph_file: PathBuf,
-    /// Extra arguments, appended after the hidden subcommand's own.
+    /// The program that serves as a node's process: the `radarflow` binary
+    /// or an embedding program (usually `std::env::current_exe()`).
+    pub program: PathBuf,
+    /// Folders the child searches for shared-library plugins (the parent's
+    /// `--plugin-path`).
+    pub plugin_paths: Vec<PathBuf>,
+    /// Extra arguments, appended after the child's own ([`ChildArgs::extra`]).
     pub args: Vec<OsString>,
     /// Folder where each child's pid is written as `<node>.pid` (for tests
-    /// and operators), if wanted.
+    /// and operators), if wanted ([`PID_DIR_ENV`] in the CLI).
     pub pid_dir: Option<PathBuf>,
+    /// How long children may drain after a stop before they are told to
+    /// finish now; `None`: [`DRAIN_TIMEOUT_ENV`], else 15 s.
+    pub drain_timeout: Option<Duration>,
 }
 
 enum State {
@@ -166,14 +188,15 @@ pub fn run_processes(
     launch: &Launch,
     stop: StopSignal,
     abort: Arc<AtomicBool>,
-) -> Result<RunReport, String> {
+) -> Result<RunReport, SuperviseError> {
     let problems = shm_problems(graph);
     if !problems.is_empty() {
-        return Err(problems.join("\n"));
+        return Err(SuperviseError::ShmBudget(problems));
     }
     let started = Instant::now();
     let run_id = new_run_id();
-    let node = open_node("rf-supervisor")?;
+    let node =
+        open_node("rf-supervisor").map_err(|e| SuperviseError::Transport(TransportError(e)))?;
     // Stale resources of an earlier run that was killed hard.
     cleanup_dead_nodes(&node);
     remove_stale_run_dirs(&std::env::temp_dir());
@@ -182,7 +205,26 @@ pub fn run_processes(
     // A node's final failure, in any process of the run, is one file that every
     // process's `run_has_failed` sees (an evaluator keeps an earlier complete row).
     stop.set_failure_marker(run_dir.join(FAILURE_MARKER));
-    let mut result = supervise(graph, launch, &node, &run_id, &run_dir, &stop, &abort);
+    // The children load the graph as this process has it: a graph built or
+    // changed in code has no file that says so.
+    let graph_file = run_dir.join(GRAPH_FILE);
+    let mut result = std::fs::write(&graph_file, radarflow_core::graph::to_toml(graph))
+        .map_err(|source| SuperviseError::RunDir {
+            path: graph_file.clone(),
+            source,
+        })
+        .and_then(|()| {
+            supervise(
+                graph,
+                launch,
+                &node,
+                &run_id,
+                &run_dir,
+                &graph_file,
+                &stop,
+                &abort,
+            )
+        });
     let _ = std::fs::remove_dir_all(&run_dir);
     drop(lock);
     drop(node);
@@ -201,14 +243,16 @@ pub fn run_processes(
 /// Creates a run's folder and locks it for the run's life (the lock goes
 /// with the process, however it ends), so a later run can tell the folder
 /// of a dead run (see [`remove_stale_run_dirs`]).
-fn lock_run_dir(run_dir: &Path) -> Result<std::fs::File, String> {
-    std::fs::create_dir_all(run_dir)
-        .map_err(|e| format!("cannot create {}: {e}", run_dir.display()))?;
+fn lock_run_dir(run_dir: &Path) -> Result<std::fs::File, SuperviseError> {
+    let failed = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| SuperviseError::RunDir { path, source }
+    };
+    std::fs::create_dir_all(run_dir).map_err(failed(run_dir))?;
     let path = run_dir.join(RUN_LOCK);
-    let f = std::fs::File::create(&path)
-        .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    let f = std::fs::File::create(&path).map_err(failed(&path))?;
     f.try_lock()
-        .map_err(|e| format!("cannot lock {}: {e}", path.display()))?;
+        .map_err(|e| failed(&path)(std::io::Error::from(e)))?;
     Ok(f)
 }
 
@@ -300,15 +344,17 @@ impl StandIn {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn supervise(
     graph: &Graph,
     launch: &Launch,
     node: &iceoryx2::node::Node<crate::transport::Svc>,
     run_id: &str,
     run_dir: &Path,
+    graph_file: &Path,
     stop: &StopSignal,
     abort: &AtomicBool,
-) -> Result<RunReport, String> {
+) -> Result<RunReport, SuperviseError> {
     // The supervisor holds every service for the whole run, so they outlive
     // any child's crash and restart.
     let memory = shm_memory(graph);
@@ -317,20 +363,28 @@ fn supervise(
         services.push((
             m.from_node,
             m.from_port.clone(),
-            Arc::new(EdgeService::open(node, &spec_for(graph, run_id, m))?),
+            Arc::new(
+                EdgeService::open(node, &spec_for(graph, run_id, m))
+                    .map_err(|e| SuperviseError::Transport(TransportError(e)))?,
+            ),
         ));
     }
-    let spawn = |index: usize, incarnation: u32| -> Result<Child, String> {
+    let origin = (!graph.file.as_os_str().is_empty()).then(|| graph.file.clone());
+    let spawn = |index: usize, incarnation: u32| -> Result<Child, LaunchError> {
         let id = &graph.nodes[index].id;
-        let mut cmd = Command::new(&launch.exe);
-        cmd.arg("__node")
-            .arg("--graph")
-            .arg(&launch.graph_file)
-            .args(["--node", id, "--run-id", run_id, "--report"])
-            .arg(run_dir.join(format!("{id}.{incarnation}.json")))
-            .arg("--incarnation")
-            .arg(incarnation.to_string())
-            .args(&launch.args)
+        let args = ChildArgs {
+            graph: graph_file.to_path_buf(),
+            origin: origin.clone(),
+            node: id.clone(),
+            run_id: run_id.to_string(),
+            report: run_dir.join(format!("{id}.{incarnation}.json")),
+            incarnation,
+            plugin_paths: launch.plugin_paths.clone(),
+            extra: launch.args.clone(),
+        };
+        let mut cmd = Command::new(&launch.program);
+        cmd.arg(ChildArgs::SUBCOMMAND)
+            .args(args.to_args())
             .stdin(Stdio::null());
         // SAFETY: prctl is async-signal-safe; it makes the kernel kill the
         // child if the supervisor dies without reaping it.
@@ -340,9 +394,11 @@ fn supervise(
                 Ok(())
             });
         }
-        let child = cmd
-            .spawn()
-            .map_err(|e| format!("cannot start a process for node `{id}`: {e}"))?;
+        let child = cmd.spawn().map_err(|source| LaunchError {
+            node: id.clone(),
+            program: launch.program.clone(),
+            source,
+        })?;
         if let Some(dir) = &launch.pid_dir {
             let _ = std::fs::write(dir.join(format!("{id}.pid")), child.id().to_string());
         }
@@ -362,14 +418,21 @@ fn supervise(
                 crate::mixed::run_local(graph, memory, services, stop, children_done)
             })
         });
-        let procs = watch(graph, node, &services, run_dir, stop, abort, &spawn);
+        let procs = watch(
+            graph,
+            node,
+            &services,
+            run_dir,
+            stop,
+            abort,
+            drain_timeout(launch.drain_timeout),
+            &spawn,
+        );
         children_done.store(true, Ordering::Release);
         let local = match local.map(|h| h.join()) {
             None => None,
             Some(Ok(r)) => Some(r),
-            Some(Err(_)) => Some(Err(
-                "the thread running the in-process nodes panicked".into()
-            )),
+            Some(Err(_)) => Some(Err(crate::error::MixedError::Panicked)),
         };
         let procs = procs?;
         let local = local.transpose()?;
@@ -377,10 +440,11 @@ fn supervise(
     })
 }
 
-type Spawn<'a> = dyn Fn(usize, u32) -> Result<Child, String> + 'a;
+type Spawn<'a> = dyn Fn(usize, u32) -> Result<Child, LaunchError> + 'a;
 
 /// Starts every isolated node and watches the children until all have
 /// ended for good.
+#[allow(clippy::too_many_arguments)]
 fn watch(
     graph: &Graph,
     node: &iceoryx2::node::Node<crate::transport::Svc>,
@@ -388,8 +452,9 @@ fn watch(
     run_dir: &Path,
     stop: &StopSignal,
     abort: &AtomicBool,
+    drain_timeout: Duration,
     spawn: &Spawn<'_>,
-) -> Result<Vec<Proc>, String> {
+) -> Result<Vec<Proc>, SuperviseError> {
     let mut procs: Vec<Proc> = Vec::new();
     let mut spawn_error = None;
     for index in (0..graph.nodes.len()).filter(|&i| graph.is_isolated(i)) {
@@ -429,7 +494,6 @@ fn watch(
     let mut killed_all = false;
     let mut stand_ins: Vec<StandIn> = Vec::new();
     let mut local_stood = vec![false; services.len()];
-    let drain_timeout = drain_timeout();
     let finish_grace = drain_timeout.min(FINISH_GRACE);
     loop {
         let aborting = abort.load(Ordering::Acquire);
@@ -511,7 +575,7 @@ fn watch(
                                 p.failure = Some(NodeFailure {
                                     node: id.clone(),
                                     plugin: graph.nodes[p.index].factory.descriptor().name.clone(),
-                                    message: e,
+                                    message: e.to_string(),
                                     panicked: false,
                                 });
                                 p.state = State::Done;
@@ -653,7 +717,7 @@ fn watch(
         std::thread::sleep(TICK);
     }
     if let Some(e) = spawn_error {
-        return Err(e);
+        return Err(e.into());
     }
     Ok(procs)
 }
