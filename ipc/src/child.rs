@@ -118,7 +118,7 @@ pub fn input_bridge(
         .iter()
         .find(|m| m.from_node == e.from_node && m.from_port == e.from_port)
         .ok_or_else(|| PortError::NoService {
-            input: input.clone(),
+            port: input.clone(),
         })?;
     let schema = graph.nodes[e.from_node]
         .output_schemas
@@ -359,6 +359,10 @@ pub struct ChildArgs {
     pub extra: Vec<OsString>,
 }
 
+/// What messages of a child call the graph when it was built in code (no
+/// [`ChildArgs::origin`]).
+pub const BUILT_IN_CODE: &str = "<graph built in code>";
+
 impl ChildArgs {
     /// The first argument that marks a process as a node's child.
     pub const SUBCOMMAND: &'static str = "__node";
@@ -465,9 +469,17 @@ impl ChildArgs {
             path: self.graph.clone(),
             source,
         })?;
-        let origin = self.origin.clone().unwrap_or_default();
-        radarflow_core::graph::load_graph_bytes(&bytes, &origin, registry, &[])
-            .map_err(ChildError::Graph)
+        // The origin names the file in messages and is the base of relative
+        // paths; a graph built in code has neither, and its relative paths
+        // are the working folder's, as in the parent.
+        let name = self
+            .origin
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(BUILT_IN_CODE));
+        let mut g = radarflow_core::graph::load_graph_bytes(&bytes, &name, registry, &[])
+            .map_err(ChildError::Graph)?;
+        g.file = self.origin.clone().unwrap_or_default();
+        Ok(g)
     }
 }
 

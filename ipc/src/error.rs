@@ -61,10 +61,11 @@ impl std::error::Error for LaunchError {
 /// A node's shared-memory port could not be opened.
 #[derive(Debug)]
 pub enum PortError {
-    /// An input crosses processes but its producer has no service.
+    /// A port crosses processes but has no service (the input, or the
+    /// producing port, is named).
     NoService {
-        /// `node/port` of the input.
-        input: String,
+        /// `node/port` of the port.
+        port: String,
     },
     /// An input's producer has no schema for the port it reads.
     NoSchema {
@@ -83,8 +84,8 @@ pub enum PortError {
 impl fmt::Display for PortError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            PortError::NoService { input } => {
-                write!(f, "input `{input}` has no shared-memory service")
+            PortError::NoService { port } => {
+                write!(f, "port `{port}` has no shared-memory service")
             }
             PortError::NoSchema { input } => {
                 write!(f, "input `{input}`: no schema for its producer")
@@ -297,5 +298,42 @@ impl From<LaunchError> for SuperviseError {
 impl From<MixedError> for SuperviseError {
     fn from(e: MixedError) -> SuperviseError {
         SuperviseError::Mixed(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::error::Error;
+
+    #[test]
+    fn errors_name_the_node_and_chain_down_to_the_io_error() {
+        let launch = LaunchError {
+            node: "gain".into(),
+            program: "/opt/robot/bin/robot".into(),
+            source: std::io::Error::from(std::io::ErrorKind::NotFound),
+        };
+        let e = crate::runner::RunError::from(SuperviseError::from(launch));
+        assert!(e.to_string().contains("node `gain`"), "{e}");
+        assert!(e.to_string().contains("/opt/robot/bin/robot"), "{e}");
+        let supervise = e.source().expect("the supervisor's error");
+        let launch = supervise.source().expect("the launch error");
+        let io = launch.source().expect("the io error");
+        assert_eq!(
+            io.downcast_ref::<std::io::Error>().map(|e| e.kind()),
+            Some(std::io::ErrorKind::NotFound)
+        );
+        let child = ChildError::Port {
+            node: "stats".into(),
+            source: PortError::Transport {
+                port: "stats/in".into(),
+                source: TransportError("no service".into()),
+            },
+        };
+        assert_eq!(
+            child.to_string(),
+            "node `stats`: port `stats/in`: no service"
+        );
+        assert!(child.source().and_then(|p| p.source()).is_some());
     }
 }

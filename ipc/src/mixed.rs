@@ -88,7 +88,7 @@ fn prepare_and_run(
             .find(|(n, p, _)| *n == m.from_node && *p == m.from_port)
             .map(|(_, _, s)| s.clone())
             .ok_or_else(|| PortError::NoService {
-                input: format!("{}/{}", graph.nodes[m.from_node].id, m.from_port),
+                port: format!("{}/{}", graph.nodes[m.from_node].id, m.from_port),
             })
     };
     let port_error = |i: usize| {
