@@ -7,7 +7,6 @@
 //! built in code included), opens the services of its edges, runs the node
 //! with the core executor's rules and writes its figures as JSON.
 
-use crate::error::TransportError;
 pub use crate::error::{ChildError, PortError};
 use crate::io::{CONNECT_TIMEOUT, InputBridge, ShmOutPort, ShmOutputs};
 use crate::transport::{EdgeService, ServiceSpec, cleanup_dead_nodes, open_node};
@@ -95,7 +94,7 @@ pub fn output_ports(
         let port = ShmOutPort::new(&p.name, schema, service, notify, restart).map_err(|e| {
             PortError::Transport {
                 port: format!("{}/{}", gnode.id, p.name),
-                source: TransportError(e),
+                source: e,
             }
         })?;
         ports.push(port);
@@ -137,7 +136,7 @@ pub fn input_bridge(
     )
     .map_err(|e| PortError::Transport {
         port: input,
-        source: TransportError(e),
+        source: e,
     })?;
     let input = SingleInput {
         receiver,
@@ -586,7 +585,7 @@ fn run(
     let gnode = &graph.nodes[index];
     let node = open_node(&format!("rf-{}", gnode.id)).map_err(|e| ChildError::Transport {
         node: gnode.id.clone(),
-        source: TransportError(e),
+        source: e,
     })?;
     let services = shm_memory(graph);
     let open = &|m: &ShmMemory| -> Result<Arc<EdgeService>, PortError> {
@@ -594,7 +593,7 @@ fn run(
             .map(Arc::new)
             .map_err(|e| PortError::Transport {
                 port: format!("{}/{}", graph.nodes[m.from_node].id, m.from_port),
-                source: TransportError(e),
+                source: e,
             })
     };
     let port_error = |source| ChildError::Port {

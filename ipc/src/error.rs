@@ -10,22 +10,105 @@ use radarflow_core::graph::GraphErrors;
 use std::fmt;
 use std::path::PathBuf;
 
-/// A failure of the iceoryx2 transport (opening a node or a service,
-/// publishing, subscribing), as the transport describes it.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct TransportError(pub String);
+/// What the iceoryx2 transport was doing when it failed.
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TransportOp {
+    /// Creating this process's iceoryx2 node.
+    OpenNode,
+    /// Opening (or creating) an edge's service.
+    OpenService,
+    /// Creating a publisher or a notifier on a service.
+    CreatePublisher,
+    /// Loaning a sample.
+    Loan,
+    /// Describing a message in a sample's header (rank, tensor count).
+    Describe,
+    /// Sending a sample.
+    Publish,
+    /// Subscribing, or creating a listener, on a service.
+    Subscribe,
+    /// Waiting for samples (the waitset).
+    Wait,
+    /// Taking a received sample.
+    Receive,
+    /// Starting a receiving thread.
+    Spawn,
+}
 
-impl fmt::Display for TransportError {
+/// iceoryx2's own error, as its `Debug` text (its error types differ per
+/// call; the text names the variant).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IceoryxError(pub String);
+
+impl fmt::Display for IceoryxError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.0)
     }
 }
 
-impl std::error::Error for TransportError {}
+impl std::error::Error for IceoryxError {}
 
-impl From<String> for TransportError {
-    fn from(s: String) -> TransportError {
-        TransportError(s)
+/// A failure of the iceoryx2 transport: the operation, what it was about,
+/// and the error under it (iceoryx2's, or the OS's).
+#[derive(Debug)]
+pub struct TransportError {
+    /// The operation that failed.
+    pub op: TransportOp,
+    /// What it was about, in words (service name, sizes).
+    pub message: String,
+    source: Option<Box<dyn std::error::Error + Send + Sync + 'static>>,
+}
+
+impl TransportError {
+    /// A failure found by radarflow itself (no error under it).
+    pub fn new(op: TransportOp, message: impl Into<String>) -> TransportError {
+        TransportError {
+            op,
+            message: message.into(),
+            source: None,
+        }
+    }
+
+    /// A failure of an iceoryx2 call, whose error is `e`.
+    pub fn iox(op: TransportOp, message: impl Into<String>, e: impl fmt::Debug) -> TransportError {
+        TransportError {
+            op,
+            message: message.into(),
+            source: Some(Box::new(IceoryxError(format!("{e:?}")))),
+        }
+    }
+
+    /// A failure whose cause is `source` (an `io::Error`, say).
+    pub fn caused_by(
+        op: TransportOp,
+        message: impl Into<String>,
+        source: impl std::error::Error + Send + Sync + 'static,
+    ) -> TransportError {
+        TransportError {
+            op,
+            message: message.into(),
+            source: Some(Box::new(source)),
+        }
+    }
+}
+
+impl fmt::Display for TransportError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // The cause is part of the sentence (as everywhere in this crate),
+        // and also reachable through `source()`.
+        match &self.source {
+            Some(e) => write!(f, "{}: {e}", self.message),
+            None => f.write_str(&self.message),
+        }
+    }
+}
+
+impl std::error::Error for TransportError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.source
+            .as_deref()
+            .map(|e| e as &(dyn std::error::Error + 'static))
     }
 }
 
@@ -327,13 +410,26 @@ mod tests {
             node: "stats".into(),
             source: PortError::Transport {
                 port: "stats/in".into(),
-                source: TransportError("no service".into()),
+                source: TransportError::iox(
+                    TransportOp::Subscribe,
+                    "cannot subscribe to \"radarflow/r/src/out\"",
+                    "ServiceDoesNotExist",
+                ),
             },
         };
         assert_eq!(
             child.to_string(),
-            "node `stats`: port `stats/in`: no service"
+            "node `stats`: port `stats/in`: cannot subscribe to \"radarflow/r/src/out\": \"ServiceDoesNotExist\""
         );
-        assert!(child.source().and_then(|p| p.source()).is_some());
+        let transport = child
+            .source()
+            .and_then(|p| p.source())
+            .expect("the transport's error");
+        let t = transport
+            .downcast_ref::<TransportError>()
+            .expect("a TransportError");
+        assert_eq!(t.op, TransportOp::Subscribe);
+        let iox = transport.source().expect("iceoryx2's error");
+        assert!(iox.downcast_ref::<IceoryxError>().is_some());
     }
 }

@@ -3,6 +3,7 @@
 //! iceoryx2 samples, and input channels of messages whose storage is the
 //! received sample. Nothing is copied on either side.
 
+use crate::error::{TransportError, TransportOp};
 use crate::transport::{
     EdgeService, Loan, Received, ShmHeader, ShmPublisher, ShmSubscriber, fnv1a,
 };
@@ -90,7 +91,7 @@ impl ShmOutPort {
         service: Option<Arc<EdgeService>>,
         notify: bool,
         readers_restart: bool,
-    ) -> Result<ShmOutPort, String> {
+    ) -> Result<ShmOutPort, TransportError> {
         let publisher = match &service {
             Some(s) => Some(ShmPublisher::new(s, fnv1a(&schema.to_string()), notify)?),
             None => None,
@@ -382,7 +383,7 @@ impl InputBridge {
         spin: bool,
         done: Arc<AtomicBool>,
         label: String,
-    ) -> Result<(InputBridge, Receiver<Message>), String> {
+    ) -> Result<(InputBridge, Receiver<Message>), TransportError> {
         let subscriber = ShmSubscriber::new(&service, depth, spin, CONNECT_TIMEOUT)?;
         let (tx, rx) = bounded::<Message>(1);
         let counters = Arc::new(InputCounters::default());
@@ -476,7 +477,9 @@ impl InputBridge {
                 }
                 // Dropping `tx` here is end of stream for the node.
             })
-            .map_err(|e| format!("cannot start a receiving thread: {e}"))?;
+            .map_err(|e| {
+                TransportError::caused_by(TransportOp::Spawn, "cannot start a receiving thread", e)
+            })?;
         Ok((
             InputBridge {
                 counters,

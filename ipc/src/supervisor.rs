@@ -11,7 +11,6 @@ use crate::child::{
     ChildArgs, ChildReport, FINISH_SIGNAL, InputReport, LiveCounts, PortReport, live_counts_path,
     read_live_counts, read_watchdog_note, spec_for,
 };
-use crate::error::TransportError;
 pub use crate::error::{LaunchError, SuperviseError};
 use crate::transport::{EdgeService, ShmPublisher, cleanup_dead_nodes, fnv1a, open_node};
 use radarflow_core::executor::{
@@ -195,8 +194,7 @@ pub fn run_processes(
     }
     let started = Instant::now();
     let run_id = new_run_id();
-    let node =
-        open_node("rf-supervisor").map_err(|e| SuperviseError::Transport(TransportError(e)))?;
+    let node = open_node("rf-supervisor").map_err(SuperviseError::Transport)?;
     // Stale resources of an earlier run that was killed hard.
     cleanup_dead_nodes(&node);
     remove_stale_run_dirs(&std::env::temp_dir());
@@ -365,7 +363,7 @@ fn supervise(
             m.from_port.clone(),
             Arc::new(
                 EdgeService::open(node, &spec_for(graph, run_id, m))
-                    .map_err(|e| SuperviseError::Transport(TransportError(e)))?,
+                    .map_err(SuperviseError::Transport)?,
             ),
         ));
     }

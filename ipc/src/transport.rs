@@ -4,6 +4,7 @@
 //! The runtime (producer and consumer children) and the transport benchmark
 //! both go through these types, so the bench measures the runtime's path.
 
+use crate::error::{TransportError, TransportOp};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -94,7 +95,7 @@ impl ShmHeader {
         header: &MessageHeader,
         origin_ns: Option<u64>,
         layout: &MessageLayout,
-    ) -> Result<(), String> {
+    ) -> Result<(), TransportError> {
         self.sequence = header.sequence;
         self.stamp_ns = header.stamp_ns;
         self.origin_ns = origin_ns.unwrap_or(0);
@@ -103,18 +104,24 @@ impl ShmHeader {
         self.frame_id[..name.len()].copy_from_slice(name);
         let tensors = layout.tensors();
         if tensors.len() > MAX_TENSORS {
-            return Err(format!(
-                "a message crossing processes has at most {MAX_TENSORS} tensors, this one {}",
-                tensors.len()
+            return Err(TransportError::new(
+                TransportOp::Describe,
+                format!(
+                    "a message crossing processes has at most {MAX_TENSORS} tensors, this one {}",
+                    tensors.len()
+                ),
             ));
         }
         self.tensors = tensors.len() as u32;
         for (i, t) in tensors.iter().enumerate() {
             if t.shape.len() > MAX_RANK {
-                return Err(format!(
-                    "tensor `{}` has rank {}; across processes the most is {MAX_RANK}",
-                    t.name,
-                    t.shape.len()
+                return Err(TransportError::new(
+                    TransportOp::Describe,
+                    format!(
+                        "tensor `{}` has rank {}; across processes the most is {MAX_RANK}",
+                        t.name,
+                        t.shape.len()
+                    ),
                 ));
             }
             self.ranks[i] = t.shape.len() as u32;
@@ -201,15 +208,19 @@ pub struct ServiceSpec {
 }
 
 /// A node (an iceoryx2 participant) that leaves signals to radarflow.
-pub fn open_node(name: &str) -> Result<Node<Svc>, String> {
+pub fn open_node(name: &str) -> Result<Node<Svc>, TransportError> {
     // iceoryx2 warns that it runs on its default config: not news here.
     set_log_level_from_env_or(LogLevel::Error);
-    let name = NodeName::new(name).map_err(|e| format!("node name {name:?}: {e:?}"))?;
+    let name = NodeName::new(name).map_err(|e| {
+        TransportError::iox(TransportOp::OpenNode, format!("node name {name:?}"), e)
+    })?;
     let node = NodeBuilder::new()
         .name(&name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Svc>()
-        .map_err(|e| format!("cannot create an iceoryx2 node: {e:?}"))?;
+        .map_err(|e| {
+            TransportError::iox(TransportOp::OpenNode, "cannot create an iceoryx2 node", e)
+        })?;
     restrict_global_segment(Path::new(SHM_DIR));
     Ok(node)
 }
@@ -415,9 +426,14 @@ pub struct EdgeService {
 
 impl EdgeService {
     /// Opens (or creates) both services of `spec`.
-    pub fn open(node: &Node<Svc>, spec: &ServiceSpec) -> Result<EdgeService, String> {
-        let name = ServiceName::new(&spec.name)
-            .map_err(|e| format!("service name {:?}: {e:?}", spec.name))?;
+    pub fn open(node: &Node<Svc>, spec: &ServiceSpec) -> Result<EdgeService, TransportError> {
+        let name = ServiceName::new(&spec.name).map_err(|e| {
+            TransportError::iox(
+                TransportOp::OpenService,
+                format!("service name {:?}", spec.name),
+                e,
+            )
+        })?;
         let pubsub = node
             .service_builder(&name)
             .publish_subscribe::<[u8]>()
@@ -430,7 +446,13 @@ impl EdgeService {
             .subscriber_max_borrowed_samples(spec.in_flight.max(1))
             .enable_safe_overflow(spec.safe_overflow)
             .open_or_create()
-            .map_err(|e| format!("cannot open service {:?}: {e:?}", spec.name))?;
+            .map_err(|e| {
+                TransportError::iox(
+                    TransportOp::OpenService,
+                    format!("cannot open service {:?}", spec.name),
+                    e,
+                )
+            })?;
         let event = node
             .service_builder(&name)
             .event()
@@ -438,7 +460,13 @@ impl EdgeService {
             .max_listeners(spec.readers.max(1) + 1)
             .max_nodes(spec.readers + 3)
             .open_or_create()
-            .map_err(|e| format!("cannot open event service {:?}: {e:?}", spec.name))?;
+            .map_err(|e| {
+                TransportError::iox(
+                    TransportOp::OpenService,
+                    format!("cannot open event service {:?}", spec.name),
+                    e,
+                )
+            })?;
         Ok(EdgeService {
             spec: spec.clone(),
             pubsub,
@@ -517,7 +545,11 @@ pub struct ShmPublisher {
 impl ShmPublisher {
     /// A publisher on `service` for messages of the schema with fingerprint
     /// `schema_hash`; `notify` wakes sleeping readers after each send.
-    pub fn new(service: &EdgeService, schema_hash: u64, notify: bool) -> Result<Self, String> {
+    pub fn new(
+        service: &EdgeService,
+        schema_hash: u64,
+        notify: bool,
+    ) -> Result<Self, TransportError> {
         Self::with_max_len(service, service.spec.slot_bytes, schema_hash, notify)
     }
 
@@ -528,7 +560,7 @@ impl ShmPublisher {
         max_len: usize,
         schema_hash: u64,
         notify: bool,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, TransportError> {
         Self::build(service, max_len, schema_hash, notify, true)
     }
 
@@ -536,7 +568,7 @@ impl ShmPublisher {
     /// only ever sends end of stream, and never waits on a full reader (the
     /// marker is sent again until every reader has taken it, see
     /// [`EdgeService::subscribers`]).
-    pub fn stand_in(service: &EdgeService, schema_hash: u64) -> Result<Self, String> {
+    pub fn stand_in(service: &EdgeService, schema_hash: u64) -> Result<Self, TransportError> {
         Self::build(service, 1, schema_hash, true, false)
     }
 
@@ -546,7 +578,7 @@ impl ShmPublisher {
         schema_hash: u64,
         notify: bool,
         wait_for_readers: bool,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, TransportError> {
         let blocking_now = Arc::new(AtomicU64::new(0));
         let waiting = blocking_now.clone();
         let strategy = if wait_for_readers {
@@ -573,15 +605,19 @@ impl ShmPublisher {
             })
             .create()
             .map_err(|e| {
-                format!(
-                    "cannot create a publisher on {:?}: {e:?}",
-                    service.spec.name
+                TransportError::iox(
+                    TransportOp::CreatePublisher,
+                    format!("cannot create a publisher on {:?}", service.spec.name),
+                    e,
                 )
             })?;
-        let notifier =
-            service.event.notifier_builder().create().map_err(|e| {
-                format!("cannot create a notifier on {:?}: {e:?}", service.spec.name)
-            })?;
+        let notifier = service.event.notifier_builder().create().map_err(|e| {
+            TransportError::iox(
+                TransportOp::CreatePublisher,
+                format!("cannot create a notifier on {:?}", service.spec.name),
+                e,
+            )
+        })?;
         Ok(ShmPublisher {
             publisher,
             notifier,
@@ -595,11 +631,14 @@ impl ShmPublisher {
     }
 
     /// Lends a sample of `len` bytes, written in place by the producer.
-    pub fn loan(&self, len: usize) -> Result<Loan, String> {
-        let sample = self
-            .publisher
-            .loan_slice_uninit(len)
-            .map_err(|e| format!("cannot loan {len} bytes of shared memory: {e:?}"))?;
+    pub fn loan(&self, len: usize) -> Result<Loan, TransportError> {
+        let sample = self.publisher.loan_slice_uninit(len).map_err(|e| {
+            TransportError::iox(
+                TransportOp::Loan,
+                format!("cannot loan {len} bytes of shared memory"),
+                e,
+            )
+        })?;
         // SAFETY: the slice lies in a shared-memory segment mapped from a
         // file: its bytes are initialised (zero pages, or an earlier
         // sample's bytes), never uninitialised memory of the Rust heap. The
@@ -615,14 +654,14 @@ impl ShmPublisher {
         header: &MessageHeader,
         origin_ns: Option<u64>,
         layout: &MessageLayout,
-    ) -> Result<(), String> {
+    ) -> Result<(), TransportError> {
         let h = sample.user_header_mut();
         *h = ShmHeader::empty(self.schema_hash);
         h.describe(header, origin_ns, layout)?;
         self.send(sample)
     }
 
-    fn send(&mut self, mut sample: Loan) -> Result<(), String> {
+    fn send(&mut self, mut sample: Loan) -> Result<(), TransportError> {
         sample.user_header_mut().edge_seq = self.edge_seq;
         self.edge_seq += 1;
         let r = sample.send();
@@ -630,7 +669,7 @@ impl ShmPublisher {
         if blocked > 0 {
             self.blocked_ns.fetch_add(blocked, Ordering::Relaxed);
         }
-        r.map_err(|e| format!("cannot publish: {e:?}"))?;
+        r.map_err(|e| TransportError::iox(TransportOp::Publish, "cannot publish", e))?;
         self.sent.fetch_add(1, Ordering::Relaxed);
         if self.notify {
             let _ = self.notifier.notify();
@@ -639,7 +678,7 @@ impl ShmPublisher {
     }
 
     /// Publishes the end-of-stream marker (and always wakes readers).
-    pub fn send_eos(&mut self) -> Result<(), String> {
+    pub fn send_eos(&mut self) -> Result<(), TransportError> {
         let sample = self.loan(0)?;
         let mut sample = sample;
         let h = sample.user_header_mut();
@@ -648,7 +687,7 @@ impl ShmPublisher {
         sample.user_header_mut().edge_seq = self.edge_seq;
         sample
             .send()
-            .map_err(|e| format!("cannot publish: {e:?}"))?;
+            .map_err(|e| TransportError::iox(TransportOp::Publish, "cannot publish", e))?;
         let _ = self.notifier.notify();
         Ok(())
     }
@@ -678,25 +717,37 @@ impl ShmSubscriber {
         depth: usize,
         spin: bool,
         timeout: Duration,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, TransportError> {
         let subscriber = service
             .pubsub
             .subscriber_builder()
             .buffer_size(depth.max(1))
             .create()
-            .map_err(|e| format!("cannot subscribe to {:?}: {e:?}", service.spec.name))?;
+            .map_err(|e| {
+                TransportError::iox(
+                    TransportOp::Subscribe,
+                    format!("cannot subscribe to {:?}", service.spec.name),
+                    e,
+                )
+            })?;
         let t0 = Instant::now();
         while service.publishers() == 0 && t0.elapsed() < timeout {
             std::thread::sleep(Duration::from_millis(1));
         }
-        subscriber
-            .has_samples()
-            .map_err(|e| format!("cannot connect to {:?}: {e:?}", service.spec.name))?;
-        let listener = service
-            .event
-            .listener_builder()
-            .create()
-            .map_err(|e| format!("cannot listen on {:?}: {e:?}", service.spec.name))?;
+        subscriber.has_samples().map_err(|e| {
+            TransportError::iox(
+                TransportOp::Subscribe,
+                format!("cannot connect to {:?}", service.spec.name),
+                e,
+            )
+        })?;
+        let listener = service.event.listener_builder().create().map_err(|e| {
+            TransportError::iox(
+                TransportOp::Subscribe,
+                format!("cannot listen on {:?}", service.spec.name),
+                e,
+            )
+        })?;
         Ok(ShmSubscriber {
             subscriber,
             listener,
@@ -711,19 +762,17 @@ impl ShmSubscriber {
         &self,
         mut keep_going: impl FnMut() -> bool,
         mut on_sample: impl FnMut(Received) -> ControlFlow<()>,
-    ) -> Result<(), String> {
+    ) -> Result<(), TransportError> {
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
-            .map_err(|e| format!("cannot create a waitset: {e:?}"))?;
+            .map_err(|e| TransportError::iox(TransportOp::Wait, "cannot create a waitset", e))?;
         let _guard = if self.spin {
             None
         } else {
-            Some(
-                waitset
-                    .attach_notification(&self.listener)
-                    .map_err(|e| format!("cannot attach to the waitset: {e:?}"))?,
-            )
+            Some(waitset.attach_notification(&self.listener).map_err(|e| {
+                TransportError::iox(TransportOp::Wait, "cannot attach to the waitset", e)
+            })?)
         };
         let mut spins = 0u32;
         loop {
@@ -735,7 +784,13 @@ impl ShmSubscriber {
                         }
                     }
                     Ok(None) => break,
-                    Err(e) => return Err(format!("cannot receive: {e:?}")),
+                    Err(e) => {
+                        return Err(TransportError::iox(
+                            TransportOp::Receive,
+                            "cannot receive",
+                            e,
+                        ));
+                    }
                 }
             }
             if self.spin {
@@ -757,7 +812,7 @@ impl ShmSubscriber {
                     },
                     POLL,
                 )
-                .map_err(|e| format!("waitset: {e:?}"))?;
+                .map_err(|e| TransportError::iox(TransportOp::Wait, "waitset", e))?;
         }
     }
 }
