@@ -4,8 +4,7 @@
 //! (Synthetic data; the ATE figures of longer sequences are in
 //! docs/plane_slam.md.)
 
-use radarflow_core::executor::{self, NodeOutcome, StopSignal};
-use radarflow_core::graph::load_graph_str;
+use crate::support::run;
 use radarflow_plugin_plane_slam::input_log::read_input_log;
 use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
 use radarflow_plugin_trajectory_eval::tum::tum_text;
@@ -45,14 +44,7 @@ plugin = "trajectory-eval"
 inputs = { truth = "radar/pose", odometry = "odometry/pose", estimate = "slam/pose" }
 params = { out_dir = "out", sequence = "lab_seed2_short" }
 "#;
-    let mut registry = radarflow::builtin_registry();
-    let g = load_graph_str(text, &dir.path().join("g.toml"), &mut registry, &[])
-        .unwrap_or_else(|e| panic!("{e}"));
-    let report = executor::run(&g, StopSignal::new()).unwrap();
-    assert!(report.succeeded(), "{report}");
-    for n in &report.nodes {
-        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
-    }
+    run(text, &dir.path().join("g.toml"));
     let out = dir.path().join("out");
     let eval: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("trajectory_eval.json")).unwrap())

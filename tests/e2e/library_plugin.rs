@@ -1,49 +1,21 @@
 //! Plugins built out of tree as shared libraries, used from graph files.
 //!
-//! The example crate `examples/plugins/gain` and the fixture
-//! `tests/fixtures/bad-abi-plugin` are built once per run with the cargo that
-//! runs the tests, into `target/out-of-tree` (shared with core's tests).
+//! The example crate `examples/plugins/gain` and the fixtures under
+//! `tests/fixtures` are built once per run with the cargo that runs the
+//! tests, into `target/out-of-tree` (shared with core's tests): see
+//! `support::out_of_tree_lib`.
 
+use crate::support::{out_of_tree_lib, radarflow, serial};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::OnceLock;
+use std::process::Output;
 
-fn build(manifest: &str, lib: &str) -> PathBuf {
-    let target = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .parent()
-        .expect("target dir")
-        .join("out-of-tree");
-    let status = Command::new(env!("CARGO"))
-        .args(["build", "--quiet", "--manifest-path"])
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join(manifest))
-        .arg("--target-dir")
-        .arg(&target)
-        .env_remove("CARGO_TARGET_DIR")
-        .env_remove("RUSTFLAGS")
-        .env_remove("CARGO_ENCODED_RUSTFLAGS")
-        .status()
-        .expect("cargo runs");
-    assert!(status.success(), "building {manifest} failed");
-    target.join("debug").join(format!(
-        "{}{lib}{}",
-        std::env::consts::DLL_PREFIX,
-        std::env::consts::DLL_SUFFIX
-    ))
+fn gain_lib() -> PathBuf {
+    out_of_tree_lib("examples/plugins/gain/Cargo.toml", "radarflow_example_gain")
 }
 
-fn gain_lib() -> &'static Path {
-    static LIB: OnceLock<PathBuf> = OnceLock::new();
-    LIB.get_or_init(|| build("examples/plugins/gain/Cargo.toml", "radarflow_example_gain"))
-}
-
-fn radarflow(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_radarflow"))
-        .args(args)
-        .current_dir(dir)
-        .env_remove("RUST_LOG")
-        .env_remove("RADARFLOW_PLUGIN_PATH")
-        .output()
-        .unwrap()
+/// `radarflow <args>` run in `dir`.
+fn radarflow_in(args: &[&str], dir: &Path) -> Output {
+    radarflow().args(args).current_dir(dir).output().unwrap()
 }
 
 fn graph(plugin: &str, gain_params: &str, runtime: &str) -> String {
@@ -89,12 +61,12 @@ fn a_plugin_library_loaded_by_path_runs_in_a_graph() {
     let dir = tempfile::tempdir().unwrap();
     let lib = gain_lib().display().to_string();
     std::fs::write(dir.path().join("g.toml"), graph(&lib, "gain = 3.0", "")).unwrap();
-    let o = radarflow(&["run", "g.toml", "--no-progress"], dir.path());
+    let o = radarflow_in(&["run", "g.toml", "--no-progress"], dir.path());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // Frame n: elements 1 + n + k for k in 0..6, sum 6 + 6n + 15; times 3.
     let want: Vec<f64> = (0..5).map(|n| 3.0 * (21.0 + 6.0 * n as f64)).collect();
     assert_eq!(sums(dir.path()), want);
-    let doc = radarflow(&["plugins", &lib], dir.path());
+    let doc = radarflow_in(&["plugins", &lib], dir.path());
     let out = String::from_utf8_lossy(&doc.stdout);
     assert!(
         out.contains("gain") && out.contains(&lib),
@@ -117,7 +89,7 @@ fn a_plugin_found_by_name_on_the_plugin_path() {
         ),
     )
     .unwrap();
-    let o = radarflow(&["run", "g.toml", "--no-progress"], dir.path());
+    let o = radarflow_in(&["run", "g.toml", "--no-progress"], dir.path());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(sums(dir.path())[0], 10.5);
 }
@@ -127,7 +99,7 @@ fn a_panicking_library_plugin_fails_its_node_by_name_and_the_process_survives() 
     let dir = tempfile::tempdir().unwrap();
     let lib = gain_lib().display().to_string();
     std::fs::write(dir.path().join("g.toml"), graph(&lib, "panic_at = 3", "")).unwrap();
-    let o = radarflow(
+    let o = radarflow_in(
         &["run", "g.toml", "--no-progress", "--metrics", "m.json"],
         dir.path(),
     );
@@ -154,7 +126,7 @@ fn a_panicking_library_plugin_fails_its_node_by_name_and_the_process_survives() 
 
 #[test]
 fn an_abi_mismatch_in_a_graph_is_an_error_naming_the_library() {
-    let bad = build(
+    let bad = out_of_tree_lib(
         "tests/fixtures/bad-abi-plugin/Cargo.toml",
         "radarflow_test_bad_abi",
     );
@@ -164,7 +136,7 @@ fn an_abi_mismatch_in_a_graph_is_an_error_naming_the_library() {
         graph(&bad.display().to_string(), "", ""),
     )
     .unwrap();
-    let o = radarflow(&["check", "g.toml"], dir.path());
+    let o = radarflow_in(&["check", "g.toml"], dir.path());
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
@@ -184,13 +156,13 @@ fn a_plugin_found_by_name_through_radarflow_plugin_path() {
     std::fs::create_dir(&plugins).unwrap();
     std::fs::copy(gain_lib(), plugins.join("libradarflow_example_gain.so")).unwrap();
     std::fs::write(dir.path().join("g.toml"), graph("gain", "gain = 2.0", "")).unwrap();
-    let without = radarflow(&["check", "g.toml"], dir.path());
+    let without = radarflow_in(&["check", "g.toml"], dir.path());
     assert_eq!(
         without.status.code(),
         Some(2),
         "not found without the search path"
     );
-    let o = Command::new(env!("CARGO_BIN_EXE_radarflow"))
+    let o = radarflow()
         .args(["run", "g.toml", "--no-progress"])
         .current_dir(dir.path())
         .env("RADARFLOW_PLUGIN_PATH", &plugins)
@@ -207,11 +179,11 @@ fn libraries_that_fail_to_load_are_named_when_a_plugin_is_unknown() {
     // Issue 14: a library in a plugin folder that failed to load (ABI or
     // layout mismatch, no entry symbol) was skipped without a word by check
     // and run, and the user read "unknown plugin ... did you mean ...?".
-    let bad = build(
+    let bad = out_of_tree_lib(
         "tests/fixtures/bad-abi-plugin/Cargo.toml",
         "radarflow_test_bad_abi",
     );
-    let no_entry = build(
+    let no_entry = out_of_tree_lib(
         "tests/fixtures/no-entry-plugin/Cargo.toml",
         "radarflow_test_no_entry",
     );
@@ -230,7 +202,7 @@ fn libraries_that_fail_to_load_are_named_when_a_plugin_is_unknown() {
     )
     .unwrap();
     for cmd in ["check", "run"] {
-        let o = radarflow(&[cmd, "g.toml"], dir.path());
+        let o = radarflow_in(&[cmd, "g.toml"], dir.path());
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
         assert!(err.contains("unknown plugin `gain`"), "{cmd}: {err}");
@@ -268,7 +240,7 @@ fn a_missing_plugin_path_folder_and_a_mistyped_library_path_are_explained() {
     )
     .unwrap();
     for cmd in ["check", "run"] {
-        let o = radarflow(&[cmd, "g.toml"], dir.path());
+        let o = radarflow_in(&[cmd, "g.toml"], dir.path());
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{cmd}: {err}");
         assert!(
@@ -286,14 +258,11 @@ fn a_missing_plugin_path_folder_and_a_mistyped_library_path_are_explained() {
     }
 }
 
-fn stall_lib() -> &'static Path {
-    static LIB: OnceLock<PathBuf> = OnceLock::new();
-    LIB.get_or_init(|| {
-        build(
-            "tests/fixtures/stall-plugin/Cargo.toml",
-            "radarflow_test_stall",
-        )
-    })
+fn stall_lib() -> PathBuf {
+    out_of_tree_lib(
+        "tests/fixtures/stall-plugin/Cargo.toml",
+        "radarflow_test_stall",
+    )
 }
 
 /// src (`frames`, at `rate`) -> `s` (the stall fixture with `params` and
@@ -341,7 +310,7 @@ fn run_stall(graph: &str) -> StallRun {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("g.toml"), graph).unwrap();
     let t0 = std::time::Instant::now();
-    let o = radarflow(
+    let o = radarflow_in(
         &["run", "g.toml", "--no-progress", "--metrics", "m.json"],
         dir.path(),
     );
@@ -379,6 +348,9 @@ const SLOW_FRAME_2: &str = "sleep_ms = 300, sleep_from = 2, sleep_every = 100000
 
 #[test]
 fn a_library_stage_past_its_deadline_is_counted_and_logged_with_node_and_frame() {
+    // Processes mode uses iceoryx2: not beside the tests that check the
+    // machine's iceoryx2 files.
+    let _g = serial();
     for mode in ["threads", "processes"] {
         let r = run_stall(&stall_graph(mode, 6, "", SLOW_FRAME_2, "deadline_ms = 100"));
         assert_eq!(r.code, Some(0), "{mode}: {}", r.err);
@@ -484,6 +456,7 @@ fn a_hung_stage_in_threads_mode_stops_the_run_naming_node_and_frame_and_the_sink
 
 #[test]
 fn a_hung_stage_in_processes_mode_is_killed_like_a_crash_and_restarted() {
+    let _g = serial();
     // Without a restart policy: the run fails, naming the watchdog.
     let r = run_stall(&stall_graph(
         "processes",

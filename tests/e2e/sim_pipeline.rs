@@ -2,18 +2,9 @@
 //! of a frame with the same sequence and stamp, and the volume it sends equal
 //! to the elevation crop of the heatmap `radarflow simulate` writes.
 
-use radarflow_core::executor::{self, NodeOutcome, StopSignal};
-use radarflow_core::graph::load_graph_str;
+use crate::support::{jsonl, run};
 use radarflow_plugin_coloradar::format::Sequence;
 use radarflow_plugin_sim::{SceneKind, SimOptions, simulate};
-
-fn jsonl(path: &std::path::Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
 
 #[test]
 fn a_sim_to_stats_sink_graph_runs_end_to_end() {
@@ -51,13 +42,8 @@ plugin = "stats-sink"
 inputs = { tensor = "sim/imu" }
 params = { output = "imu.jsonl" }
 "#;
-    let mut registry = radarflow::builtin_registry();
-    let g = load_graph_str(text, &dir.path().join("sim.toml"), &mut registry, &[])
-        .unwrap_or_else(|e| panic!("{e}"));
-    let report = executor::run(&g, StopSignal::new()).unwrap();
-    assert!(report.succeeded(), "{report}");
+    let report = run(text, &dir.path().join("sim.toml"));
     for n in &report.nodes {
-        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
         assert_eq!(n.fired, 2, "{report}");
     }
     let radar = jsonl(&dir.path().join("radar.jsonl"));

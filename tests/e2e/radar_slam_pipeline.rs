@@ -2,8 +2,7 @@
 //! depth -> velocity, occupancy map, plane SLAM -> evaluators), on a short
 //! flight: every node finishes and every evaluator writes its table.
 
-use radarflow_core::executor::{self, NodeOutcome, StopSignal};
-use radarflow_core::graph::load_graph_str;
+use crate::support::run;
 
 #[test]
 fn the_main_job_radar_slam_graph_runs_and_every_evaluator_writes_its_table() {
@@ -19,14 +18,7 @@ fn the_main_job_radar_slam_graph_runs_and_every_evaluator_writes_its_table() {
         "the graph's frame count moved"
     );
     std::fs::create_dir_all(dir.path().join("graphs")).unwrap();
-    let path = dir.path().join("graphs/radar_slam.toml");
-    let mut registry = radarflow::builtin_registry();
-    let g = load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
-    let report = executor::run(&g, StopSignal::new()).unwrap();
-    assert!(report.succeeded(), "{report}");
-    for n in &report.nodes {
-        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
-    }
+    run(&text, &dir.path().join("graphs/radar_slam.toml"));
     let out = dir.path().join("out/radar_slam");
     let json = |name: &str| -> serde_json::Value {
         let p = out.join(name);
@@ -79,16 +71,9 @@ fn the_replay_graph_runs_the_pipeline_on_a_recorded_sequence() {
         .replace("rate = \"recorded\"", "rate = \"fast\"");
     assert!(text.contains("rate = \"fast\""), "the replay source moved");
     std::fs::create_dir_all(dir.path().join("graphs")).unwrap();
-    let path = dir.path().join("graphs/radar_slam_replay.toml");
-    let mut registry = radarflow::builtin_registry();
-    let g = load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
-    let report = executor::run(&g, StopSignal::new()).unwrap();
-    assert!(report.succeeded(), "{report}");
+    let report = run(&text, &dir.path().join("graphs/radar_slam_replay.toml"));
     let radar = report.nodes.iter().find(|n| n.id == "radar").unwrap();
     assert_eq!(radar.fired, 6, "{report}");
-    for n in &report.nodes {
-        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
-    }
     let table = dir.path().join("out/radar_slam_replay/depth_eval.json");
     let doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&table).unwrap()).unwrap();

@@ -5,8 +5,7 @@
 use std::process::Stdio;
 use std::time::Duration;
 
-mod support;
-use support::*;
+use crate::support::*;
 
 fn pipeline(mode: &str, frames: u64, rate: &str, gain_extra: &str) -> String {
     format!(

@@ -4,8 +4,7 @@
 //! default (`doppler_sign = +1`, range rate negative approaching) recovers
 //! the true velocity; the opposite sign recovers its negative.
 
-use radarflow_core::executor::{self, NodeOutcome, StopSignal};
-use radarflow_core::graph::load_graph_str;
+use crate::support::{rows, run, run_graph};
 use serde_json::Value;
 
 const GRAPH: &str = r#"
@@ -35,29 +34,19 @@ inputs = { estimate = "vel/velocity", truth = "radar/gt_velocity" }
 params = { output = "eval.json", table = "eval.md", plot = "plot.png", method = "MODE SIGN", sequence = "hallway 3" }
 "#;
 
-fn run(dir: &std::path::Path, mode: &str, sign: &str, sim_extra: &str) -> Value {
+/// The graph with `mode`, `sign` and the extra sim params run in `dir`: the
+/// evaluator's row of this run.
+fn run_mode(dir: &std::path::Path, mode: &str, sign: &str, sim_extra: &str) -> Value {
     let text = GRAPH
         .replace("MODE", mode)
         .replace("SIGN", sign)
         .replace("SIM_EXTRA", sim_extra);
-    let path = dir.join("g.toml");
-    let mut registry = radarflow::builtin_registry();
-    let g = load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
-    let report = executor::run(&g, StopSignal::new()).unwrap();
-    assert!(report.succeeded(), "{report}");
-    for n in &report.nodes {
-        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
-    }
-    let v: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap();
+    run(&text, &dir.join("g.toml"));
     let want = format!("{mode} {sign}");
-    v["rows"]
-        .as_array()
-        .unwrap()
-        .iter()
+    rows(&dir.join("eval.json"))
+        .into_iter()
         .find(|r| r["method"] == want.as_str())
         .unwrap()
-        .clone()
 }
 
 fn axes(v: &Value) -> [f64; 3] {
@@ -69,7 +58,7 @@ fn the_default_sign_recovers_the_simulated_velocity_and_the_opposite_sign_does_n
     let dir = tempfile::tempdir().unwrap();
     let mut robust_error = 0.0;
     for mode in ["lsq", "robust"] {
-        let row = run(dir.path(), mode, "1.0", ", frames = 4");
+        let row = run_mode(dir.path(), mode, "1.0", ", frames = 4");
         assert_eq!(row["frames"], 4);
         assert_eq!(row["flagged"], 0, "{row}");
         let rmse = axes(&row["rmse"]);
@@ -80,7 +69,7 @@ fn the_default_sign_recovers_the_simulated_velocity_and_the_opposite_sign_does_n
     // The opposite convention estimates -v: the error is 2|v|. The rig is
     // still speeding up over these first frames (0.1-0.7 s of a 2 s ramp,
     // about 0.1-0.5 m/s), so compare with the right sign's error.
-    let row = run(dir.path(), "robust", "-1.0", ", frames = 4");
+    let row = run_mode(dir.path(), "robust", "-1.0", ", frames = 4");
     let flipped = row["rmse_all"]["mean_error_norm"].as_f64().unwrap();
     assert!(
         flipped > 0.2 && flipped > 3.0 * robust_error,
@@ -101,7 +90,7 @@ fn with_people_in_view_ransac_beats_least_squares_on_the_oracle_depth() {
     // weak (their Doppler is noise); RANSAC drops both kinds of outlier.
     let dir = tempfile::tempdir().unwrap();
     let err = |mode: &str| {
-        let row = run(dir.path(), mode, "1.0", ", movers = 3, frames = 6");
+        let row = run_mode(dir.path(), mode, "1.0", ", movers = 3, frames = 6");
         eprintln!("{mode}: {}", row["rmse"]);
         row["rmse"]["mean_error_norm"].as_f64().unwrap()
     };
@@ -183,15 +172,9 @@ plugin = "velocity-eval"
 inputs = { estimate = "from_poses/velocity", truth = "radar/gt_velocity" }
 params = { output = "eval.json", method = "pose differences", sequence = "office 2" }
 "#;
-    let mut registry = radarflow::builtin_registry();
-    let g = load_graph_str(text, &dir.path().join("g.toml"), &mut registry, &[])
-        .unwrap_or_else(|e| panic!("{e}"));
-    let report = executor::run(&g, StopSignal::new()).unwrap();
+    let report = run_graph(text, &dir.path().join("g.toml"));
     assert!(report.succeeded(), "{report}");
-    let v: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("eval.json")).unwrap())
-            .unwrap();
-    let row = &v["rows"][0];
+    let row = &rows(&dir.path().join("eval.json"))[0];
     // The last pose has no successor: 4 velocities for 5 poses.
     assert_eq!(row["frames"], 4, "{row}");
     let rmse = axes(&row["rmse"]);
@@ -248,15 +231,9 @@ params = {{ output = "eval.json", method = "robust", sequence = "replayed" }}
 "#,
         seq.display()
     );
-    let mut registry = radarflow::builtin_registry();
-    let g = load_graph_str(&text, &dir.path().join("g.toml"), &mut registry, &[])
-        .unwrap_or_else(|e| panic!("{e}"));
-    let report = executor::run(&g, StopSignal::new()).unwrap();
+    let report = run_graph(&text, &dir.path().join("g.toml"));
     assert!(report.succeeded(), "{report}");
-    let v: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("eval.json")).unwrap())
-            .unwrap();
-    let row = &v["rows"][0];
+    let row = &rows(&dir.path().join("eval.json"))[0];
     assert_eq!(row["frames"], 7, "{row}");
     let rmse = axes(&row["rmse"]);
     assert!(rmse.iter().all(|&e| e < 0.15), "{row}");

@@ -3,7 +3,8 @@
 //! writes a `.bt` that reads back, a PLY, a top-down PNG and per-frame map
 //! statistics.
 
-use radarflow_core::executor::{self, NodeOutcome, StopSignal};
+use crate::support::{run, run_graph};
+use radarflow_core::executor::NodeOutcome;
 use radarflow_core::graph::load_graph_str;
 use radarflow_plugin_occupancy_mapper::SensorModel;
 use radarflow_plugin_occupancy_mapper::bt::load_bt;
@@ -20,14 +21,7 @@ fn the_occupancy_graph_writes_a_map_that_reads_back() {
         .replace("frames = 40", "frames = 3")
         .replace("../out/occupancy_map", out.to_str().unwrap());
     assert!(text.contains("frames = 3"), "the graph's frame count moved");
-    let path = dir.path().join("occupancy_map.toml");
-    let mut registry = radarflow::builtin_registry();
-    let g = load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
-    let report = executor::run(&g, StopSignal::new()).unwrap();
-    assert!(report.succeeded(), "{report}");
-    for n in &report.nodes {
-        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
-    }
+    run(&text, &dir.path().join("occupancy_map.toml"));
     let map = load_bt(&out.join("lidar.bt"), SensorModel::default()).unwrap();
     let stats = map.stats();
     assert!(stats.occupied_voxels > 100, "{stats:?}");
@@ -80,10 +74,7 @@ params = {{ out_dir = "out", name = "{method}", method = "{method}", sequence = 
     };
     let path = dir.path().join("map_eval.toml");
     for (estimate, method) in [("cfar/depth", "cfar"), ("label/depth", "oracle")] {
-        let mut registry = radarflow::builtin_registry();
-        let g = load_graph_str(&graph(estimate, method), &path, &mut registry, &[])
-            .unwrap_or_else(|e| panic!("{e}"));
-        let report = executor::run(&g, StopSignal::new()).unwrap();
+        let report = run_graph(&graph(estimate, method), &path);
         assert!(report.succeeded(), "{report}");
     }
     let read = |name: &str| -> serde_json::Value {
@@ -170,10 +161,7 @@ fn an_unwritable_mapper_out_dir_fails_before_the_first_frame() {
             text.contains(bad.to_str().unwrap()),
             "the graph's out_dir moved"
         );
-        let path = dir.path().join("occupancy_map.toml");
-        let mut registry = radarflow::builtin_registry();
-        let g = load_graph_str(&text, &path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
-        let report = executor::run(&g, StopSignal::new()).unwrap();
+        let report = run_graph(&text, &dir.path().join("occupancy_map.toml"));
         assert!(!report.succeeded(), "{report}");
         let map = report.nodes.iter().find(|n| n.id == "map").unwrap();
         assert_eq!(map.outcome, NodeOutcome::Failed, "{report}");

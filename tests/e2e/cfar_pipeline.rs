@@ -3,8 +3,7 @@
 //! depth-image producer (`lidar-depth` itself, an oracle) as the depth stage
 //! passes validation and runs.
 
-use radarflow_core::executor::{self, NodeOutcome, StopSignal};
-use radarflow_core::graph::load_graph_str;
+use crate::support::{rows, run};
 
 const GRAPH: &str = r#"
 [graph]
@@ -39,22 +38,6 @@ const ORACLE: &str = r#"[[node]]
 id = "depth"
 plugin = "lidar-depth"
 inputs = { lidar = "radar/lidar", radar = "radar/radar" }"#;
-
-fn run(text: &str, path: &std::path::Path) {
-    let mut registry = radarflow::builtin_registry();
-    let g = load_graph_str(text, path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
-    let report = executor::run(&g, StopSignal::new()).unwrap();
-    assert!(report.succeeded(), "{report}");
-    for n in &report.nodes {
-        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
-    }
-}
-
-fn rows(path: &std::path::Path) -> Vec<serde_json::Value> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    v["rows"].as_array().unwrap().clone()
-}
 
 #[test]
 fn the_depth_stage_swaps_between_cfar_and_another_depth_image_producer() {

@@ -1,9 +1,9 @@
 //! End to end: `graphs/replay_coloradar.toml` and `radarflow render` over a
 //! small ColoRadar-layout sequence written with the format's SequenceWriter.
 
+use crate::support::radarflow;
 use radarflow_plugin_coloradar::format::{Calibration, SequenceWriter, Transform};
 use std::path::Path;
-use std::process::Command;
 
 /// A wall 3 m ahead: LiDAR points on it, heat peaking at its range bin.
 fn write_wall(root: &Path, frames: usize) {
@@ -31,10 +31,6 @@ fn write_wall(root: &Path, frames: usize) {
         w.write_imu(t, [0.0, 0.0, 9.81], [0.0; 3]).unwrap();
     }
     w.finish().unwrap();
-}
-
-fn radarflow() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_radarflow"))
 }
 
 fn pngs(dir: &Path, prefix: &str) -> usize {

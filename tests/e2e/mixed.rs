@@ -7,8 +7,7 @@
 use std::process::Stdio;
 use std::time::Duration;
 
-mod support;
-use support::*;
+use crate::support::*;
 
 /// `src -> gain -> stats` (and, with `fan_out`, `src -> gain2 -> stats2`
 /// beside it), `gain` isolated when `isolate` is set.

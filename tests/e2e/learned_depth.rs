@@ -4,8 +4,7 @@
 //! mask as the separate stage; the std baseline runs in the same slot; and
 //! `graphs/learned_depth.toml` validates and runs.
 
-use radarflow_core::executor::{self, NodeOutcome, StopSignal};
-use radarflow_core::graph::load_graph_str;
+use crate::support::{radarflow, rows, run};
 
 const GRAPH: &str = r#"
 [graph]
@@ -47,22 +46,6 @@ id = "depth"
 plugin = "depth-net"
 inputs = { radar = "radar/radar" }
 params = { fuse = true, threshold = 0.4 }"#;
-
-fn run(text: &str, path: &std::path::Path) {
-    let mut registry = radarflow::builtin_registry();
-    let g = load_graph_str(text, path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
-    let report = executor::run(&g, StopSignal::new()).unwrap();
-    assert!(report.succeeded(), "{report}");
-    for n in &report.nodes {
-        assert_eq!(n.outcome, NodeOutcome::Finished, "{report}");
-    }
-}
-
-fn rows(path: &std::path::Path) -> Vec<serde_json::Value> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    v["rows"].as_array().unwrap().clone()
-}
 
 #[test]
 fn the_learned_stages_run_fused_split_and_with_the_std_baseline() {
@@ -127,7 +110,7 @@ fn cli(dir: &std::path::Path, cmd: &str, sets: &[String]) -> (bool, String) {
     std::fs::create_dir_all(dir.join("graphs")).unwrap();
     let graph = dir.join("graphs/learned_depth.toml");
     std::fs::write(&graph, text).unwrap();
-    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_radarflow"));
+    let mut c = radarflow();
     c.arg(cmd).arg(&graph);
     for s in sets {
         c.arg("--set").arg(s);

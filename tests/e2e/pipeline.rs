@@ -1,16 +1,9 @@
 //! End-to-end: TOML graphs of the built-in plugins, run in threads mode.
 
+use crate::support::jsonl;
 use radarflow_core::executor::{self, NodeOutcome, StopSignal};
 use radarflow_core::graph::load_graph;
 use std::path::Path;
-
-fn jsonl(path: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
 
 #[test]
 fn a_three_node_toml_graph_gives_exact_outputs_and_ends_by_itself() {

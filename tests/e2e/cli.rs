@@ -1,23 +1,9 @@
 //! The `radarflow` binary, as a user runs it.
 
+use crate::support::{radarflow, serial, text};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn radarflow() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_radarflow"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env_remove("RUST_LOG")
-        .env_remove("RADARFLOW_PLUGIN_PATH");
-    c
-}
-
-fn text(o: &Output) -> (String, String) {
-    (
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
 
 fn write_graph(dir: &Path, body: &str) -> PathBuf {
     let p = dir.join("graph.toml");
@@ -411,6 +397,9 @@ params = {{ output = "stats.jsonl" }}
 
 #[test]
 fn an_interrupted_run_exits_130_on_sigint_and_143_on_sigterm_in_every_mode() {
+    // Processes and mixed mode use iceoryx2: not beside the tests that
+    // check the machine's iceoryx2 files.
+    let _g = serial();
     for (mode, sig, code) in [
         ("threads", "-INT", 130),
         ("threads", "-TERM", 143),
