@@ -10,10 +10,12 @@
 //! `INSERT_BENCH_RADAR_FRAMES` (default 100), `INSERT_BENCH_LIDAR_FRAMES`
 //! (default 20).
 
-use radarflow_plugin_occupancy_mapper::octomap_reference::{
-    OctomapReference, ReferenceBench, write_scans,
-};
-use radarflow_plugin_occupancy_mapper::synthetic::{RayPattern, SyntheticScan, hallway_sequence};
+#[path = "../testsupport/mod.rs"]
+mod testsupport;
+
+use testsupport::octomap_reference::{OctomapReference, ReferenceBench, write_scans};
+use testsupport::synthetic::{RayPattern, SyntheticScan, hallway_sequence};
+
 use radarflow_plugin_occupancy_mapper::{MapStats, OccupancyMap, ScanIntegrator, SensorModel};
 use std::time::Instant;
 

@@ -14,9 +14,11 @@
 //! - [`export`]: PLY of occupied voxel centres and a top-down PNG;
 //! - [`compare`]: voxel precision / recall / F-score and Chamfer distance
 //!   between two maps;
-//! - [`synthetic`]: a synthetic hallway scanner for tests and benchmarks;
-//! - [`octomap_reference`]: the real OctoMap, built and run for comparisons;
 //! - [`transform`]: rigid transforms (pose, extrinsics).
+//!
+//! The synthetic hallway scanner and the driver of the real OctoMap that the
+//! tests and benchmarks use are test support in `testsupport/`, not part of
+//! the library.
 //!
 //! The [`OccupancyMapper`] plugin (`occupancy-mapper`) integrates depth
 //! images with poses in a graph.
@@ -31,14 +33,18 @@ pub mod insertion_params;
 pub mod key;
 pub mod map;
 pub mod map_eval;
-pub mod octomap_reference;
 pub mod plugin;
 pub mod query;
 pub mod ray;
 pub mod scan;
 pub mod sensor_model;
-pub mod synthetic;
 pub mod transform;
+
+// Test support (see `testsupport/mod.rs`): the unit tests' synthetic scans.
+#[cfg(test)]
+#[allow(dead_code)]
+#[path = "../testsupport/synthetic.rs"]
+mod synthetic;
 
 pub use key::{KeyConverter, VoxelKey};
 pub use map::{Leaf, MapError, MapStats, OccupancyMap};

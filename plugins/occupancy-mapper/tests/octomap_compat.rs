@@ -7,11 +7,15 @@
 //! file we write of our map of the same scans. Skipped, saying so, only
 //! where liboctomap is absent.
 
-use radarflow_plugin_occupancy_mapper::bt::{load_bt, save_bt, write_bt, written_leaves};
-use radarflow_plugin_occupancy_mapper::octomap_reference::{
+#[path = "../testsupport/mod.rs"]
+mod testsupport;
+
+use testsupport::octomap_reference::{
     OctomapReference, ReferenceError, ReferenceLeaf, write_scans,
 };
-use radarflow_plugin_occupancy_mapper::synthetic::{RayPattern, hallway_sequence};
+use testsupport::synthetic::{RayPattern, hallway_sequence};
+
+use radarflow_plugin_occupancy_mapper::bt::{load_bt, save_bt, write_bt, written_leaves};
 use radarflow_plugin_occupancy_mapper::{OccupancyMap, ScanIntegrator, SensorModel, VoxelKey};
 use std::collections::HashMap;
 use std::path::Path;

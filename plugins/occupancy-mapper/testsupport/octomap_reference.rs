@@ -1,9 +1,11 @@
 //! Drives the real OctoMap (Debian's liboctomap-dev) for the compatibility
 //! test and the benchmark: compiles `tests/octomap_compat/compat.cpp` with
 //! g++ against it, and exchanges scans and leaves through files.
+//!
+//! Test support, not part of the library: included by `testsupport/mod.rs`.
 
-use crate::key::VoxelKey;
-use crate::synthetic::SyntheticScan;
+use super::synthetic::SyntheticScan;
+use radarflow_plugin_occupancy_mapper::key::VoxelKey;
 use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -226,19 +228,4 @@ pub fn write_scans(path: &Path, scans: &[SyntheticScan]) -> Result<(), Reference
     }
     f.flush()?;
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn leaf_lines_parse_and_bad_ones_are_reported() {
-        let l = parse_leaves("16 32768 32767 1 1 0.847297847\n14 0 4 8 0 -2.00002789\n").unwrap();
-        assert_eq!(l.len(), 2);
-        assert_eq!(l[0].key, VoxelKey([32768, 32767, 1]));
-        assert!(l[0].occupied && !l[1].occupied);
-        assert_eq!(l[0].log_odds, crate::SensorModel::default().hit);
-        assert!(parse_leaves("16 1 2\n").is_err());
-    }
 }

@@ -2,6 +2,11 @@
 //! tests, the OctoMap comparison and benchmarks): an axis-aligned corridor
 //! with box pillars, scanned by a radar-like 16 x 128 or a LiDAR-like
 //! 64 x 1024 ray pattern from poses moving down the corridor.
+//!
+//! Test support, not part of the library: the crate's unit tests include it
+//! as a private module (`src/lib.rs`), the OctoMap compatibility test and
+//! the insertion benchmark through `testsupport/mod.rs`. It uses nothing of
+//! the crate.
 
 /// An axis-aligned box, metres.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -176,21 +181,4 @@ pub fn hallway_sequence(pattern: &RayPattern, frames: usize) -> Vec<SyntheticSca
             }
         })
         .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn rays_end_on_walls_and_pillars() {
-        let h = Hallway::standard();
-        // Straight up from the centre: the ceiling at 1.4.
-        assert!((h.distance([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]) - 1.4).abs() < 1e-12);
-        // Along +x at y = 0.9: the first pillar (y 0.75..1.2) at x = 2.
-        assert!((h.distance([0.0, 0.9, 0.0], [1.0, 0.0, 0.0]) - 2.0).abs() < 1e-12);
-        let scans = hallway_sequence(&RayPattern::radar(), 2);
-        assert_eq!(scans[0].points.len(), 2048);
-        assert!(scans[0].depth.iter().all(|&d| d > 0.0 && d < 25.0));
-    }
 }
