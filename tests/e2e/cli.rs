@@ -1,6 +1,6 @@
 //! The `radarflow` binary, as a user runs it.
 
-use crate::support::{radarflow, serial, text};
+use crate::support::{heavy, radarflow, serial, text};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -454,6 +454,7 @@ fn check_of_a_100k_node_graph_finishes_in_seconds() {
     // sinks on one source 77 s (a 40k graph of this shape: 318 s). Now 8 to
     // 13 s in a debug build on a loaded 2-core machine; the bound is about
     // three times that.
+    let _heavy = heavy();
     let dir = tempfile::tempdir().unwrap();
     let g = write_graph(dir.path(), &big_graph(100_000));
     let t = Instant::now();

@@ -4,7 +4,7 @@
 //! mask as the separate stage; the std baseline runs in the same slot; and
 //! `graphs/learned_depth.toml` validates and runs.
 
-use crate::support::{radarflow, rows, run};
+use crate::support::{heavy, radarflow, rows, run};
 
 const GRAPH: &str = r#"
 [graph]
@@ -126,6 +126,7 @@ fn cli(dir: &std::path::Path, cmd: &str, sets: &[String]) -> (bool, String) {
 
 #[test]
 fn weights_that_are_a_device_empty_or_oversized_are_refused_by_check_and_run() {
+    let _heavy = heavy();
     let dir = tempfile::tempdir().unwrap();
     let sparse = dir.path().join("big.safetensors");
     std::fs::File::create(&sparse)

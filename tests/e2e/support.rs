@@ -10,7 +10,7 @@ use radarflow_core::executor::{self, NodeOutcome, RunReport, StopSignal};
 use radarflow_core::graph::load_graph_str;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
-use std::sync::Mutex;
+use std::sync::{Mutex, MutexGuard, RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::{Duration, Instant};
 
 /// iceoryx2's files are machine-wide: one test at a time, so that the
@@ -20,8 +20,32 @@ use std::time::{Duration, Instant};
 /// it, whichever module it is in.
 pub static SERIAL: Mutex<()> = Mutex::new(());
 
-pub fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|p| p.into_inner())
+/// Held shared by the CPU-heavy work of the other tests (graphs run in this
+/// process, see [`run_graph`]; the heaviest `radarflow` runs), exclusively
+/// by [`serial`]: the multi-process tests kill children at moments and
+/// wait for them with deadlines, and had their binary to themselves before
+/// the test binaries were merged.
+static HEAVY: RwLock<()> = RwLock::new(());
+
+/// The guard of a multi-process (iceoryx2) test: one at a time, and no
+/// heavy work of another test beside it.
+pub struct Serial {
+    _heavy: RwLockWriteGuard<'static, ()>,
+    _serial: MutexGuard<'static, ()>,
+}
+
+pub fn serial() -> Serial {
+    let serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    Serial {
+        _heavy: HEAVY.write().unwrap_or_else(|p| p.into_inner()),
+        _serial: serial,
+    }
+}
+
+/// Taken by CPU-heavy work that may overlap other such work but not a
+/// multi-process test (see [`HEAVY`]).
+pub fn heavy() -> RwLockReadGuard<'static, ()> {
+    HEAVY.read().unwrap_or_else(|p| p.into_inner())
 }
 
 /// The `radarflow` binary, run in the workspace root with no `RUST_LOG` and
@@ -141,6 +165,7 @@ pub fn signal(pid: i32, sig: &str) {
 /// `text` loaded as the graph file `path` with the built-in plugins and run
 /// in this process (threads mode), whatever the outcome.
 pub fn run_graph(text: &str, path: &Path) -> RunReport {
+    let _heavy = heavy();
     let mut registry = radarflow::builtin_registry();
     let g = load_graph_str(text, path, &mut registry, &[]).unwrap_or_else(|e| panic!("{e}"));
     executor::run(&g, StopSignal::new()).unwrap()
