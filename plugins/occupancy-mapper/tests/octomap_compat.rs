@@ -11,9 +11,9 @@
 mod testsupport;
 
 use testsupport::octomap_reference::{
-    OctomapReference, ReferenceError, ReferenceLeaf, write_scans,
+    OctomapReference, ReferenceError, ReferenceLeaf, parse_leaves, write_scans,
 };
-use testsupport::synthetic::{RayPattern, hallway_sequence};
+use testsupport::synthetic::{Hallway, RayPattern, hallway_sequence};
 
 use radarflow_plugin_occupancy_mapper::bt::{load_bt, save_bt, write_bt, written_leaves};
 use radarflow_plugin_occupancy_mapper::{OccupancyMap, ScanIntegrator, SensorModel, VoxelKey};
@@ -171,4 +171,28 @@ fn octomap_insert_point_cloud_agrees_voxel_by_voxel() {
         assert!(n > 10_000, "{name}: a real map");
         assert!(agree >= 0.999, "{name}: agreement {agree} below 99.9 %");
     }
+}
+
+// ---- The test support itself ----
+
+#[test]
+fn rays_end_on_walls_and_pillars() {
+    let h = Hallway::standard();
+    // Straight up from the centre: the ceiling at 1.4.
+    assert!((h.distance([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]) - 1.4).abs() < 1e-12);
+    // Along +x at y = 0.9: the first pillar (y 0.75..1.2) at x = 2.
+    assert!((h.distance([0.0, 0.9, 0.0], [1.0, 0.0, 0.0]) - 2.0).abs() < 1e-12);
+    let scans = hallway_sequence(&RayPattern::radar(), 2);
+    assert_eq!(scans[0].points.len(), 2048);
+    assert!(scans[0].depth.iter().all(|&d| d > 0.0 && d < 25.0));
+}
+
+#[test]
+fn leaf_lines_parse_and_bad_ones_are_reported() {
+    let l = parse_leaves("16 32768 32767 1 1 0.847297847\n14 0 4 8 0 -2.00002789\n").unwrap();
+    assert_eq!(l.len(), 2);
+    assert_eq!(l[0].key, VoxelKey([32768, 32767, 1]));
+    assert!(l[0].occupied && !l[1].occupied);
+    assert_eq!(l[0].log_odds, SensorModel::default().hit);
+    assert!(parse_leaves("16 1 2\n").is_err());
 }
