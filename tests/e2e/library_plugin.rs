@@ -499,3 +499,105 @@ fn a_hung_stage_in_processes_mode_is_killed_like_a_crash_and_restarted() {
         r.err
     );
 }
+
+/// `examples/plugins/median`, the filter template of docs/plugins.md: its
+/// own tests (`cargo test` in the crate, as its author runs them) pass, and
+/// the library filters the simulator's LiDAR depth images in a graph. A
+/// median of valid pixels only fills holes next to valid ones, and stays
+/// within the depths of its input.
+#[test]
+fn the_median_example_passes_its_tests_and_filters_depth_images_in_a_graph() {
+    let _heavy = crate::support::heavy();
+    let manifest = "examples/plugins/median/Cargo.toml";
+    let lib = out_of_tree_lib(manifest, "radarflow_example_median");
+    let target = lib
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/out-of-tree");
+    let o = std::process::Command::new(env!("CARGO"))
+        .args(["test", "--quiet", "--manifest-path"])
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join(manifest))
+        .arg("--target-dir")
+        .arg(target)
+        .env_remove("CARGO_TARGET_DIR")
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "cargo test of the median example:\n{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let graph = format!(
+        r#"
+[graph]
+name = "median"
+
+[[node]]
+id = "radar"
+plugin = "sim"
+params = {{ scene = "hallway", seed = 7, frames = 3 }}
+
+[[node]]
+id = "label"
+plugin = "lidar-depth"
+inputs = {{ lidar = "radar/lidar", radar = "radar/radar" }}
+sync = "exact"
+
+[[node]]
+id = "median"
+plugin = "{}"
+inputs = {{ in = "label/depth" }}
+params = {{ window = 3 }}
+
+[[node]]
+id = "before"
+plugin = "stats-sink"
+inputs = {{ tensor = "label/depth" }}
+params = {{ output = "before.jsonl" }}
+
+[[node]]
+id = "after"
+plugin = "stats-sink"
+inputs = {{ tensor = "median/out" }}
+params = {{ output = "after.jsonl" }}
+"#,
+        lib.display()
+    );
+    std::fs::write(dir.path().join("g.toml"), graph).unwrap();
+    let o = radarflow_in(&["run", "g.toml", "--no-progress"], dir.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let before = crate::support::jsonl(&dir.path().join("before.jsonl"));
+    let after = crate::support::jsonl(&dir.path().join("after.jsonl"));
+    assert_eq!((before.len(), after.len()), (3, 3));
+    for (b, a) in before.iter().zip(&after) {
+        assert_eq!(a["sequence"], b["sequence"]);
+        let (bv, av) = (&b["tensors"]["valid"], &a["tensors"]["valid"]);
+        let (bd, ad) = (&b["tensors"]["depth"], &a["tensors"]["depth"]);
+        assert_eq!(av["count"], bv["count"], "same image size");
+        let (nb, na) = (bv["sum"].as_f64().unwrap(), av["sum"].as_f64().unwrap());
+        assert!(nb > 100.0, "the label has valid pixels: {b}");
+        assert!(
+            na >= nb,
+            "holes next to valid pixels are filled: {na} < {nb}"
+        );
+        assert!(
+            na < av["count"].as_f64().unwrap(),
+            "but not everywhere: {a}"
+        );
+        assert_eq!(
+            a["tensors"]["azimuth"], b["tensors"]["azimuth"],
+            "bins pass through"
+        );
+        // Medians of valid depths stay within the input's (whose invalid
+        // pixels hold `empty_depth`, above any valid one).
+        assert!(
+            ad["max"].as_f64().unwrap() <= bd["max"].as_f64().unwrap(),
+            "{a}"
+        );
+    }
+}

@@ -25,4 +25,5 @@ mod plane_slam_pipeline;
 mod processes;
 mod radar_slam_pipeline;
 mod replay_coloradar;
+mod runner_embed;
 mod sim_pipeline;

@@ -4,23 +4,17 @@
 //! in threads, processes and mixed mode; in the last two its node
 //! processes are the example itself, serving as its own child.
 
+use crate::support::{jsonl, serial};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::{Mutex, MutexGuard, OnceLock};
-
-/// iceoryx2's files are machine-wide: one run at a time.
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|p| p.into_inner())
-}
+use std::sync::OnceLock;
 
 /// The example binary, built once (a no-op when `cargo test` built the
-/// examples already; `cargo test --test runner_embed` does not).
+/// examples already; `cargo test --test e2e` does not).
 fn embed_runner() -> &'static Path {
     static EXE: OnceLock<PathBuf> = OnceLock::new();
     EXE.get_or_init(|| {
-        // .../target/<profile>/deps/runner_embed-<hash>
+        // .../target/<profile>/deps/e2e-<hash>
         let exe = std::env::current_exe().unwrap();
         let profile_dir = exe.parent().and_then(Path::parent).unwrap().to_path_buf();
         let profile = match profile_dir.file_name().and_then(|n| n.to_str()) {
@@ -59,12 +53,8 @@ fn stderr(o: &Output) -> String {
 /// Every frame, in order, went through `embed-scale`: element k of frame n
 /// is `3 * (1 + n + 0.5 k)`, so the four elements sum to `12 (1 + n) + 9`.
 fn assert_scaled_frames(out: &Path, frames: u64) {
-    let text = std::fs::read_to_string(out).unwrap();
-    let lines: Vec<serde_json::Value> = text
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    assert_eq!(lines.len() as u64, frames, "{text}");
+    let lines = jsonl(out);
+    assert_eq!(lines.len() as u64, frames, "{lines:?}");
     for (n, l) in lines.iter().enumerate() {
         assert_eq!(l["sequence"], n as u64, "{l}");
         let t = &l["tensors"]["data"];
