@@ -514,7 +514,10 @@ fn a_healthy_node_that_cannot_drain_is_told_to_finish_and_keeps_its_outputs() {
     // The hung stage is the only casualty; the sink ran its stop (which
     // writes a plugin's outputs) instead of being killed.
     assert_eq!(status.code(), Some(1), "{err}");
-    assert!(err.contains("stats-sink done node=stats"), "{err}");
+    assert!(
+        err.contains("node{id=stats plugin=stats-sink}: stats-sink done"),
+        "{err}"
+    );
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
     let failures = m["failures"].as_array().unwrap();

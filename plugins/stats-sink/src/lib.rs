@@ -19,7 +19,6 @@ use std::io::Write;
 
 /// The `stats-sink` plugin.
 pub struct StatsSink {
-    id: String,
     /// The output, written a whole line per frame (no buffer a crash could
     /// lose).
     out: Option<(String, File)>,
@@ -146,7 +145,6 @@ impl Stage for StatsSink {
             Some((p.display().to_string(), f))
         };
         Ok(StatsSink {
-            id: ctx.node_id.clone(),
             out,
             every: params.every,
             frames: 0,
@@ -186,7 +184,7 @@ impl Stage for StatsSink {
                 t.name, t.dtype, t.shape, s.count, json_num(s.sum), json_num(s.min), json_num(s.max), json_num(s.mean())
             ));
             if self.every > 0 && self.frames.is_multiple_of(self.every) {
-                tracing::info!(node = %self.id, seq = h.sequence, tensor = %t.name, "sum {} min {} max {}", s.sum, s.min, s.max);
+                tracing::info!(seq = h.sequence, tensor = %t.name, "sum {} min {} max {}", s.sum, s.min, s.max);
             }
         }
         line.push_str("}}\n");
@@ -202,7 +200,12 @@ impl Stage for StatsSink {
             w.flush()
                 .map_err(|e| PluginError::new(format!("cannot write {path}: {e}")))?;
         }
-        tracing::info!(node = %self.id, frames = self.frames, gaps = self.gaps, repeats = self.repeats, "stats-sink done");
+        tracing::info!(
+            frames = self.frames,
+            gaps = self.gaps,
+            repeats = self.repeats,
+            "stats-sink done"
+        );
         Ok(())
     }
 }
