@@ -245,6 +245,10 @@ pub enum RunError {
         /// Input port.
         input: String,
     },
+    /// The in-process queues would need more than `[runtime]
+    /// memory_budget` (checked when the graph loads, and again here for a
+    /// graph built in code): the total, the budget and the largest edges.
+    MemoryBudget(String),
     /// A node thread could not be spawned.
     Spawn {
         /// Node id.
@@ -265,6 +269,7 @@ impl fmt::Display for RunError {
                 f,
                 "input `{node}/{input}` comes from another process but has no transport"
             ),
+            RunError::MemoryBudget(problem) => f.write_str(problem),
             RunError::Spawn { node, reason } => {
                 write!(f, "cannot start a thread for node `{node}`: {reason}")
             }
@@ -361,6 +366,11 @@ fn start_nodes(
     stop: StopSignal,
     mut boundary: Option<&mut dyn Boundary>,
 ) -> Result<RunningGraph, RunError> {
+    // A graph from a file was checked when it loaded; one built in code
+    // was not, and must not exhaust memory either.
+    if let Some((problem, _)) = crate::graph::queue_memory_problem(graph) {
+        return Err(RunError::MemoryBudget(problem));
+    }
     let local: Vec<bool> = (0..graph.nodes.len())
         .map(|i| boundary.as_ref().is_none_or(|b| b.is_local(i)))
         .collect();

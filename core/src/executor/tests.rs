@@ -1049,3 +1049,25 @@ fn a_call_that_returns_after_being_declared_hung_still_fails_the_run() {
         "the sink did not wait for it"
     );
 }
+
+#[test]
+fn a_graph_built_in_code_is_held_to_the_memory_budget() {
+    // 4 frames of 3 f32 per queue slot; 1,000,000 slots are 12 MB, over a
+    // budget of 1 MB. Loading from a file refuses this; building in code
+    // skips the loader, so the executor checks again.
+    let deep = QueueConfig {
+        depth: 1_000_000,
+        ..Q
+    };
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(4))], &[]);
+    b.add::<Doubler>("dbl", &[], &[("in", "src", "out", deep)]);
+    let mut g = b.graph();
+    g.runtime.memory_budget = Some(1 << 20);
+    let e = start(&g, StopSignal::new()).err().expect("refused");
+    let text = e.to_string();
+    assert!(matches!(e, RunError::MemoryBudget(_)), "{text}");
+    assert!(text.contains("memory_budget") && text.contains("src/out"), "{text}");
+    g.runtime.memory_budget = None;
+    assert!(run_with_timeout(&g).succeeded(), "within the default budget it runs");
+}
