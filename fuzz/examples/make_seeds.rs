@@ -17,8 +17,8 @@ use radarflow_plugin_coloradar::format::{
 };
 use radarflow_plugin_depth_net::weights;
 use radarflow_plugin_occupancy_mapper::{OccupancyMap, SensorModel, VoxelKey, bt};
-use radarflow_plugin_plane_slam::doppler_integration::VelocitySample;
-use radarflow_plugin_plane_slam::input_log::InputLogWriter;
+use radarflow_plugin_plane_slam::frontend::doppler_integration::VelocitySample;
+use radarflow_plugin_plane_slam::tools::input_log::InputLogWriter;
 use radarflow_plugin_trajectory_eval::tum;
 use std::collections::HashMap;
 use std::error::Error;

@@ -7,7 +7,7 @@
 
 use libfuzzer_sys::fuzz_target;
 use radarflow_fuzz::{report, scratch_dir, scratch_file};
-use radarflow_plugin_plane_slam::input_log::{InputLogWriter, LoggedFrame, read_input_log};
+use radarflow_plugin_plane_slam::tools::input_log::{InputLogWriter, LoggedFrame, read_input_log};
 
 /// A frame's stamp, pose and points as bits (NaN-proof equality).
 fn bits(f: &LoggedFrame) -> (Vec<u64>, Vec<u32>) {

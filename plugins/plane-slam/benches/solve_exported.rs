@@ -11,11 +11,11 @@
 //! PLANE_SLAM_SOLVERS=ours,ours_no_extrapolation,ours_before,factrs picks
 //! the columns.
 
-use radarflow_plugin_plane_slam::factor::Values;
-use radarflow_plugin_plane_slam::factor_graph::FactorGraph;
-use radarflow_plugin_plane_slam::graph_export::import_graph;
-use radarflow_plugin_plane_slam::levenberg_marquardt::LevenbergMarquardt;
-use radarflow_plugin_plane_slam::solver::{GraphSolver, SolveError, SolveReport};
+use radarflow_plugin_plane_slam::backend::factor::Values;
+use radarflow_plugin_plane_slam::backend::factor_graph::FactorGraph;
+use radarflow_plugin_plane_slam::backend::levenberg_marquardt::LevenbergMarquardt;
+use radarflow_plugin_plane_slam::backend::solver::{GraphSolver, SolveError, SolveReport};
+use radarflow_plugin_plane_slam::tools::graph_export::import_graph;
 use std::time::Instant;
 
 #[path = "solve_exported/dense_nalgebra_lm.rs"]
@@ -45,7 +45,10 @@ fn solvers() -> Vec<(&'static str, SolverMaker)> {
     ];
     #[cfg(feature = "factrs")]
     list.push(("factrs", || {
-        Box::new(radarflow_plugin_plane_slam::factrs_solver::FactrsLevenbergMarquardt::default())
+        Box::new(
+            radarflow_plugin_plane_slam::backend::factrs_solver::FactrsLevenbergMarquardt::default(
+            ),
+        )
     }));
     list
 }

@@ -1,5 +1,5 @@
 //! Replays recorded SLAM inputs (a node's `input_log`, see
-//! `radarflow_plugin_plane_slam::input_log`) through the plane SLAM system
+//! `radarflow_plugin_plane_slam::tools::input_log`) through the plane SLAM system
 //! with parameter variants, and prints the ATE of each against the ground
 //! truth beside the log: for tuning SLAM and for comparing SLAM changes over
 //! many sequences in seconds, without the radar synthesis and the depth net.
@@ -13,14 +13,10 @@
 //! Each DIR holds `inputs.rfslam` (the log) and `truth.tum` (trajectory-eval
 //! writes it into its `out_dir`). `--base` applies to every variant (give
 //! the node's graph params here, e.g. `velocity_scale=1.028`); without
-//! `--variant` the one variant is `base`. Keys: examples/common/slam_overrides.rs.
-
-#[path = "common/recorded_run.rs"]
-mod recorded_run;
-#[path = "common/slam_overrides.rs"]
-mod slam_overrides;
+//! `--variant` the one variant is `base`. Keys: src/tools/slam_overrides.rs.
 
 use radarflow_plugin_plane_slam::plane_slam_system::SlamParams;
+use radarflow_plugin_plane_slam::tools::{recorded_run, slam_overrides};
 use radarflow_plugin_trajectory_eval::report::evaluate;
 use std::path::{Path, PathBuf};
 

@@ -13,13 +13,9 @@
 //!
 //! Each DIR holds `inputs.rfslam` and `truth.tum` (see `input_replay`).
 
-#[path = "common/recorded_run.rs"]
-mod recorded_run;
-#[path = "common/slam_overrides.rs"]
-mod slam_overrides;
-
-use radarflow_plugin_plane_slam::factor::FactorKind;
+use radarflow_plugin_plane_slam::backend::factor::FactorKind;
 use radarflow_plugin_plane_slam::plane_slam_system::SlamParams;
+use radarflow_plugin_plane_slam::tools::{recorded_run, slam_overrides};
 use std::path::Path;
 
 /// Median-absolute-deviation standard deviation (consistent for a normal).

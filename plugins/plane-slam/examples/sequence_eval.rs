@@ -12,13 +12,11 @@
 //! overrides SLAM parameters (see `set`; `octree=1` builds the submaps in
 //! the occupancy octree).
 
-#[path = "common/slam_overrides.rs"]
-mod slam_overrides;
-
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 use radarflow_plugin_lidar_depth::project;
 use radarflow_plugin_noisy_odometry::drift_model::{DriftParams, DriftingOdometry};
 use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
+use radarflow_plugin_plane_slam::tools::slam_overrides;
 use radarflow_plugin_sim::simulator::{SimOptions, Simulator};
 use radarflow_plugin_trajectory_eval::report::{EvaluationReport, evaluate, markdown};
 

@@ -11,23 +11,23 @@
 //!
 //! Frames added with [`PlaneSlam::add_frame_with_velocity`] also carry the
 //! radar's Doppler ego velocity; it is integrated between keyframes
-//! ([`crate::doppler_integration`]) into a translation factor beside the
+//! ([`crate::frontend::doppler_integration`]) into a translation factor beside the
 //! odometry factor, which constrains what planes cannot: motion along a
 //! hallway.
 
-use crate::association::{AssociationParams, PlaneWithCentre, associate, normal_angle};
-use crate::doppler_integration::{
+use crate::backend::factor::{Factor, FactorKind, Values};
+use crate::backend::factor_graph::FactorGraph;
+use crate::backend::levenberg_marquardt::LevenbergMarquardt;
+use crate::backend::robust_kernel::RobustKernel;
+use crate::backend::solver::{GraphSolver, SolveError, SolveReport};
+use crate::frontend::association::{AssociationParams, PlaneWithCentre, associate, normal_angle};
+use crate::frontend::doppler_integration::{
     DopplerIntegrator, IntegrationError, IntegrationParams, VelocitySample,
 };
-use crate::factor::{Factor, FactorKind, Values};
-use crate::factor_graph::FactorGraph;
-use crate::graph_export::export_graph;
-use crate::levenberg_marquardt::LevenbergMarquardt;
-use crate::local_map::{LocalMap, VoxelPointMap};
-use crate::octree_local_map::OctreeLocalMap;
-use crate::plane_extraction::{RansacParams, extract_planes};
-use crate::robust_kernel::RobustKernel;
-use crate::solver::{GraphSolver, SolveError, SolveReport};
+use crate::frontend::local_map::{LocalMap, VoxelPointMap};
+use crate::frontend::octree_local_map::OctreeLocalMap;
+use crate::frontend::plane_extraction::{RansacParams, extract_planes};
+use crate::tools::graph_export::export_graph;
 use nalgebra::{Isometry3, Point3, Vector3};
 use radarflow_plugin_occupancy_mapper::SensorModel;
 use serde::Serialize;

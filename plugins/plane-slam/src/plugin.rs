@@ -12,13 +12,13 @@
 //! consecutive keyframes. The graph language has no optional inputs, hence
 //! two registered names over one implementation.
 
-use crate::association::AssociationParams;
-use crate::doppler_integration::{IntegrationParams, VelocitySample};
-use crate::input_log::InputLogWriter;
-use crate::levenberg_marquardt::LevenbergMarquardt;
-use crate::plane_extraction::RansacParams;
+use crate::backend::levenberg_marquardt::LevenbergMarquardt;
+use crate::backend::robust_kernel::RobustKernel;
+use crate::frontend::association::AssociationParams;
+use crate::frontend::doppler_integration::{IntegrationParams, VelocitySample};
+use crate::frontend::plane_extraction::RansacParams;
 use crate::plane_slam_system::{LocalMapKind, PlaneSlam, SlamParams};
-use crate::robust_kernel::RobustKernel;
+use crate::tools::input_log::InputLogWriter;
 use nalgebra::{Isometry3, Point3};
 use radarflow_core::kinds::pose_isometry::{isometry_of, pose_of};
 use radarflow_core::kinds::{DepthImage, PlaneSet, Pose, Velocity, VelocityQuality};

@@ -8,13 +8,13 @@
 
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use radarflow_plugin_noisy_odometry::drift_model::{DriftParams, DriftingOdometry};
-use radarflow_plugin_plane_slam::doppler_integration::VelocitySample;
-use radarflow_plugin_plane_slam::factor::{Factor, FactorKind, Values};
-use radarflow_plugin_plane_slam::factor_graph::FactorGraph;
-use radarflow_plugin_plane_slam::levenberg_marquardt::LevenbergMarquardt;
+use radarflow_plugin_plane_slam::backend::factor::{Factor, FactorKind, Values};
+use radarflow_plugin_plane_slam::backend::factor_graph::FactorGraph;
+use radarflow_plugin_plane_slam::backend::levenberg_marquardt::LevenbergMarquardt;
+use radarflow_plugin_plane_slam::backend::robust_kernel::RobustKernel;
+use radarflow_plugin_plane_slam::backend::solver::GraphSolver;
+use radarflow_plugin_plane_slam::frontend::doppler_integration::VelocitySample;
 use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
-use radarflow_plugin_plane_slam::robust_kernel::RobustKernel;
-use radarflow_plugin_plane_slam::solver::GraphSolver;
 use radarflow_plugin_trajectory_eval::trajectory_error::trajectory_errors;
 
 mod corridor_geometry;

@@ -5,11 +5,11 @@
 //! LM schedule, so the same iterations and final errors.
 
 use nalgebra::{DMatrix, DVector, Vector3, Vector6};
-use radarflow_plugin_plane_slam::factor::{Values, VarKey};
-use radarflow_plugin_plane_slam::factor_graph::FactorGraph;
-use radarflow_plugin_plane_slam::levenberg_marquardt::LevenbergMarquardt;
-use radarflow_plugin_plane_slam::lie::retract_pose;
-use radarflow_plugin_plane_slam::solver::{GraphSolver, SolveError, SolveReport};
+use radarflow_plugin_plane_slam::backend::factor::{Values, VarKey};
+use radarflow_plugin_plane_slam::backend::factor_graph::FactorGraph;
+use radarflow_plugin_plane_slam::backend::levenberg_marquardt::LevenbergMarquardt;
+use radarflow_plugin_plane_slam::backend::lie::retract_pose;
+use radarflow_plugin_plane_slam::backend::solver::{GraphSolver, SolveError, SolveReport};
 use std::time::Instant;
 
 /// The previous dense Levenberg-Marquardt, same settings as ours.

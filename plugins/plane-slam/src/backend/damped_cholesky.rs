@@ -10,7 +10,7 @@
 //! Cholesky did (profile of the `solve_exported` bench); a sparse
 //! factorisation was not tried (benches/README.md says why).
 
-use crate::normal_equations::NormalEquations;
+use crate::backend::normal_equations::NormalEquations;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
 use faer::{Conj, Mat, Par};
@@ -85,7 +85,7 @@ impl DampedCholesky {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::normal_equations::VariableLayout;
+    use crate::backend::normal_equations::VariableLayout;
 
     #[test]
     fn the_damped_step_solves_the_damped_system() {

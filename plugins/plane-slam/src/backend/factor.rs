@@ -1,5 +1,5 @@
 //! The factors of plane SLAM with their residuals and analytic Jacobians
-//! (tangent spaces: [`crate::lie`] for poses, [`crate::plane`] for planes).
+//! (tangent spaces: [`crate::backend::lie`] for poses, [`crate::backend::plane`] for planes).
 //!
 //! - [`FactorKind::PosePrior`]: fixes the gauge, `r = [R0^T (t - t0); Log(R0^T R)]`.
 //! - [`FactorKind::Odometry`]: between-factor on consecutive poses,
@@ -17,9 +17,9 @@
 //!   `r = L^T (Ri^T (tj - ti) - d)` with `L L^T` the information matrix
 //!   (the residual is whitened by the factor itself; its sigmas are 1).
 
-use crate::lie::{right_jacobian_inverse, skew, so3_log};
-use crate::plane::{Plane, right_matrix, s3_log, s3_log_with_jacobian};
-use crate::robust_kernel::RobustKernel;
+use crate::backend::lie::{right_jacobian_inverse, skew, so3_log};
+use crate::backend::plane::{Plane, right_matrix, s3_log, s3_log_with_jacobian};
+use crate::backend::robust_kernel::RobustKernel;
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Matrix3x4, Matrix4, Matrix4x3, SMatrix, SVector, Vector3,
     Vector4,
@@ -582,7 +582,7 @@ impl Factor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lie::retract_pose;
+    use crate::backend::lie::retract_pose;
     use nalgebra::{Point3, Translation3, UnitQuaternion, Vector6};
 
     fn pose(t: [f64; 3], r: [f64; 3]) -> Isometry3<f64> {

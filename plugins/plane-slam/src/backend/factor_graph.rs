@@ -1,6 +1,6 @@
 //! A factor graph: the factors over [`Values`], and its total robust error.
 
-use crate::factor::{Factor, Values, VarKey};
+use crate::backend::factor::{Factor, Values, VarKey};
 
 /// The factors of a problem (values are kept apart, so one graph can be
 /// solved from several starting points).

@@ -12,7 +12,7 @@
 //!   xi/|xi|, cos(|xi|/2))`, which is our `pi * Exp(delta)` with
 //!   `xi = 2 delta` (the same curve, the tangent scaled by two);
 //! - each factor kind is a residual written once, generic over the dual
-//!   number type, with the same formula as [`crate::factor`] (so the graph
+//!   number type, with the same formula as [`crate::backend::factor`] (so the graph
 //!   errors agree); sigmas become a diagonal `GaussianNoise`, kernels
 //!   factrs' `Huber` / `Cauchy` (same losses as ours).
 //!
@@ -21,11 +21,11 @@
 //! 1e-3, and stops with `FailedToStep` when `lambda` passes 1e5; then the
 //! last accepted values are kept (read through an observer).
 
-use crate::factor::{FactorKind, Values};
-use crate::factor_graph::FactorGraph;
-use crate::plane::Plane;
-use crate::robust_kernel::RobustKernel;
-use crate::solver::{GraphSolver, SolveError, SolveReport};
+use crate::backend::factor::{FactorKind, Values};
+use crate::backend::factor_graph::FactorGraph;
+use crate::backend::plane::Plane;
+use crate::backend::robust_kernel::RobustKernel;
+use crate::backend::solver::{GraphSolver, SolveError, SolveReport};
 use factrs::containers::{FactorBuilder, Graph, Values as FactrsValues};
 use factrs::linalg::{ForwardProp, Numeric, VectorX};
 use factrs::noise::GaussianNoise;
@@ -97,7 +97,7 @@ fn stack6<T: Numeric>(a: &Vector3<T>, b: &Vector3<T>) -> VectorX<T> {
 }
 
 /// `Log(conj(p) * m)` on S^3 with `p = pred / |pred|` and the sign of `m`
-/// aligned to `p` (the formula of [`crate::factor`]'s plane factor).
+/// aligned to `p` (the formula of [`crate::backend::factor`]'s plane factor).
 fn plane_error<T: Numeric>(pred: &Vector4<T>, measured: &Vector4<f64>) -> VectorX<T> {
     let p = pred / pred.norm();
     let m0 = measured.map(T::from);
@@ -608,8 +608,8 @@ impl GraphSolver for FactrsLevenbergMarquardt {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::factor::Factor;
-    use crate::levenberg_marquardt::LevenbergMarquardt;
+    use crate::backend::factor::Factor;
+    use crate::backend::levenberg_marquardt::LevenbergMarquardt;
     use nalgebra::UnitQuaternion;
 
     fn pose(x: f64, yaw: f64) -> Isometry3<f64> {

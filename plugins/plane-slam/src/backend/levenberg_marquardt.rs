@@ -4,8 +4,8 @@
 //!
 //! Per iteration: linearise every factor (analytic Jacobians, IRLS weights
 //! of the robust kernels) and assemble the normal equations block by block
-//! ([`crate::normal_equations`]), then try damped steps
-//! ([`crate::damped_cholesky`]), raising `lambda` tenfold
+//! ([`crate::backend::normal_equations`]), then try damped steps
+//! ([`crate::backend::damped_cholesky`]), raising `lambda` tenfold
 //! on a rejected step and lowering it tenfold on an accepted one (GTSAM's
 //! default schedule), until the relative decrease of the error falls below
 //! `relative_tolerance`.
@@ -20,12 +20,12 @@
 //! iterations from 166 to 119 in total at the same or a lower final error
 //! (benches/README.md). Set it to 1 for the plain LM.
 
-use crate::damped_cholesky::DampedCholesky;
-use crate::factor::{Values, VarKey};
-use crate::factor_graph::FactorGraph;
-use crate::lie::retract_pose;
-use crate::normal_equations::{NormalEquations, VariableLayout};
-use crate::solver::{GraphSolver, SolveError, SolveReport};
+use crate::backend::damped_cholesky::DampedCholesky;
+use crate::backend::factor::{Values, VarKey};
+use crate::backend::factor_graph::FactorGraph;
+use crate::backend::lie::retract_pose;
+use crate::backend::normal_equations::{NormalEquations, VariableLayout};
+use crate::backend::solver::{GraphSolver, SolveError, SolveReport};
 use nalgebra::{Vector3, Vector6};
 use std::time::Instant;
 
@@ -156,9 +156,9 @@ impl GraphSolver for LevenbergMarquardt {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::factor::{Factor, FactorKind};
-    use crate::plane::Plane;
-    use crate::robust_kernel::RobustKernel;
+    use crate::backend::factor::{Factor, FactorKind};
+    use crate::backend::plane::Plane;
+    use crate::backend::robust_kernel::RobustKernel;
     use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
     fn pose(x: f64, y: f64, yaw: f64) -> Isometry3<f64> {

@@ -4,10 +4,10 @@
 //! are touched, and only the lower triangle of `H` (what a Cholesky reads).
 //!
 //! The assembly knows nothing about factor kinds: a new kind only has to
-//! return its Jacobian blocks from [`crate::factor::Factor::linearize_into`].
+//! return its Jacobian blocks from [`crate::backend::factor::Factor::linearize_into`].
 
-use crate::factor::{FixedLinearized, JacobianBlock, MAX_RESIDUAL_ROWS, Values, VarKey};
-use crate::factor_graph::FactorGraph;
+use crate::backend::factor::{FixedLinearized, JacobianBlock, MAX_RESIDUAL_ROWS, Values, VarKey};
+use crate::backend::factor_graph::FactorGraph;
 use faer::Mat;
 use nalgebra::{SMatrix, SVector};
 
@@ -163,9 +163,9 @@ impl NormalEquations {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::factor::{Factor, FactorKind};
-    use crate::plane::Plane;
-    use crate::robust_kernel::RobustKernel;
+    use crate::backend::factor::{Factor, FactorKind};
+    use crate::backend::plane::Plane;
+    use crate::backend::robust_kernel::RobustKernel;
     use nalgebra::{DMatrix, DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 
     fn pose(x: f64, yaw: f64) -> Isometry3<f64> {

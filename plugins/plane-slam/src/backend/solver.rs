@@ -2,8 +2,8 @@
 //! so the optimiser behind it can be swapped (our Levenberg-Marquardt, or
 //! factrs' behind the `factrs` feature) without touching the front end.
 
-use crate::factor::{Values, VarKey};
-use crate::factor_graph::FactorGraph;
+use crate::backend::factor::{Values, VarKey};
+use crate::backend::factor_graph::FactorGraph;
 use serde::Serialize;
 
 /// What one solve did.

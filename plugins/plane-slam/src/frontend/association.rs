@@ -5,7 +5,7 @@
 //! is tested against all known planes; pairs are assigned greedily by that
 //! distance, each known plane at most once per submap; the rest are new.
 
-use crate::plane::Plane;
+use crate::backend::plane::Plane;
 use nalgebra::Vector3;
 
 /// Thresholds of the association.

@@ -1,6 +1,6 @@
 //! Integration of the radar's per-frame Doppler ego velocity into the
 //! translation between two keyframes, the measurement of a
-//! [`crate::factor::FactorKind::DopplerTranslation`] factor.
+//! [`crate::backend::factor::FactorKind::DopplerTranslation`] factor.
 //!
 //! Each frame brings its sensor-frame velocity `v_f` with covariance
 //! `S_f` (the `doppler-velocity` estimate) and the odometry's orientation

@@ -1,6 +1,6 @@
 //! The local submap the planes are extracted from, behind a small trait:
 //! the voxel point set here (the default) or the mapper library's
-//! occupancy octree ([`crate::octree_local_map::OctreeLocalMap`]).
+//! occupancy octree ([`crate::frontend::octree_local_map::OctreeLocalMap`]).
 
 use nalgebra::{Isometry3, Point3};
 use std::collections::HashMap;

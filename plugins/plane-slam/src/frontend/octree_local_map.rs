@@ -6,7 +6,7 @@
 //! through (a transient: noise, a ghost, a moving object) loses its
 //! occupancy, so it never reaches RANSAC.
 
-use crate::local_map::LocalMap;
+use crate::frontend::local_map::LocalMap;
 use nalgebra::{Isometry3, Point3};
 use radarflow_plugin_occupancy_mapper::{MapError, OccupancyMap, SensorModel, VoxelKey};
 

@@ -2,7 +2,7 @@
 //! repeated after removing each plane's inliers), each refitted by least
 //! squares on its inliers, with its centroid and extent.
 
-use crate::plane::Plane;
+use crate::backend::plane::Plane;
 use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
 use rand_chacha::ChaCha8Rng;
 use rand_core::{Rng, SeedableRng};

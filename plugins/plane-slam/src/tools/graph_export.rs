@@ -9,12 +9,12 @@
 //! variables, measurement, `sigmas` and `kernel` ({"kind": "huber", "k": 1.345}),
 //! plus `ours`: our solver's report on it.
 
-use crate::factor::Factor;
-use crate::factor::{FactorKind, Values};
-use crate::factor_graph::FactorGraph;
-use crate::plane::Plane;
-use crate::robust_kernel::RobustKernel;
-use crate::solver::SolveReport;
+use crate::backend::factor::Factor;
+use crate::backend::factor::{FactorKind, Values};
+use crate::backend::factor_graph::FactorGraph;
+use crate::backend::plane::Plane;
+use crate::backend::robust_kernel::RobustKernel;
+use crate::backend::solver::SolveReport;
 use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector4};
 use serde_json::{Value, json};
 

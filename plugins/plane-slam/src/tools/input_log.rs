@@ -13,7 +13,7 @@
 //! covariance (9 f64, row-major), then the point count (u32) and the points
 //! (x y z, f32: the depth image's own precision).
 
-use crate::doppler_integration::VelocitySample;
+use crate::frontend::doppler_integration::VelocitySample;
 use nalgebra::{Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};

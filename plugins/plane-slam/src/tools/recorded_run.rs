@@ -3,9 +3,9 @@
 //! by trajectory-eval into the same folder), matched frame by frame by
 //! stamp, and its replay through the SLAM system.
 
+use crate::plane_slam_system::{PlaneSlam, SlamParams};
+use crate::tools::input_log::{InputLog, read_input_log};
 use nalgebra::Isometry3;
-use radarflow_plugin_plane_slam::input_log::{InputLog, read_input_log};
-use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
 use radarflow_plugin_trajectory_eval::tum::read_tum;
 use std::path::Path;
 

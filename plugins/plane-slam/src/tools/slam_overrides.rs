@@ -6,7 +6,7 @@
 //! threshold (`robust_threshold` alone changes the current kernel's), `velocity_sigma_floor_x|y|z` for the three entries of
 //! `velocity_sigma_floor`. Values must be finite and not negative.
 
-use radarflow_plugin_plane_slam::plane_slam_system::{LocalMapKind, SlamParams};
+use crate::plane_slam_system::{LocalMapKind, SlamParams};
 
 /// Applies comma-separated `key=value` overrides (empty: none).
 pub fn apply(p: &mut SlamParams, list: &str) -> Result<(), String> {
@@ -39,7 +39,7 @@ pub fn set(p: &mut SlamParams, kv: &str) -> Result<(), String> {
             Err(format!("{k}: `{v}` must be above 0"))
         }
     };
-    use radarflow_plugin_plane_slam::robust_kernel::RobustKernel;
+    use crate::backend::robust_kernel::RobustKernel;
     match k {
         "submap_frames" => p.submap_frames = count(f)?,
         "voxel_size" => p.voxel_size = positive(f)?,
