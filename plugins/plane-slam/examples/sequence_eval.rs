@@ -8,9 +8,14 @@
 //!     [--frames N] [--odometry-seed S] [--out FILE.md] [--export GRAPHS.jsonl] SCENE:SEED...
 //!
 //! `--export` writes the factor graph of every update of the first sequence
-//! (for benches/gtsam_plane_slam.py). `PLANE_SLAM_SET="key=value,..."`
-//! overrides SLAM parameters (see `set`; `octree=1` builds the submaps in
-//! the occupancy octree).
+//! (for benches/gtsam_plane_slam.py).
+//!
+//! Environment: `PLANE_SLAM_SET="key=value,..."` overrides SLAM parameters
+//! (comma-separated; the keys and their checks are
+//! `radarflow_plugin_plane_slam::tools::slam_overrides`, e.g.
+//! `plane_sigma=0.02,huber=2`; `octree=1` builds the submaps in the
+//! occupancy octree). Unset or empty: the defaults. A bad list stops the
+//! example with exit status 2. Only this example reads it (docs/plane_slam.md).
 
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 use radarflow_plugin_lidar_depth::project;
