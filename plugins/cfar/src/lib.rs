@@ -50,24 +50,72 @@ pub fn first_peak_depth(
     }
 }
 
-fn config_from(params: &Params) -> Result<CfarConfig, String> {
-    let triple = |name: &str| -> Result<[usize; 3], String> {
-        let v = params.usize_list(name).map_err(|e| e.0)?;
-        <[usize; 3]>::try_from(v.as_slice())
-            .map_err(|_| format!("`{name}` needs 3 values (elevation, azimuth, range)"))
-    };
-    let mode = match params.str("mode").map_err(|e| e.0)? {
+/// Params of `cfar`.
+#[derive(Params)]
+pub struct CfarParams {
+    /// detector
+    #[param(default = "ca", choices = ["ca", "os"])]
+    mode: String,
+    /// guard half-widths (elevation, azimuth, range), bins
+    #[param(default = [1, 1, 2], range = 0..=64, check = three)]
+    guard: Vec<usize>,
+    /// training half-widths beyond the guard (elevation, azimuth, range), bins
+    #[param(default = [1, 2, 4], range = 0..=64, check = three)]
+    train: Vec<usize>,
+    /// design probability of false alarm
+    #[param(default = 1e-3, range = 1e-15..=0.5)]
+    pfa: f64,
+    /// range bins below this are not tested (near field)
+    #[param(default = 10, range = 0..=1e6)]
+    min_range_bin: usize,
+    /// OS mode: order statistic as a fraction of the training cells
+    #[param(default = 0.75, range = 1e-6..=1.0)]
+    os_rank: f64,
+    /// depth of beams without a detection, m
+    #[param(default = 10.0)]
+    empty_depth: f32,
+    /// threads per frame (0: all cores)
+    #[param(default = 0, range = 0..=256)]
+    threads: usize,
+}
+
+/// Ports of `cfar`.
+#[derive(Ports)]
+pub struct CfarPorts {
+    /// heat volume
+    #[input(schema = RadarVolume::schema(None, None, None))]
+    radar: Port,
+    /// first-peak depth image [elev, azim]
+    #[output(schema = DepthImage::schema(None, None))]
+    depth: Port,
+    /// every detection: x, y, z, intensity
+    #[output(schema = PointCloud::schema(None))]
+    detections: Port,
+}
+const IO: CfarPorts = CfarPorts::PORTS;
+
+/// A window's half-widths: one per axis.
+fn three(v: &[usize]) -> Result<(), String> {
+    if v.len() == 3 {
+        Ok(())
+    } else {
+        Err("needs 3 values (elevation, azimuth, range)".into())
+    }
+}
+
+fn config_from(p: &CfarParams) -> Result<CfarConfig, String> {
+    // `three` checked the lengths.
+    let triple = |v: &[usize]| [v[0], v[1], v[2]];
+    let mode = match p.mode.as_str() {
         "ca" => Mode::Ca,
-        "os" => Mode::Os {
-            rank: params.f64("os_rank").map_err(|e| e.0)?,
-        },
+        "os" => Mode::Os { rank: p.os_rank },
         m => return Err(format!("unknown mode `{m}`")),
     };
     Ok(CfarConfig {
-        guard: triple("guard")?,
-        train: triple("train")?,
-        pfa: params.f64("pfa").map_err(|e| e.0)?,
-        min_range_bin: params.usize("min_range_bin").map_err(|e| e.0)?,
+        guard: triple(&p.guard),
+        train: triple(&p.train),
+        pfa: p.pfa,
+        min_range_bin: p.min_range_bin,
         mode,
     })
 }
@@ -75,7 +123,7 @@ fn config_from(params: &Params) -> Result<CfarConfig, String> {
 /// Extent of the input volume's axis `name` (`elevation`, `azimuth`,
 /// `range`), when the producer's schema fixes it.
 fn input_dim(inputs: &PortSchemas, name: &str) -> Option<usize> {
-    let t = inputs.get("radar")?.tensor(name)?;
+    let t = inputs.get(IO.radar.name())?.tensor(name)?;
     t.shape.concrete().and_then(|s| s.first().copied())
 }
 
@@ -90,72 +138,57 @@ fn check_range_bins(min_range_bin: usize, range_bins: usize) -> Result<(), Strin
     Ok(())
 }
 
-/// Every param check of the node, against its input schemas where they fix
-/// the volume's size: the one function both `output_schemas` (what
-/// `radarflow check` runs) and `new` (what `run` runs) call, so that check
-/// refuses all that run would.
-fn validate(params: &Params, inputs: &PortSchemas) -> Result<Cfar, String> {
-    let cfar = Cfar::new(config_from(params)?)?;
+/// The checks of the params together and against the input schemas where
+/// they fix the volume's size: both `output_schemas` (what `radarflow
+/// check` runs) and `new` (what `run` runs) call it, so that check refuses
+/// all that run would.
+fn validate(p: &CfarParams, inputs: &PortSchemas) -> Result<Cfar, String> {
+    let cfar = Cfar::new(config_from(p)?)?;
     if let Some(nr) = input_dim(inputs, "range") {
         check_range_bins(cfar.config().min_range_bin, nr)?;
     }
-    params.usize("threads").map_err(|e| e.0)?;
-    params.f32("empty_depth").map_err(|e| e.0)?;
     Ok(cfar)
 }
 
-fn int_list(v: &[i64]) -> ParamValue {
-    ParamValue::List(v.iter().map(|&x| ParamValue::Int(x)).collect())
-}
-
-impl Plugin for CfarNode {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new("cfar", "CA-/OS-CFAR over the heat volume: detections and a first-peak depth image.")
-            .version(env!("CARGO_PKG_VERSION"))
-            .doc("Input `radar` (radar-volume). CA mode: 3D cell averaging, training cells = the box of \
+impl Stage for CfarNode {
+    const NAME: &'static str = "cfar";
+    const SUMMARY: &'static str =
+        "CA-/OS-CFAR over the heat volume: detections and a first-peak depth image.";
+    const DOC: &'static str = "Input `radar` (radar-volume). CA mode: 3D cell averaging, training cells = the box of \
                   half-widths `guard + train` minus the box of half-widths `guard` (both clipped at the \
                   borders, no azimuth wrap, N counted per cell), alpha = N (pfa^(-1/N) - 1), detect if \
                   intensity > alpha * mean(training); sums from a summed-volume table. OS mode: along range \
                   only, noise = the ceil(os_rank * N)-th smallest of the range training cells. Range bins \
                   below `min_range_bin` are not tested. Outputs `detections` (x, y, z, intensity, cascade \
                   frame) and `depth`: range of the first detection along each beam, valid = 1 there, \
-                  `empty_depth` elsewhere (the schema of `lidar-depth`'s label).")
-            .param(ParamSpec::optional("mode", ParamKind::String, ParamValue::String("ca".into()), "detector").with_choices(&["ca", "os"]))
-            .param(ParamSpec::optional("guard", ParamKind::IntList, int_list(&[1, 1, 2]), "guard half-widths (elevation, azimuth, range), bins").with_range(0.0, 64.0))
-            .param(ParamSpec::optional("train", ParamKind::IntList, int_list(&[1, 2, 4]), "training half-widths beyond the guard (elevation, azimuth, range), bins").with_range(0.0, 64.0))
-            .param(ParamSpec::optional("pfa", ParamKind::Float, ParamValue::Float(1e-3), "design probability of false alarm").with_range(1e-15, 0.5))
-            .param(ParamSpec::optional("min_range_bin", ParamKind::Int, ParamValue::Int(10), "range bins below this are not tested (near field)").with_range(0.0, 1e6))
-            .param(ParamSpec::optional("os_rank", ParamKind::Float, ParamValue::Float(0.75), "OS mode: order statistic as a fraction of the training cells").with_range(1e-6, 1.0))
-            .param(ParamSpec::optional("empty_depth", ParamKind::Float, ParamValue::Float(10.0), "depth of beams without a detection, m"))
-            .param(ParamSpec::optional("threads", ParamKind::Int, ParamValue::Int(0), "threads per frame (0: all cores)").with_range(0.0, 256.0))
-            .input(PortSpec::new("radar", RadarVolume::schema(None, None, None), "heat volume"))
-            .output(PortSpec::new("depth", DepthImage::schema(None, None), "first-peak depth image [elev, azim]"))
-            .output(PortSpec::new("detections", PointCloud::schema(None), "every detection: x, y, z, intensity"))
-    }
+                  `empty_depth` elsewhere (the schema of `lidar-depth`'s label).";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = CfarParams;
+    type Ports = CfarPorts;
 
-    fn output_schemas(params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
+    fn output_schemas(params: &CfarParams, inputs: &PortSchemas) -> Result<PortSchemas, String> {
         validate(params, inputs)?;
         let dim = |name: &str| input_dim(inputs, name);
         let (e, a, r) = (dim("elevation"), dim("azimuth"), dim("range"));
         // Room for every cell; a volume of unknown size gets the cascade's
         // full 32 x 128 x 128.
         let max = e.unwrap_or(32) * a.unwrap_or(128) * r.unwrap_or(128);
-        Ok(PortSchemas::from([
-            ("depth".to_string(), DepthImage::schema(e, a)),
-            ("detections".to_string(), PointCloud::schema(Some(max))),
+        Ok(schemas([
+            (IO.depth, DepthImage::schema(e, a)),
+            (IO.detections, PointCloud::schema(Some(max))),
         ]))
     }
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let cfar = validate(params, &ctx.input_schemas).map_err(PluginError::new)?;
-        let threads = match params.usize("threads")? {
+    fn new(params: CfarParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let cfar = validate(&params, &ctx.input_schemas).map_err(PluginError::new)?;
+        let threads = match params.threads {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,
         };
         Ok(CfarNode {
             cfar,
             threads,
-            empty: params.f32("empty_depth")?,
+            empty: params.empty_depth,
             hits: Vec::new(),
             depth: Vec::new(),
             valid: Vec::new(),
@@ -163,7 +196,7 @@ impl Plugin for CfarNode {
     }
 
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let radar = inputs.require("radar")?;
+        let radar = inputs.require(IO.radar)?;
         let vol = RadarVolume::view(radar)?;
         let dims = vol.dims();
         let (ne, na, _) = dims;
@@ -184,7 +217,7 @@ impl Plugin for CfarNode {
         );
         let mut out = DepthImage::lend(
             outputs,
-            "depth",
+            IO.depth,
             *radar.header(),
             vol.azimuth(),
             vol.elevation(),
@@ -195,10 +228,10 @@ impl Plugin for CfarNode {
         out.tensor_mut::<u8>("valid")?
             .data_mut()
             .copy_from_slice(&self.valid);
-        outputs.send("depth", out)?;
+        outputs.send(IO.depth, out)?;
 
         let n = self.hits.len();
-        let mut out = outputs.lend_shaped("detections", &[&[n, 4]])?;
+        let mut out = outputs.lend_shaped(IO.detections, &[&[n, 4]])?;
         *out.header_mut() = *radar.header();
         let nr = dims.2;
         let mut pts = out.tensor_mut::<f32>("points")?;
@@ -213,7 +246,7 @@ impl Plugin for CfarNode {
                 vol.intensity(e, a, r),
             ]);
         }
-        outputs.send("detections", out)?;
+        outputs.send(IO.detections, out)?;
         Ok(Flow::Continue)
     }
 }
@@ -221,6 +254,7 @@ impl Plugin for CfarNode {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use radarflow_core::stage::ParamSet;
 
     #[test]
     fn the_first_hit_of_each_beam_gives_its_depth() {
@@ -232,6 +266,10 @@ mod tests {
         first_peak_depth(&hits, (1, 3, 4), &range, 10.0, &mut d, &mut v);
         assert_eq!(d, [1.0, 10.0, 1.5]);
         assert_eq!(v, [1, 0, 1]);
+    }
+
+    fn int_list(v: &[i64]) -> ParamValue {
+        ParamValue::List(v.iter().map(|&x| ParamValue::Int(x)).collect())
     }
 
     fn defaults() -> Params {
@@ -250,11 +288,11 @@ mod tests {
         let mut p = defaults();
         p.insert("min_range_bin", ParamValue::Int(100_000));
         let inputs = PortSchemas::from([(
-            "radar".to_string(),
+            IO.radar.name().to_string(),
             RadarVolume::schema(Some(4), Some(8), Some(128)),
         )]);
         let want = "param `min_range_bin` = 100000 leaves no range bin to test: the input volume has 128 range bins";
-        let e = CfarNode::output_schemas(&p, &inputs).unwrap_err();
+        let e = <CfarNode as Plugin>::output_schemas(&p, &inputs).unwrap_err();
         assert!(e.contains(want), "{e}");
         let ctx = NodeContext {
             node_id: "cfar".into(),
@@ -262,16 +300,18 @@ mod tests {
             input_schemas: inputs.clone(),
             output_schemas: PortSchemas::new(),
         };
-        let e = CfarNode::new(&p, &ctx).err().expect("refused");
+        let e = <CfarNode as Plugin>::new(&p, &ctx).err().expect("refused");
         assert!(e.to_string().contains(want), "{e}");
         // The last bin is still a bin to test; an open range axis is left
         // to the first frame.
         p.insert("min_range_bin", ParamValue::Int(127));
-        assert!(CfarNode::output_schemas(&p, &inputs).is_ok());
+        assert!(<CfarNode as Plugin>::output_schemas(&p, &inputs).is_ok());
         p.insert("min_range_bin", ParamValue::Int(100_000));
-        let open =
-            PortSchemas::from([("radar".to_string(), RadarVolume::schema(None, None, None))]);
-        assert!(CfarNode::output_schemas(&p, &open).is_ok());
+        let open = PortSchemas::from([(
+            IO.radar.name().to_string(),
+            RadarVolume::schema(None, None, None),
+        )]);
+        assert!(<CfarNode as Plugin>::output_schemas(&p, &open).is_ok());
         assert_eq!(
             check_range_bins(128, 128).unwrap_err(),
             "param `min_range_bin` = 128 leaves no range bin to test: the input volume has 128 range bins (use 0..128)"
@@ -286,10 +326,11 @@ mod tests {
                 p.insert(&s.name, d);
             }
         }
-        assert_eq!(config_from(&p).unwrap(), CfarConfig::default());
+        let config = |p: &Params| config_from(&CfarParams::from_params(p).map_err(|e| e.0)?);
+        assert_eq!(config(&p).unwrap(), CfarConfig::default());
         p.insert("mode", ParamValue::String("os".into()));
-        assert_eq!(config_from(&p).unwrap().mode, Mode::Os { rank: 0.75 });
+        assert_eq!(config(&p).unwrap().mode, Mode::Os { rank: 0.75 });
         p.insert("guard", int_list(&[1, 1]));
-        assert!(config_from(&p).unwrap_err().contains("3 values"));
+        assert!(config(&p).unwrap_err().contains("3 values"));
     }
 }

@@ -82,50 +82,68 @@ pub fn project(
     }
 }
 
-impl Plugin for LidarDepth {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new("lidar-depth", "LiDAR into the radar's cylindrical depth image (the label).")
-            .version(env!("CARGO_PKG_VERSION"))
-            .doc("Inputs: `lidar` (point cloud in the radar frame, e.g. the coloradar source's) and `radar` \
+/// Params of `lidar-depth`.
+#[derive(Params)]
+pub struct LidarDepthParams {
+    /// depth of pixels without a point, m
+    #[param(default = 10.0)]
+    empty_depth: f32,
+}
+
+/// Ports of `lidar-depth`.
+#[derive(Ports)]
+pub struct LidarDepthPorts {
+    /// scan in the radar frame
+    #[input(schema = PointCloud::schema(None))]
+    lidar: Port,
+    /// volume whose bins define the image
+    #[input(schema = RadarVolume::schema(None, None, None))]
+    radar: Port,
+    /// depth image [elev, azim]
+    #[output(schema = DepthImage::schema(None, None))]
+    depth: Port,
+}
+const IO: LidarDepthPorts = LidarDepthPorts::PORTS;
+
+impl Stage for LidarDepth {
+    const NAME: &'static str = "lidar-depth";
+    const SUMMARY: &'static str = "LiDAR into the radar's cylindrical depth image (the label).";
+    const DOC: &'static str = "Inputs: `lidar` (point cloud in the radar frame, e.g. the coloradar source's) and `radar` \
                   (for its angle tables and range bins). Output `depth`: nearest range per (elevation, azimuth) \
                   bin, `empty_depth` where no point fell, `valid` = depth < last range bin centre. \
-                  Points outside the tables' angular span are ignored.")
-            .param(ParamSpec::optional("empty_depth", ParamKind::Float, ParamValue::Float(10.0), "depth of pixels without a point, m"))
-            .input(PortSpec::new("lidar", PointCloud::schema(None), "scan in the radar frame"))
-            .input(PortSpec::new("radar", RadarVolume::schema(None, None, None), "volume whose bins define the image"))
-            .output(PortSpec::new("depth", DepthImage::schema(None, None), "depth image [elev, azim]"))
-    }
+                  Points outside the tables' angular span are ignored.";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = LidarDepthParams;
+    type Ports = LidarDepthPorts;
 
-    fn output_schemas(params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        // The param check `new` runs, so `radarflow check` refuses it too.
-        params.f32("empty_depth").map_err(|e| e.0)?;
+    fn output_schemas(_: &LidarDepthParams, inputs: &PortSchemas) -> Result<PortSchemas, String> {
         let dim = |name: &str| -> Option<usize> {
-            let t = inputs.get("radar")?.tensor(name)?;
+            let t = inputs.get(IO.radar.name())?.tensor(name)?;
             t.shape.concrete().and_then(|s| s.first().copied())
         };
-        Ok(PortSchemas::from([(
-            "depth".to_string(),
+        Ok(schemas([(
+            IO.depth,
             DepthImage::schema(dim("elevation"), dim("azimuth")),
         )]))
     }
 
-    fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
+    fn new(params: LidarDepthParams, _ctx: &NodeContext) -> Result<Self, PluginError> {
         Ok(LidarDepth {
-            empty: params.f32("empty_depth")?,
+            empty: params.empty_depth,
             mask: Vec::new(),
         })
     }
 
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let radar = inputs.require("radar")?;
-        let lidar = inputs.require("lidar")?;
+        let radar = inputs.require(IO.radar)?;
+        let lidar = inputs.require(IO.lidar)?;
         let vol = RadarVolume::view(radar)?;
         let cloud = PointCloud::view(lidar)?;
         let (ne, na, _) = vol.dims();
         let r_max = vol.range().last().copied().unwrap_or(0.0);
         let mut out = DepthImage::lend(
             outputs,
-            "depth",
+            IO.depth,
             *radar.header(),
             vol.azimuth(),
             vol.elevation(),
@@ -145,7 +163,7 @@ impl Plugin for LidarDepth {
         out.tensor_mut::<u8>("valid")?
             .data_mut()
             .copy_from_slice(&self.mask);
-        outputs.send("depth", out)?;
+        outputs.send(IO.depth, out)?;
         Ok(Flow::Continue)
     }
 }
