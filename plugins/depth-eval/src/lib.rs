@@ -375,28 +375,52 @@ pub struct DepthEval {
     frames: Vec<FrameEval>,
 }
 
-impl Plugin for DepthEval {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new("depth-eval", "Depth errors (monodepth2), coverage and mask F-score against the label; JSON + Markdown.")
-            .version(env!("CARGO_PKG_VERSION"))
-            .doc("Inputs `estimate` and `label` (depth images of one size, synchronised by sequence). Per frame \
+/// Params of `depth-eval`.
+#[derive(Params)]
+pub struct DepthEvalParams {
+    /// JSON file (relative to the graph file)
+    #[param(default = "depth_eval.json")]
+    output: String,
+    /// Markdown table file; empty: none
+    #[param(default = "")]
+    table: String,
+    /// method name of the table row
+    #[param(default = "estimate")]
+    method: String,
+    /// sequence name of the table row
+    #[param(default = "sequence")]
+    sequence: String,
+}
+
+/// Ports of `depth-eval`.
+#[derive(Ports)]
+pub struct DepthEvalPorts {
+    /// estimated depth
+    #[input(schema = DepthImage::schema(None, None))]
+    estimate: Port,
+    /// label depth, valid = in range
+    #[input(schema = DepthImage::schema(None, None))]
+    label: Port,
+}
+const IO: DepthEvalPorts = DepthEvalPorts::PORTS;
+
+impl Stage for DepthEval {
+    const NAME: &'static str = "depth-eval";
+    const SUMMARY: &'static str =
+        "Depth errors (monodepth2), coverage and mask F-score against the label; JSON + Markdown.";
+    const DOC: &'static str = "Inputs `estimate` and `label` (depth images of one size, synchronised by sequence). Per frame \
                   AbsRel, SqRel, RMSE, RMSE_log and delta<1.25^k over pixels valid in both, coverage = fraction \
                   of valid label pixels the estimate covers, and the estimate's mask scored against the label's \
                   (precision, recall, F-score). Per sequence: mean over frames of the per-frame errors (as \
                   monodepth2), mask scores over pooled pixels. On stop writes `output` (JSON; rows of other \
-                  methods/sequences already there are kept) and `table` (Markdown, method x sequence).")
-            .param(ParamSpec::optional("output", ParamKind::String, ParamValue::String("depth_eval.json".into()), "JSON file (relative to the graph file)"))
-            .param(ParamSpec::optional("table", ParamKind::String, ParamValue::String(String::new()), "Markdown table file; empty: none"))
-            .param(ParamSpec::optional("method", ParamKind::String, ParamValue::String("estimate".into()), "method name of the table row"))
-            .param(ParamSpec::optional("sequence", ParamKind::String, ParamValue::String("sequence".into()), "sequence name of the table row"))
-            .input(PortSpec::new("estimate", DepthImage::schema(None, None), "estimated depth"))
-            .input(PortSpec::new("label", DepthImage::schema(None, None), "label depth, valid = in range"))
-    }
+                  methods/sequences already there are kept) and `table` (Markdown, method x sequence).";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = DepthEvalParams;
+    type Ports = DepthEvalPorts;
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let table = params.str("table")?;
-        let output = ctx.resolve_path(params.str("output")?);
-        let table = (!table.is_empty()).then(|| ctx.resolve_path(table));
+    fn new(params: DepthEvalParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let output = ctx.resolve_path(&params.output);
+        let table = (!params.table.is_empty()).then(|| ctx.resolve_path(&params.table));
         // Checked now, not after the whole stream: an unwritable output would lose the run.
         radarflow_core::results_file::check_writable(&output)
             .map_err(|e| PluginError::new(format!("param `output`: {e}")))?;
@@ -407,16 +431,16 @@ impl Plugin for DepthEval {
             id: ctx.node_id.clone(),
             output,
             table,
-            method: params.str("method")?.to_string(),
-            sequence: params.str("sequence")?.to_string(),
+            method: params.method,
+            sequence: params.sequence,
             frames: Vec::new(),
         })
     }
 
     fn process(&mut self, inputs: &Inputs, _outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let est_msg = inputs.require("estimate")?;
+        let est_msg = inputs.require(IO.estimate)?;
         let est = DepthImage::view(est_msg)?;
-        let label = DepthImage::view(inputs.require("label")?)?;
+        let label = DepthImage::view(inputs.require(IO.label)?)?;
         if est.dims() != label.dims() {
             return Err(PluginError::new(format!(
                 "estimate {:?} and label {:?} differ in size",
@@ -553,7 +577,7 @@ mod tests {
     }
 
     fn new_error(output: &str, table: &str) -> String {
-        DepthEval::new(&eval_params(output, table), &NodeContext::default())
+        <DepthEval as Plugin>::new(&eval_params(output, table), &NodeContext::default())
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default()
