@@ -19,13 +19,8 @@ pub struct VelocityEval {
     frames: Vec<FrameRecord>,
 }
 
-fn optional_path(
-    params: &Params,
-    name: &str,
-    ctx: &NodeContext,
-) -> Result<Option<PathBuf>, PluginError> {
-    let p = params.str(name)?;
-    Ok((!p.is_empty()).then(|| ctx.resolve_path(p)))
+fn optional_path(p: &str, ctx: &NodeContext) -> Option<PathBuf> {
+    (!p.is_empty()).then(|| ctx.resolve_path(p))
 }
 
 fn prepare(path: &Path) -> Result<(), PluginError> {
@@ -43,32 +38,55 @@ impl VelocityEval {
     }
 }
 
-impl Plugin for VelocityEval {
-    fn descriptor() -> PluginDescriptor {
-        let s = |x: &str| ParamValue::String(x.into());
-        PluginDescriptor::new("velocity-eval", "RMSE per axis of a velocity estimate against ground truth, and a plot.")
-            .version(env!("CARGO_PKG_VERSION"))
-            .doc(
-                "Pairs `estimate` with `truth` (same sequence), both `velocity` messages in the same frame. On stop \
+/// Params of `velocity-eval`.
+#[derive(Params)]
+pub struct VelocityEvalParams {
+    /// JSON file
+    output: String,
+    /// Markdown file
+    #[param(default = "")]
+    table: String,
+    /// PNG file
+    #[param(default = "")]
+    plot: String,
+    /// row label: method
+    #[param(default = "estimate")]
+    method: String,
+    /// row label: sequence
+    #[param(default = "sequence")]
+    sequence: String,
+}
+
+/// Ports of `velocity-eval`.
+#[derive(Ports)]
+pub struct VelocityEvalPorts {
+    /// estimated velocity
+    #[input(schema = Velocity::schema())]
+    estimate: Port,
+    /// ground-truth velocity, same frame
+    #[input(schema = Velocity::schema())]
+    truth: Port,
+}
+const IO: VelocityEvalPorts = VelocityEvalPorts::PORTS;
+
+impl Stage for VelocityEval {
+    const NAME: &'static str = "velocity-eval";
+    const SUMMARY: &'static str =
+        "RMSE per axis of a velocity estimate against ground truth, and a plot.";
+    const DOC: &'static str = "Pairs `estimate` with `truth` (same sequence), both `velocity` messages in the same frame. On stop \
                  writes `output` (JSON: RMSE of vx, vy, vz and the mean error norm over usable frames, the same \
                  over all frames with flagged estimates as zero, frame counts; rows of other method/sequence \
                  pairs already in the file are kept), `table` (Markdown in the shape of the thesis' Table 6.1) \
                  and `plot` (PNG: three panels vx, vy, vz over time, truth black, estimate red, flagged frames \
-                 blue at the bottom). Empty `table` or `plot`: not written.",
-            )
-            .param(ParamSpec::required("output", ParamKind::String, "JSON file"))
-            .param(ParamSpec::optional("table", ParamKind::String, s(""), "Markdown file"))
-            .param(ParamSpec::optional("plot", ParamKind::String, s(""), "PNG file"))
-            .param(ParamSpec::optional("method", ParamKind::String, s("estimate"), "row label: method"))
-            .param(ParamSpec::optional("sequence", ParamKind::String, s("sequence"), "row label: sequence"))
-            .input(PortSpec::new("estimate", Velocity::schema(), "estimated velocity"))
-            .input(PortSpec::new("truth", Velocity::schema(), "ground-truth velocity, same frame"))
-    }
+                 blue at the bottom). Empty `table` or `plot`: not written.";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = VelocityEvalParams;
+    type Ports = VelocityEvalPorts;
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let output = ctx.resolve_path(params.str("output")?);
-        let table = optional_path(params, "table", ctx)?;
-        let plot = optional_path(params, "plot", ctx)?;
+    fn new(params: VelocityEvalParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let output = ctx.resolve_path(&params.output);
+        let table = optional_path(&params.table, ctx);
+        let plot = optional_path(&params.plot, ctx);
         // Checked now, not after the whole stream: an unwritable output would lose the run.
         radarflow_core::results_file::check_writable(&output)
             .map_err(|e| PluginError::new(format!("param `output`: {e}")))?;
@@ -82,17 +100,17 @@ impl Plugin for VelocityEval {
             output,
             table,
             plot,
-            method: params.str("method")?.to_string(),
-            sequence: params.str("sequence")?.to_string(),
+            method: params.method,
+            sequence: params.sequence,
             first_stamp: None,
             frames: Vec::new(),
         })
     }
 
     fn process(&mut self, inputs: &Inputs, _outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let est_msg = inputs.require("estimate")?;
+        let est_msg = inputs.require(IO.estimate)?;
         let estimate = Velocity::read(est_msg)?;
-        let truth = Velocity::read(inputs.require("truth")?)?;
+        let truth = Velocity::read(inputs.require(IO.truth)?)?;
         let stamp = est_msg.header().stamp_ns;
         let t0 = *self.first_stamp.get_or_insert(stamp);
         let time = stamp.saturating_sub(t0) as f64 * 1e-9;
@@ -144,7 +162,7 @@ mod tests {
             .with("plot", s(plot))
             .with("method", s("m"))
             .with("sequence", s("s"));
-        VelocityEval::new(&params, &NodeContext::default())
+        <VelocityEval as Plugin>::new(&params, &NodeContext::default())
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default()

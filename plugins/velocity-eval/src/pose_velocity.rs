@@ -68,21 +68,31 @@ fn difference(a: &Stamped, b: &Stamped, at: &Stamped) -> Result<[f64; 3], Plugin
     Ok(rotate_inverse(q, world))
 }
 
-impl Plugin for PoseVelocity {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new("pose-velocity", "Sensor-frame velocity from consecutive poses (central difference).")
-            .version(env!("CARGO_PKG_VERSION"))
-            .doc(
-                "Input `pose` (T_world<-sensor, e.g. the coloradar source's). Output `velocity`: the sensor's \
+/// Ports of `pose-velocity`.
+#[derive(Ports)]
+pub struct PoseVelocityPorts {
+    /// T_world<-sensor
+    #[input(schema = Pose::schema())]
+    pose: Port,
+    /// velocity in the sensor frame
+    #[output(schema = Velocity::schema())]
+    velocity: Port,
+}
+const IO: PoseVelocityPorts = PoseVelocityPorts::PORTS;
+
+impl Stage for PoseVelocity {
+    const NAME: &'static str = "pose-velocity";
+    const SUMMARY: &'static str =
+        "Sensor-frame velocity from consecutive poses (central difference).";
+    const DOC: &'static str = "Input `pose` (T_world<-sensor, e.g. the coloradar source's). Output `velocity`: the sensor's \
                  velocity in its own frame, R_k^T (p_{k+1} - p_{k-1}) / (t_{k+1} - t_{k-1}) (forward difference \
                  on the first frame), published when the next pose arrives with the header of pose k; the \
-                 last pose gets none. Covariance zero, quality Good.",
-            )
-            .input(PortSpec::new("pose", Pose::schema(), "T_world<-sensor"))
-            .output(PortSpec::new("velocity", Velocity::schema(), "velocity in the sensor frame"))
-    }
+                 last pose gets none. Covariance zero, quality Good.";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = ();
+    type Ports = PoseVelocityPorts;
 
-    fn new(_params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
+    fn new(_params: (), _ctx: &NodeContext) -> Result<Self, PluginError> {
         Ok(PoseVelocity {
             prev: None,
             cur: None,
@@ -90,7 +100,7 @@ impl Plugin for PoseVelocity {
     }
 
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let msg = inputs.require("pose")?;
+        let msg = inputs.require(IO.pose)?;
         let next = Stamped {
             pose: Pose::read(msg)?,
             header: *msg.header(),
@@ -98,7 +108,7 @@ impl Plugin for PoseVelocity {
         if let Some(cur) = self.cur {
             let before = self.prev.unwrap_or(cur);
             let v = difference(&before, &next, &cur)?;
-            let mut out = outputs.lend("velocity")?;
+            let mut out = outputs.lend(IO.velocity)?;
             *out.header_mut() = cur.header;
             out.tensor_mut::<f64>("velocity")?
                 .data_mut()
@@ -107,7 +117,7 @@ impl Plugin for PoseVelocity {
             out.tensor_mut::<u32>("quality")?
                 .data_mut()
                 .copy_from_slice(&[0, 0]);
-            outputs.send("velocity", out)?;
+            outputs.send(IO.velocity, out)?;
         }
         self.prev = self.cur;
         self.cur = Some(next);
