@@ -22,124 +22,109 @@ pub struct NoisyOdometry {
     odometry: DriftingOdometry,
 }
 
-/// The drift model's params, checked: the one function both
-/// `output_schemas` (`radarflow check`) and `new` (`run`) call.
-fn drift_params(params: &Params) -> Result<DriftParams, PluginError> {
-    let noise = |name: &str| -> Result<f64, PluginError> {
-        let v = params.f64(name)?;
-        if v < 0.0 {
-            return Err(PluginError::new(format!(
-                "param `{name}` must be >= 0, found {v}"
-            )));
-        }
-        Ok(v)
-    };
-    Ok(DriftParams {
-        scale_bias: params.f64("scale_bias")?,
-        yaw_bias_per_metre: params.f64("yaw_bias_per_metre")?,
-        rotation_scale_bias: params.f64("rotation_scale_bias")?,
-        bias_random_walk: noise("bias_random_walk")?,
-        translation_noise: noise("translation_noise")?,
-        rotation_noise: noise("rotation_noise")?,
-        seed: params.int("seed")? as u64,
-    })
+/// Params of `noisy-odometry`; the defaults are [`DriftParams::default`]'s.
+#[derive(Params)]
+pub struct NoisyOdometryParams {
+    /// seed of the noise
+    #[param(default = 0, range = 0..=9e15)]
+    seed: u64,
+    /// translation scale error, m per m
+    #[param(default = DriftParams::default().scale_bias, range = -1e3..=1e3)]
+    scale_bias: f64,
+    /// initial heading drift, rad per m travelled
+    #[param(default = DriftParams::default().yaw_bias_per_metre, range = -1e3..=1e3)]
+    yaw_bias_per_metre: f64,
+    /// rotation scale error, rad per rad
+    #[param(default = DriftParams::default().rotation_scale_bias, range = -1e3..=1e3)]
+    rotation_scale_bias: f64,
+    /// heading-bias random walk, rad/m per sqrt(m)
+    #[param(default = DriftParams::default().bias_random_walk, range = -1e3..=1e3, check = non_negative)]
+    bias_random_walk: f64,
+    /// white translation noise per step and axis, m
+    #[param(default = DriftParams::default().translation_noise, range = -1e3..=1e3, check = non_negative)]
+    translation_noise: f64,
+    /// white rotation noise per step and axis, rad
+    #[param(default = DriftParams::default().rotation_noise, range = -1e3..=1e3, check = non_negative)]
+    rotation_noise: f64,
 }
 
-fn float(name: &str, default: f64, doc: &str) -> ParamSpec {
-    ParamSpec::optional(name, ParamKind::Float, ParamValue::Float(default), doc)
-        .with_range(-1e3, 1e3)
+/// A noise level: a standard deviation, so not negative.
+fn non_negative(v: &f64) -> Result<(), String> {
+    if *v < 0.0 {
+        return Err("must be >= 0".into());
+    }
+    Ok(())
 }
 
-impl Plugin for NoisyOdometry {
-    fn descriptor() -> PluginDescriptor {
-        let d = DriftParams::default();
-        PluginDescriptor::new(
-            "noisy-odometry",
-            "Odometry from ground-truth poses with configurable drift and noise (seeded).",
-        )
-        .version(env!("CARGO_PKG_VERSION"))
-        .doc(
-            "Per input pose: the true relative motion since the previous pose, translation scaled \
+/// Ports of `noisy-odometry`.
+#[derive(Ports)]
+pub struct NoisyOdometryPorts {
+    /// ground-truth T_world<-body
+    #[input(schema = Pose::schema())]
+    truth: Port,
+    /// odometry T_odom<-body (starts at the first true pose)
+    #[output(schema = Pose::schema())]
+    pose: Port,
+}
+const IO: NoisyOdometryPorts = NoisyOdometryPorts::PORTS;
+
+impl Stage for NoisyOdometry {
+    const NAME: &'static str = "noisy-odometry";
+    const SUMMARY: &'static str =
+        "Odometry from ground-truth poses with configurable drift and noise (seeded).";
+    const DOC: &'static str = "Per input pose: the true relative motion since the previous pose, translation scaled \
              by (1 + scale_bias) plus white noise, rotation angle scaled by \
              (1 + rotation_scale_bias), an extra heading rotation of yaw_bias * distance (the \
              heading bias starts at yaw_bias_per_metre and random-walks with bias_random_walk \
              per sqrt(m)) and white rotation noise; then integrated from the first true pose. \
-             Replace this node by any real odometry source with a `pose` output.",
-        )
-        .param(
-            ParamSpec::optional(
-                "seed",
-                ParamKind::Int,
-                ParamValue::Int(0),
-                "seed of the noise",
-            )
-            .with_range(0.0, 9e15),
-        )
-        .param(float(
-            "scale_bias",
-            d.scale_bias,
-            "translation scale error, m per m",
-        ))
-        .param(float(
-            "yaw_bias_per_metre",
-            d.yaw_bias_per_metre,
-            "initial heading drift, rad per m travelled",
-        ))
-        .param(float(
-            "rotation_scale_bias",
-            d.rotation_scale_bias,
-            "rotation scale error, rad per rad",
-        ))
-        .param(float(
-            "bias_random_walk",
-            d.bias_random_walk,
-            "heading-bias random walk, rad/m per sqrt(m)",
-        ))
-        .param(float(
-            "translation_noise",
-            d.translation_noise,
-            "white translation noise per step and axis, m",
-        ))
-        .param(float(
-            "rotation_noise",
-            d.rotation_noise,
-            "white rotation noise per step and axis, rad",
-        ))
-        .input(PortSpec::new(
-            "truth",
-            Pose::schema(),
-            "ground-truth T_world<-body",
-        ))
-        .output(PortSpec::new(
-            "pose",
-            Pose::schema(),
-            "odometry T_odom<-body (starts at the first true pose)",
-        ))
-    }
+             Replace this node by any real odometry source with a `pose` output.";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = NoisyOdometryParams;
+    type Ports = NoisyOdometryPorts;
 
-    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        // The checks `new` runs, so `radarflow check` refuses what `run` would.
-        drift_params(params).map_err(|e| e.message().to_string())?;
-        Ok(Self::descriptor().declared_outputs())
-    }
-
-    fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
+    fn new(p: NoisyOdometryParams, _ctx: &NodeContext) -> Result<Self, PluginError> {
         Ok(NoisyOdometry {
-            odometry: DriftingOdometry::new(drift_params(params)?),
+            odometry: DriftingOdometry::new(DriftParams {
+                scale_bias: p.scale_bias,
+                yaw_bias_per_metre: p.yaw_bias_per_metre,
+                rotation_scale_bias: p.rotation_scale_bias,
+                bias_random_walk: p.bias_random_walk,
+                translation_noise: p.translation_noise,
+                rotation_noise: p.rotation_noise,
+                seed: p.seed,
+            }),
         })
     }
 
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let msg = inputs.require("truth")?;
+        let msg = inputs.require(IO.truth)?;
         let truth = pose_isometry::isometry_of(&Pose::read(msg)?)
-            .map_err(|e| PluginError::new(format!("input `truth`: {e}")))?;
+            .map_err(|e| PluginError::new(format!("input `{}`: {e}", IO.truth.name())))?;
         let estimate = pose_isometry::pose_of(&self.odometry.step(truth));
-        let mut out = outputs.lend("pose")?;
+        let mut out = outputs.lend(IO.pose)?;
         *out.header_mut() = *msg.header();
         out.tensor_mut::<f64>("pose")?
             .data_mut()
             .copy_from_slice(&estimate.to_array());
-        outputs.send("pose", out)?;
+        outputs.send(IO.pose, out)?;
         Ok(Flow::Continue)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_negative_noise_is_refused_by_check_and_by_new() {
+        let p = Params::new().with("translation_noise", ParamValue::Float(-0.5));
+        let e = <NoisyOdometry as Plugin>::output_schemas(&p, &PortSchemas::new()).unwrap_err();
+        assert_eq!(e, "param `translation_noise` = -0.5: must be >= 0");
+        let e = <NoisyOdometry as Plugin>::new(&p, &NodeContext::default())
+            .err()
+            .expect("refused");
+        assert!(e.to_string().contains("must be >= 0"), "{e}");
+        let ok = Params::new().with("translation_noise", ParamValue::Float(0.0));
+        assert!(<NoisyOdometry as Plugin>::new(&ok, &NodeContext::default()).is_ok());
     }
 }

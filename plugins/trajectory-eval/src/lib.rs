@@ -32,57 +32,64 @@ pub struct TrajectoryEval {
     estimate: Vec<Isometry3<f64>>,
 }
 
-fn read(inputs: &Inputs, port: &str) -> Result<Isometry3<f64>, PluginError> {
+fn read(inputs: &Inputs, port: Port) -> Result<Isometry3<f64>, PluginError> {
     let pose = Pose::read(inputs.require(port)?)?;
-    pose_isometry::isometry_of(&pose).map_err(|e| PluginError::new(format!("input `{port}`: {e}")))
+    pose_isometry::isometry_of(&pose)
+        .map_err(|e| PluginError::new(format!("input `{}`: {e}", port.name())))
 }
 
-impl Plugin for TrajectoryEval {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new(
-            "trajectory-eval",
-            "ATE and RPE of an estimate and an odometry baseline against ground truth; TUM files and a picture.",
-        )
-        .version(env!("CARGO_PKG_VERSION"))
-        .doc(
-            "Inputs are paired by sequence number (exact sync). At the end of the stream: \
+/// Params of `trajectory-eval`.
+#[derive(Params)]
+pub struct TrajectoryEvalParams {
+    /// folder of the results (relative to the graph file)
+    #[param(default = "out/trajectory_eval")]
+    out_dir: String,
+    /// name of the sequence in the table
+    #[param(default = "sequence")]
+    sequence: String,
+    /// RPE pair spacing, frames
+    #[param(default = 5, range = 1..=1e6)]
+    rpe_delta: usize,
+}
+
+/// Ports of `trajectory-eval`.
+#[derive(Ports)]
+pub struct TrajectoryEvalPorts {
+    /// ground-truth T_world<-sensor
+    #[input(schema = Pose::schema())]
+    truth: Port,
+    /// the odometry baseline
+    #[input(schema = Pose::schema())]
+    odometry: Port,
+    /// the estimate under test (e.g. plane-slam/pose)
+    #[input(schema = Pose::schema())]
+    estimate: Port,
+}
+const IO: TrajectoryEvalPorts = TrajectoryEvalPorts::PORTS;
+
+impl Stage for TrajectoryEval {
+    const NAME: &'static str = "trajectory-eval";
+    const SUMMARY: &'static str = "ATE and RPE of an estimate and an odometry baseline against ground truth; TUM files and a picture.";
+    const DOC: &'static str = "Inputs are paired by sequence number (exact sync). At the end of the stream: \
              `<out_dir>/trajectory_eval.json` and `.md` (ATE RMSE/max after SE(3) alignment, RPE \
              translation/rotation RMSE over `rpe_delta` frames, unaligned final drift, for the \
              odometry and the estimate, and the ATE reduction), `truth.tum`, `odometry.tum`, \
              `estimate.tum`, and `trajectories.png` (top-down x-y: ground truth black, odometry \
-             blue, estimate red, 1 m bar lower left).",
-        )
-        .param(ParamSpec::optional(
-            "out_dir",
-            ParamKind::String,
-            ParamValue::String("out/trajectory_eval".into()),
-            "folder of the results (relative to the graph file)",
-        ))
-        .param(ParamSpec::optional(
-            "sequence",
-            ParamKind::String,
-            ParamValue::String("sequence".into()),
-            "name of the sequence in the table",
-        ))
-        .param(
-            ParamSpec::optional("rpe_delta", ParamKind::Int, ParamValue::Int(5), "RPE pair spacing, frames")
-                .with_range(1.0, 1e6),
-        )
-        .input(PortSpec::new("truth", Pose::schema(), "ground-truth T_world<-sensor"))
-        .input(PortSpec::new("odometry", Pose::schema(), "the odometry baseline"))
-        .input(PortSpec::new("estimate", Pose::schema(), "the estimate under test (e.g. plane-slam/pose)"))
-    }
+             blue, estimate red, 1 m bar lower left).";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = TrajectoryEvalParams;
+    type Ports = TrajectoryEvalPorts;
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let out_dir = ctx.resolve_path(params.str("out_dir")?);
+    fn new(params: TrajectoryEvalParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let out_dir = ctx.resolve_path(&params.out_dir);
         // Checked now, not after the whole stream: an unwritable folder would lose the run.
         radarflow_core::output_path::ensure_writable_dir(&out_dir)
             .map_err(|e| PluginError::new(format!("param `out_dir`: {e}")))?;
         Ok(TrajectoryEval {
             id: ctx.node_id.clone(),
             out_dir,
-            sequence: params.str("sequence")?.to_string(),
-            rpe_delta: params.usize("rpe_delta")?,
+            sequence: params.sequence,
+            rpe_delta: params.rpe_delta,
             stamps: Vec::new(),
             truth: Vec::new(),
             odometry: Vec::new(),
@@ -91,10 +98,10 @@ impl Plugin for TrajectoryEval {
     }
 
     fn process(&mut self, inputs: &Inputs, _outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let stamp = inputs.require("truth")?.header().stamp_ns as f64 * 1e-9;
-        self.truth.push(read(inputs, "truth")?);
-        self.odometry.push(read(inputs, "odometry")?);
-        self.estimate.push(read(inputs, "estimate")?);
+        let stamp = inputs.require(IO.truth)?.header().stamp_ns as f64 * 1e-9;
+        self.truth.push(read(inputs, IO.truth)?);
+        self.odometry.push(read(inputs, IO.odometry)?);
+        self.estimate.push(read(inputs, IO.estimate)?);
         self.stamps.push(stamp);
         Ok(Flow::Continue)
     }
@@ -140,7 +147,7 @@ mod tests {
             .with("out_dir", ParamValue::String(out_dir.into()))
             .with("sequence", ParamValue::String("s".into()))
             .with("rpe_delta", ParamValue::Int(5));
-        TrajectoryEval::new(&params, &NodeContext::default())
+        <TrajectoryEval as Plugin>::new(&params, &NodeContext::default())
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default()
