@@ -95,64 +95,56 @@ const ESTIMATE_COLOUR: [u8; 3] = [255, 140, 0];
 /// Colour of the LiDAR points.
 const LIDAR_COLOUR: [u8; 3] = [170, 170, 170];
 
-impl Plugin for DepthPictures {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new(
-            "depth-pictures",
-            "PNG strips (LiDAR depth, estimate, absolute error) and PLY clouds of a depth estimate.",
-        )
-        .version(env!("CARGO_PKG_VERSION"))
-        .doc(
-            "Every `every` frames writes `strip_N.png` (label depth, estimated depth, absolute error \
+/// Params of `depth-pictures`.
+#[derive(Params)]
+pub struct DepthPicturesParams {
+    /// output folder
+    #[param(default = "depth_pictures")]
+    out_dir: String,
+    /// frame stride
+    #[param(default = 10, range = 1..=1e9)]
+    every: u64,
+    /// error (m) drawn brightest
+    #[param(default = 2.0, range = 1e-3..=1e3)]
+    max_error: f32,
+}
+
+/// Ports of `depth-pictures`.
+#[derive(Ports)]
+pub struct DepthPicturesPorts {
+    /// estimated depth
+    #[input(schema = DepthImage::schema(None, None))]
+    estimate: Port,
+    /// LiDAR label depth, valid = in range
+    #[input(schema = DepthImage::schema(None, None))]
+    label: Port,
+    /// LiDAR scan in the radar frame
+    #[input(schema = PointCloud::schema(None))]
+    lidar: Port,
+}
+const IO: DepthPicturesPorts = DepthPicturesPorts::PORTS;
+
+impl Stage for DepthPictures {
+    const NAME: &'static str = "depth-pictures";
+    const SUMMARY: &'static str =
+        "PNG strips (LiDAR depth, estimate, absolute error) and PLY clouds of a depth estimate.";
+    const DOC: &'static str = "Every `every` frames writes `strip_N.png` (label depth, estimated depth, absolute error \
              up to `max_error` m, as the thesis' Fig. 5.1) and `cloud_N.ply` (the estimate unprojected, \
              orange, over the LiDAR points, grey) into `out_dir` (relative to the graph file; created). \
-             N is the message sequence.",
-        )
-        .param(ParamSpec::optional(
-            "out_dir",
-            ParamKind::String,
-            ParamValue::String("depth_pictures".into()),
-            "output folder",
-        ))
-        .param(
-            ParamSpec::optional("every", ParamKind::Int, ParamValue::Int(10), "frame stride")
-                .with_range(1.0, 1e9),
-        )
-        .param(
-            ParamSpec::optional(
-                "max_error",
-                ParamKind::Float,
-                ParamValue::Float(2.0),
-                "error (m) drawn brightest",
-            )
-            .with_range(1e-3, 1e3),
-        )
-        .input(PortSpec::new(
-            "estimate",
-            DepthImage::schema(None, None),
-            "estimated depth",
-        ))
-        .input(PortSpec::new(
-            "label",
-            DepthImage::schema(None, None),
-            "LiDAR label depth, valid = in range",
-        ))
-        .input(PortSpec::new(
-            "lidar",
-            PointCloud::schema(None),
-            "LiDAR scan in the radar frame",
-        ))
-    }
+             N is the message sequence.";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = DepthPicturesParams;
+    type Ports = DepthPicturesPorts;
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let out_dir = ctx.resolve_path(params.str("out_dir")?);
+    fn new(params: DepthPicturesParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let out_dir = ctx.resolve_path(&params.out_dir);
         // Creates the folder and proves it writable now, not at the first picture.
         radarflow_core::output_path::ensure_writable_dir(&out_dir)
             .map_err(|e| PluginError::new(format!("param `out_dir`: {e}")))?;
         Ok(DepthPictures {
             out_dir,
-            every: params.usize("every")?.max(1) as u64,
-            max_error: params.f64("max_error")? as f32,
+            every: params.every.max(1),
+            max_error: params.max_error,
             seen: 0,
         })
     }
@@ -163,8 +155,14 @@ impl Plugin for DepthPictures {
         if !k.is_multiple_of(self.every) {
             return Ok(Flow::Continue);
         }
-        let (Some(est), Some(lab)) = (inputs.get("estimate"), inputs.get("label")) else {
-            return Err("depth-pictures needs both `estimate` and `label` connected".into());
+        let (Some(est), Some(lab)) = (inputs.get(IO.estimate), inputs.get(IO.label)) else {
+            return Err(format!(
+                "{} needs both `{}` and `{}` connected",
+                Self::NAME,
+                IO.estimate.name(),
+                IO.label.name()
+            )
+            .into());
         };
         let (est, lab) = (DepthImage::view(est)?, DepthImage::view(lab)?);
         if est.dims() != lab.dims() {
@@ -186,7 +184,7 @@ impl Plugin for DepthPictures {
         )
         .save_png(&self.out_dir.join(format!("strip_{seq:06}.png")))?;
         let estimate: Vec<[f32; 3]> = est.points().collect();
-        let lidar: Vec<[f32; 3]> = match inputs.get("lidar") {
+        let lidar: Vec<[f32; 3]> = match inputs.get(IO.lidar) {
             Some(m) => PointCloud::view(m)?
                 .iter()
                 .map(|p| [p[0], p[1], p[2]])
@@ -264,7 +262,7 @@ mod tests {
                 }
             }
             params.insert("out_dir", ParamValue::String(out_dir.into()));
-            DepthPictures::new(&params, &NodeContext::default())
+            <DepthPictures as Plugin>::new(&params, &NodeContext::default())
                 .err()
                 .map(|e| e.to_string())
                 .unwrap_or_default()

@@ -219,28 +219,50 @@ pub struct RenderSink {
     written: u64,
 }
 
-impl Plugin for RenderSink {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new("render-sink", "PNG pictures: native and top-down heat with LiDAR, depth image.")
-            .version(env!("CARGO_PKG_VERSION"))
-            .doc("Writes `native_N.png` and `topdown_N.png` from `radar` (with the `lidar` scan drawn over the \
-                  top-down view when connected) and `depth_N.png` from `depth`, N the message sequence, every \
-                  `every` frames, into `out_dir` (relative to the graph file; created).")
-            .param(ParamSpec::optional("out_dir", ParamKind::String, ParamValue::String("render".into()), "output folder"))
-            .param(ParamSpec::optional("every", ParamKind::Int, ParamValue::Int(1), "frame stride").with_range(1.0, 1e9))
-            .input(PortSpec::new("radar", RadarVolume::schema(None, None, None), "heat volume"))
-            .input(PortSpec::new("lidar", PointCloud::schema(None), "scan in the radar frame"))
-            .input(PortSpec::new("depth", DepthImage::schema(None, None), "depth image"))
-    }
+/// Params of `render-sink`.
+#[derive(Params)]
+pub struct RenderParams {
+    /// output folder
+    #[param(default = "render")]
+    out_dir: String,
+    /// frame stride
+    #[param(default = 1, range = 1..=1e9)]
+    every: u64,
+}
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let out_dir = ctx.resolve_path(params.str("out_dir")?);
+/// Ports of `render-sink`.
+#[derive(Ports)]
+pub struct RenderPorts {
+    /// heat volume
+    #[input(schema = RadarVolume::schema(None, None, None))]
+    radar: Port,
+    /// scan in the radar frame
+    #[input(schema = PointCloud::schema(None))]
+    lidar: Port,
+    /// depth image
+    #[input(schema = DepthImage::schema(None, None))]
+    depth: Port,
+}
+const IO: RenderPorts = RenderPorts::PORTS;
+
+impl Stage for RenderSink {
+    const NAME: &'static str = "render-sink";
+    const SUMMARY: &'static str = "PNG pictures: native and top-down heat with LiDAR, depth image.";
+    const DOC: &'static str = "Writes `native_N.png` and `topdown_N.png` from `radar` (with the `lidar` scan drawn over the \
+                  top-down view when connected) and `depth_N.png` from `depth`, N the message sequence, every \
+                  `every` frames, into `out_dir` (relative to the graph file; created).";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = RenderParams;
+    type Ports = RenderPorts;
+
+    fn new(params: RenderParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let out_dir = ctx.resolve_path(&params.out_dir);
         // Creates the folder and proves it writable now, not at the first picture.
         radarflow_core::output_path::ensure_writable_dir(&out_dir)
             .map_err(|e| PluginError::new(format!("param `out_dir`: {e}")))?;
         Ok(RenderSink {
             out_dir,
-            every: params.usize("every")?.max(1) as u64,
+            every: params.every.max(1),
             seen: 0,
             written: 0,
         })
@@ -253,17 +275,17 @@ impl Plugin for RenderSink {
             return Ok(Flow::Continue);
         }
         let seq = inputs.first().map_or(k, |m| m.header().sequence);
-        if let Some(radar) = inputs.get("radar") {
+        if let Some(radar) = inputs.get(IO.radar) {
             let v = RadarVolume::view(radar)?;
             let (ne, na, nr) = v.dims();
             render_native(v.heat(), ne, na, nr)
                 .save_png(&self.out_dir.join(format!("native_{seq:06}.png")))?;
-            let cloud = inputs.get("lidar").map(PointCloud::view).transpose()?;
+            let cloud = inputs.get(IO.lidar).map(PointCloud::view).transpose()?;
             let pts = cloud.iter().flat_map(|c| c.iter());
             render_topdown(v.heat(), v.azimuth(), v.range(), ne, pts)
                 .save_png(&self.out_dir.join(format!("topdown_{seq:06}.png")))?;
         }
-        if let Some(depth) = inputs.get("depth") {
+        if let Some(depth) = inputs.get(IO.depth) {
             let d = DepthImage::view(depth)?;
             let (ne, na) = d.dims();
             let r_max = inputs
@@ -385,7 +407,7 @@ mod tests {
                 }
             }
             params.insert("out_dir", ParamValue::String(out_dir.into()));
-            RenderSink::new(&params, &NodeContext::default())
+            <RenderSink as Plugin>::new(&params, &NodeContext::default())
                 .err()
                 .map(|e| e.to_string())
                 .unwrap_or_default()
