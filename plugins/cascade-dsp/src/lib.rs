@@ -360,46 +360,66 @@ fn adc_schema() -> PortSchema {
     )])
 }
 
-fn crop(params: &Params) -> Result<(usize, usize), String> {
-    let v = params.usize_list("elevation_bins").map_err(|e| e.0)?;
-    match v.as_slice() {
-        [lo, hi] if lo < hi && *hi <= ELEVATION_BINS => Ok((*lo, *hi)),
-        _ => Err(format!(
-            "param `elevation_bins` must be [first, end) within 0..{ELEVATION_BINS}, got {v:?}"
-        )),
+/// `elevation_bins`: a non-empty `[first, end)` within the grid.
+fn rows(v: &[usize]) -> Result<(), String> {
+    match v {
+        [lo, hi] if lo < hi && *hi <= ELEVATION_BINS => Ok(()),
+        _ => Err(format!("must be [first, end) within 0..{ELEVATION_BINS}")),
     }
 }
 
-impl Plugin for CascadeDsp {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new("cascade-dsp", "Raw MMWCAS ADC frames to the heat volume (range, Doppler, angle FFTs).")
-            .version(env!("CARGO_PKG_VERSION"))
-            .doc("Input `adc`: i16 [12, 16, 16, 256, 2] (tx, rx, chirp, sample, I/Q). Uses `antenna_cfg.txt`, \
-                  `waveform_cfg.txt` and `heatmap_cfg.txt` of `calib`. Output like the coloradar source's \
-                  `radar`. Phase/frequency calibration is not applied (see the crate docs).")
-            .param(ParamSpec::required("calib", ParamKind::String, "calibration folder (relative to the graph file)"))
-            .param(ParamSpec::optional(
-                "elevation_bins",
-                ParamKind::IntList,
-                ParamValue::List(vec![ParamValue::Int(8), ParamValue::Int(24)]),
-                "elevation rows kept, [first, end)",
-            ).with_range(0.0, 32.0))
-            .input(PortSpec::new("adc", adc_schema(), "raw frame"))
-            .output(PortSpec::new("radar", RadarVolume::schema(None, Some(AZIMUTH_BINS), Some(RANGE_BINS)), "heat volume, frame `cascade`"))
-    }
+/// Params of `cascade-dsp`.
+#[derive(Params)]
+pub struct CascadeParams {
+    /// calibration folder (relative to the graph file)
+    calib: String,
+    /// elevation rows kept, [first, end)
+    #[param(default = [8, 24], range = 0..=32, check = rows)]
+    elevation_bins: Vec<usize>,
+}
 
-    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        let (lo, hi) = crop(params)?;
-        Ok(PortSchemas::from([(
-            "radar".to_string(),
+impl CascadeParams {
+    /// The rows kept, `rows` checked.
+    fn crop(&self) -> (usize, usize) {
+        (self.elevation_bins[0], self.elevation_bins[1])
+    }
+}
+
+/// Ports of `cascade-dsp`.
+#[derive(Ports)]
+pub struct CascadePorts {
+    /// raw frame
+    #[input(schema = adc_schema())]
+    adc: Port,
+    /// heat volume, frame `cascade`
+    #[output(schema = RadarVolume::schema(None, Some(AZIMUTH_BINS), Some(RANGE_BINS)))]
+    radar: Port,
+}
+const IO: CascadePorts = CascadePorts::PORTS;
+
+impl Stage for CascadeDsp {
+    const NAME: &'static str = "cascade-dsp";
+    const SUMMARY: &'static str =
+        "Raw MMWCAS ADC frames to the heat volume (range, Doppler, angle FFTs).";
+    const DOC: &'static str = "Input `adc`: i16 [12, 16, 16, 256, 2] (tx, rx, chirp, sample, I/Q). Uses `antenna_cfg.txt`, \
+                  `waveform_cfg.txt` and `heatmap_cfg.txt` of `calib`. Output like the coloradar source's \
+                  `radar`. Phase/frequency calibration is not applied (see the crate docs).";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = CascadeParams;
+    type Ports = CascadePorts;
+
+    fn output_schemas(params: &CascadeParams, _: &PortSchemas) -> Result<PortSchemas, String> {
+        let (lo, hi) = params.crop();
+        Ok(schemas([(
+            IO.radar,
             RadarVolume::schema(Some(hi - lo), Some(AZIMUTH_BINS), Some(RANGE_BINS)),
         )]))
     }
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let dir = ctx.resolve_path(params.str("calib")?);
+    fn new(params: CascadeParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let dir = ctx.resolve_path(&params.calib);
         let calib = Calibration::load(&dir).map_err(|e| e.to_string())?;
-        let (lo, hi) = crop(params)?;
+        let (lo, hi) = params.crop();
         let chain = CascadeChain::new(&calib, lo..hi)?;
         let h = &calib.heatmap;
         Ok(CascadeDsp {
@@ -411,9 +431,9 @@ impl Plugin for CascadeDsp {
     }
 
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let msg = inputs.require("adc")?;
+        let msg = inputs.require(IO.adc)?;
         let adc = msg.tensor::<i16>("adc")?;
-        let mut out = outputs.lend("radar")?;
+        let mut out = outputs.lend(IO.radar)?;
         *out.header_mut() = MessageHeader {
             frame_id: FrameId::new("cascade").unwrap_or_default(),
             ..*msg.header()
@@ -429,7 +449,7 @@ impl Plugin for CascadeDsp {
         out.tensor_mut::<f32>("range")?
             .data_mut()
             .copy_from_slice(&self.range);
-        outputs.send("radar", out)?;
+        outputs.send(IO.radar, out)?;
         Ok(Flow::Continue)
     }
 }
@@ -517,5 +537,23 @@ mod tests {
         chain.process(&synthesize(&calib, &[t]), &mut heat);
         let (ec, ac, ..) = peak(&chain, &heat);
         assert_eq!((ec + 8, ac), (e, a));
+    }
+
+    #[test]
+    fn check_refuses_an_empty_or_oversized_crop() {
+        let p = |lo: i64, hi: i64| {
+            Params::new()
+                .with("calib", ParamValue::String("calib".into()))
+                .with(
+                    "elevation_bins",
+                    ParamValue::List(vec![ParamValue::Int(lo), ParamValue::Int(hi)]),
+                )
+        };
+        let e = <CascadeDsp as Plugin>::output_schemas(&p(9, 3), &PortSchemas::new()).unwrap_err();
+        assert_eq!(
+            e,
+            "param `elevation_bins` = [9, 3]: must be [first, end) within 0..32"
+        );
+        assert!(<CascadeDsp as Plugin>::output_schemas(&p(0, 32), &PortSchemas::new()).is_ok());
     }
 }
