@@ -40,53 +40,82 @@ pub struct SimSource {
     threads: usize,
 }
 
-fn elevation_range(params: &Params) -> Result<Range<usize>, String> {
-    let e = params.usize_list("elevation_bins").map_err(|e| e.0)?;
-    match e[..] {
-        [a, b] if a < b && b <= 32 => Ok(a..b),
-        _ => Err(format!(
-            "param `elevation_bins` must be [first, end) with first < end <= 32, found {e:?}"
-        )),
+/// `elevation_bins`: a non-empty `[first, end)` of the 32 rows.
+fn rows(e: &[usize]) -> Result<(), String> {
+    match e {
+        [a, b] if a < b && *b <= 32 => Ok(()),
+        _ => Err("must be [first, end) with first < end <= 32".into()),
     }
 }
 
-/// The node's settings, read and checked from its params.
-struct Settings {
-    kind: SceneKind,
+/// Params of `sim`; the radar model's defaults are [`RadarModel::default`]'s.
+#[derive(Params)]
+pub struct SimParams {
+    /// scene kind
+    #[param(default = "hallway", choices = ["hallway", "lab", "office"])]
+    scene: String,
+    /// seed of scene, motion and noise
+    #[param(default = 0, range = 0..=9e15)]
     seed: u64,
-    options: SimOptions,
-    threads: usize,
+    /// radar frames to produce
+    #[param(default = 100, range = 1..=9e15)]
     frames: u64,
-    elev: Range<usize>,
+    /// elevation bins to keep, [first, end)
+    #[param(default = [8, 24], range = 0..=32, check = rows)]
+    elevation_bins: Vec<usize>,
+    /// threads per frame (0: all cores)
+    #[param(default = 0, range = 0..=256)]
+    threads: usize,
+    /// thermal noise at the ADC, counts rms per I/Q component
+    #[param(default = RadarModel::default().noise_sigma, range = 0.0..=1e4)]
+    noise_sigma: f64,
+    /// echo amplitude (ADC counts) of 1 m^2 at 1 m on boresight
+    #[param(default = RadarModel::default().reflectivity_scale, range = 0.0..=1e6)]
+    reflectivity_scale: f64,
+    /// amplitude factor of multipath bounces (0: none)
+    #[param(default = RadarModel::default().multipath_gain, range = 0.0..=10.0)]
+    multipath_gain: f64,
+    /// fraction of each scatterer's power that is Rayleigh speckle
+    #[param(default = RadarModel::default().speckle, range = 0.0..=1.0)]
+    speckle: f64,
+    /// residual per-channel phase calibration error, deg rms
+    #[param(default = RadarModel::default().channel_phase_error_deg, range = 0.0..=180.0)]
+    channel_phase_error_deg: f64,
+    /// residual per-channel gain calibration error, dB rms
+    #[param(default = RadarModel::default().channel_gain_error_db, range = 0.0..=20.0)]
+    channel_gain_error_db: f64,
+    /// moving objects (people walking, doors swinging), see the movers module
+    #[param(default = 0, range = 0..=64)]
+    movers: usize,
 }
 
-/// Every param check of the node: the one function both `output_schemas`
-/// (what `radarflow check` runs) and `new` (what `run` runs) call, so that
-/// check refuses all that run would.
-fn settings(params: &Params) -> Result<Settings, String> {
-    let p = |e: radarflow_core::params::ParamError| e.0;
-    let kind: SceneKind = params.str("scene").map_err(p)?.parse()?;
-    let seed = params.int("seed").map_err(p)?;
-    let seed =
-        u64::try_from(seed).map_err(|_| format!("param `seed` must be >= 0, found {seed}"))?;
-    let mut options = SimOptions::default();
-    options.radar.noise_sigma = params.f64("noise_sigma").map_err(p)?;
-    options.radar.reflectivity_scale = params.f64("reflectivity_scale").map_err(p)?;
-    options.radar.multipath_gain = params.f64("multipath_gain").map_err(p)?;
-    options.radar.speckle = params.f64("speckle").map_err(p)?;
-    options.radar.channel_phase_error_deg = params.f64("channel_phase_error_deg").map_err(p)?;
-    options.radar.channel_gain_error_db = params.f64("channel_gain_error_db").map_err(p)?;
-    options.movers = params.usize("movers").map_err(p)?;
-    let threads = params.usize("threads").map_err(p)?;
-    Ok(Settings {
-        kind,
-        seed,
-        options,
-        threads,
-        frames: params.usize("frames").map_err(p)? as u64,
-        elev: elevation_range(params)?,
-    })
+impl SimParams {
+    /// The rows kept (`rows` checked them).
+    fn elev(&self) -> Range<usize> {
+        self.elevation_bins[0]..self.elevation_bins[1]
+    }
 }
+
+/// Ports of `sim`.
+#[derive(Ports)]
+pub struct SimPorts {
+    /// heat volume, frame cascade
+    #[output(schema = RadarVolume::schema(None, Some(128), Some(128)))]
+    radar: Port,
+    /// LiDAR scan at the radar stamp, cascade frame
+    #[output(schema = PointCloud::schema(Some(MAX_LIDAR_POINTS)))]
+    lidar: Port,
+    /// T_world<-cascade at the radar stamp
+    #[output(schema = Pose::schema())]
+    pose: Port,
+    /// IMU sample at the radar stamp, base frame
+    #[output(schema = imu_schema())]
+    imu: Port,
+    /// ground-truth cascade velocity in the cascade frame
+    #[output(schema = Velocity::schema())]
+    gt_velocity: Port,
+}
+const IO: SimPorts = SimPorts::PORTS;
 
 fn imu_schema() -> PortSchema {
     PortSchema::tensors(vec![
@@ -103,176 +132,48 @@ fn header(seq: u64, stamp: u64, frame: &str) -> MessageHeader {
     }
 }
 
-impl Plugin for SimSource {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new(
-            "sim",
-            "Simulated cascade radar, LiDAR, pose and IMU frames (same ports as `coloradar`).",
-        )
-        .version(env!("CARGO_PKG_VERSION"))
-        .doc(
-            "A physically grounded simulator: procedural indoor scenes, a quadrotor-like rig at \
+impl Stage for SimSource {
+    const NAME: &'static str = "sim";
+    const SUMMARY: &'static str =
+        "Simulated cascade radar, LiDAR, pose and IMU frames (same ports as `coloradar`).";
+    const DOC: &'static str = "A physically grounded simulator: procedural indoor scenes, a quadrotor-like rig at \
              about 1.2 m/s, an OS1-64-like LiDAR and the MMWCAS radar's heat volume from \
              scatterers, the real virtual array and the real processing chain. Deterministic for \
-             a seed. `radarflow simulate` writes the same frames as a ColoRadar sequence.",
-        )
-        .param(
-            ParamSpec::optional(
-                "scene",
-                ParamKind::String,
-                ParamValue::String("hallway".into()),
-                "scene kind",
-            )
-            .with_choices(&["hallway", "lab", "office"]),
-        )
-        .param(
-            ParamSpec::optional(
-                "seed",
-                ParamKind::Int,
-                ParamValue::Int(0),
-                "seed of scene, motion and noise",
-            )
-            .with_range(0.0, 9e15),
-        )
-        .param(
-            ParamSpec::optional(
-                "frames",
-                ParamKind::Int,
-                ParamValue::Int(100),
-                "radar frames to produce",
-            )
-            .with_range(1.0, 9e15),
-        )
-        .param(
-            ParamSpec::optional(
-                "elevation_bins",
-                ParamKind::IntList,
-                ParamValue::List(vec![ParamValue::Int(8), ParamValue::Int(24)]),
-                "elevation bins to keep, [first, end)",
-            )
-            .with_range(0.0, 32.0),
-        )
-        .param(
-            ParamSpec::optional(
-                "threads",
-                ParamKind::Int,
-                ParamValue::Int(0),
-                "threads per frame (0: all cores)",
-            )
-            .with_range(0.0, 256.0),
-        )
-        .param(
-            ParamSpec::optional(
-                "noise_sigma",
-                ParamKind::Float,
-                ParamValue::Float(RadarModel::default().noise_sigma),
-                "thermal noise at the ADC, counts rms per I/Q component",
-            )
-            .with_range(0.0, 1e4),
-        )
-        .param(
-            ParamSpec::optional(
-                "reflectivity_scale",
-                ParamKind::Float,
-                ParamValue::Float(RadarModel::default().reflectivity_scale),
-                "echo amplitude (ADC counts) of 1 m^2 at 1 m on boresight",
-            )
-            .with_range(0.0, 1e6),
-        )
-        .param(
-            ParamSpec::optional(
-                "multipath_gain",
-                ParamKind::Float,
-                ParamValue::Float(RadarModel::default().multipath_gain),
-                "amplitude factor of multipath bounces (0: none)",
-            )
-            .with_range(0.0, 10.0),
-        )
-        .param(
-            ParamSpec::optional(
-                "speckle",
-                ParamKind::Float,
-                ParamValue::Float(RadarModel::default().speckle),
-                "fraction of each scatterer's power that is Rayleigh speckle",
-            )
-            .with_range(0.0, 1.0),
-        )
-        .param(
-            ParamSpec::optional(
-                "channel_phase_error_deg",
-                ParamKind::Float,
-                ParamValue::Float(RadarModel::default().channel_phase_error_deg),
-                "residual per-channel phase calibration error, deg rms",
-            )
-            .with_range(0.0, 180.0),
-        )
-        .param(
-            ParamSpec::optional(
-                "channel_gain_error_db",
-                ParamKind::Float,
-                ParamValue::Float(RadarModel::default().channel_gain_error_db),
-                "residual per-channel gain calibration error, dB rms",
-            )
-            .with_range(0.0, 20.0),
-        )
-        .param(
-            ParamSpec::optional(
-                "movers",
-                ParamKind::Int,
-                ParamValue::Int(0),
-                "moving objects (people walking, doors swinging), see the movers module",
-            )
-            .with_range(0.0, 64.0),
-        )
-        .output(PortSpec::new(
-            "radar",
-            RadarVolume::schema(None, Some(128), Some(128)),
-            "heat volume, frame cascade",
-        ))
-        .output(PortSpec::new(
-            "lidar",
-            PointCloud::schema(Some(MAX_LIDAR_POINTS)),
-            "LiDAR scan at the radar stamp, cascade frame",
-        ))
-        .output(PortSpec::new(
-            "pose",
-            Pose::schema(),
-            "T_world<-cascade at the radar stamp",
-        ))
-        .output(PortSpec::new(
-            "imu",
-            imu_schema(),
-            "IMU sample at the radar stamp, base frame",
-        ))
-        .output(PortSpec::new(
-            "gt_velocity",
-            Velocity::schema(),
-            "ground-truth cascade velocity in the cascade frame",
-        ))
-    }
+             a seed. `radarflow simulate` writes the same frames as a ColoRadar sequence.";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = SimParams;
+    type Ports = SimPorts;
 
-    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        let e = settings(params)?.elev;
-        let mut out = Self::descriptor().declared_outputs();
+    fn output_schemas(params: &SimParams, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        let e = params.elev();
+        let mut out = <Self as Plugin>::descriptor().declared_outputs();
         out.insert(
-            "radar".into(),
+            IO.radar.name().into(),
             RadarVolume::schema(Some(e.len()), Some(128), Some(128)),
         );
         Ok(out)
     }
 
-    fn new(params: &Params, _ctx: &NodeContext) -> Result<Self, PluginError> {
-        let s = settings(params).map_err(PluginError::new)?;
-        let sim = Simulator::new(s.kind, s.seed, &s.options)?;
-        let threads = match s.threads {
+    fn new(params: SimParams, _ctx: &NodeContext) -> Result<Self, PluginError> {
+        let kind: SceneKind = params.scene.parse().map_err(PluginError::new)?;
+        let mut options = SimOptions::default();
+        options.radar.noise_sigma = params.noise_sigma;
+        options.radar.reflectivity_scale = params.reflectivity_scale;
+        options.radar.multipath_gain = params.multipath_gain;
+        options.radar.speckle = params.speckle;
+        options.radar.channel_phase_error_deg = params.channel_phase_error_deg;
+        options.radar.channel_gain_error_db = params.channel_gain_error_db;
+        options.movers = params.movers;
+        let sim = Simulator::new(kind, params.seed, &options)?;
+        let threads = match params.threads {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,
         };
         Ok(SimSource {
             sim,
-            frames: s.frames,
+            frames: params.frames,
             sent: 0,
-            elev: s.elev,
+            elev: params.elev(),
             threads,
         })
     }
@@ -286,7 +187,7 @@ impl Plugin for SimSource {
         let stamp = stamp_ns(t);
         let sim = &self.sim;
 
-        let mut radar = outputs.lend("radar")?;
+        let mut radar = outputs.lend(IO.radar)?;
         *radar.header_mut() = header(k, stamp, "cascade");
         sim.radar_frame(
             k,
@@ -304,12 +205,12 @@ impl Plugin for SimSource {
                 .data_mut()
                 .copy_from_slice(values);
         }
-        outputs.send("radar", radar)?;
+        outputs.send(IO.radar, radar)?;
 
         let scan = sim.lidar_scan(t, (1 << 40) | k);
         let n = scan.len().min(MAX_LIDAR_POINTS);
         let c_from_l = sim.cascade_from_lidar();
-        let mut lidar = outputs.lend_shaped("lidar", &[&[n, 4]])?;
+        let mut lidar = outputs.lend_shaped(IO.lidar, &[&[n, 4]])?;
         *lidar.header_mut() = header(k, stamp, "cascade");
         {
             let mut pts = lidar.tensor_mut::<f32>("points")?;
@@ -318,10 +219,10 @@ impl Plugin for SimSource {
                 o.copy_from_slice(&[q[0] as f32, q[1] as f32, q[2] as f32, p[3]]);
             }
         }
-        outputs.send("lidar", lidar)?;
+        outputs.send(IO.lidar, lidar)?;
 
         let pose = sim.cascade_pose(t);
-        let mut msg = outputs.lend("pose")?;
+        let mut msg = outputs.lend(IO.pose)?;
         *msg.header_mut() = header(k, stamp, "world");
         let p = Pose {
             translation: pose.translation,
@@ -330,10 +231,10 @@ impl Plugin for SimSource {
         msg.tensor_mut::<f64>("pose")?
             .data_mut()
             .copy_from_slice(&p.to_array());
-        outputs.send("pose", msg)?;
+        outputs.send(IO.pose, msg)?;
 
         let (accel, gyro) = sim.imu_sample((t / IMU_PERIOD).round() as u64);
-        let mut msg = outputs.lend("imu")?;
+        let mut msg = outputs.lend(IO.imu)?;
         *msg.header_mut() = header(k, stamp, "imu");
         msg.tensor_mut::<f64>("accel")?
             .data_mut()
@@ -341,10 +242,10 @@ impl Plugin for SimSource {
         msg.tensor_mut::<f64>("gyro")?
             .data_mut()
             .copy_from_slice(&gyro);
-        outputs.send("imu", msg)?;
+        outputs.send(IO.imu, msg)?;
 
         let v = sim.cascade_velocity(t);
-        let mut msg = outputs.lend("gt_velocity")?;
+        let mut msg = outputs.lend(IO.gt_velocity)?;
         *msg.header_mut() = header(k, stamp, "cascade");
         msg.tensor_mut::<f64>("velocity")?
             .data_mut()
@@ -353,7 +254,7 @@ impl Plugin for SimSource {
         msg.tensor_mut::<u32>("quality")?
             .data_mut()
             .copy_from_slice(&[0, 0]);
-        outputs.send("gt_velocity", msg)?;
+        outputs.send(IO.gt_velocity, msg)?;
 
         self.sent += 1;
         Ok(if self.sent >= self.frames {
