@@ -532,6 +532,42 @@ mod tests {
         let _ = ParamCheck(|_| Ok(()));
     }
 
+    /// Params two test stages share.
+    #[derive(crate::Params, Debug)]
+    struct Shared {
+        /// model file
+        #[param(default = "builtin")]
+        weights: String,
+        /// cut-off
+        #[param(default = 0.5, range = 0.0..=1.0)]
+        threshold: f32,
+    }
+
+    /// One stage's params: the shared ones, then its own.
+    #[derive(crate::Params, Debug)]
+    struct WithShared {
+        #[param(flatten)]
+        shared: Shared,
+        /// its own
+        #[param(default = true)]
+        fuse: bool,
+    }
+
+    #[test]
+    fn a_flattened_struct_splices_its_params_in() {
+        let names: Vec<_> = WithShared::specs().into_iter().map(|s| s.name).collect();
+        assert_eq!(names, ["weights", "threshold", "fuse"]);
+        let p =
+            WithShared::from_params(&Params::new().with("fuse", ParamValue::Bool(false))).unwrap();
+        assert_eq!(
+            (p.shared.weights.as_str(), p.shared.threshold, p.fuse),
+            ("builtin", 0.5, false)
+        );
+        let e = WithShared::from_params(&Params::new().with("threshold", ParamValue::Float(2.0)))
+            .unwrap_err();
+        assert_eq!(e.0, "param `threshold` = 2 is outside 0..=1");
+    }
+
     #[derive(crate::Ports)]
     struct Io {
         /// in doc

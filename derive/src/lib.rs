@@ -6,7 +6,9 @@
 //!   `default = EXPR` (absent: required), `range = LO..=HI`, `unit = "m"`,
 //!   `choices = ["a", "b"]`, `positive`, `odd`, `check = path::to_fn`
 //!   (`fn(&T) -> Result<(), String>`), `name = "loop"` (when the key is not
-//!   the field's name). It implements `radarflow_core::stage::ParamSet`.
+//!   the field's name). A field marked `#[param(flatten)]` is itself a
+//!   `ParamSet` (params several stages share): its params are spliced in at
+//!   the field's place. It implements `radarflow_core::stage::ParamSet`.
 //! - `#[derive(Ports)]` on a struct whose fields are
 //!   `radarflow_core::stage::Port`: each field marked `#[input(...)]` or
 //!   `#[output(...)]` is one port, its doc comment the port's doc, with
@@ -110,6 +112,7 @@ struct ParamAttrs {
     choices: Vec<LitStr>,
     positive: bool,
     odd: bool,
+    flatten: bool,
     check: Option<syn::Path>,
 }
 
@@ -126,6 +129,7 @@ fn parse_param_attrs(attrs: &[Attribute]) -> syn::Result<ParamAttrs> {
             match (key.as_str(), &m) {
                 ("positive", Meta::Path(_)) => out.positive = true,
                 ("odd", Meta::Path(_)) => out.odd = true,
+                ("flatten", Meta::Path(_)) => out.flatten = true,
                 ("name", Meta::NameValue(nv)) => out.name = Some(lit_str(&nv.value)?),
                 ("unit", Meta::NameValue(nv)) => out.unit = Some(lit_str(&nv.value)?),
                 ("default", Meta::NameValue(nv)) => out.default = Some(nv.value.clone()),
@@ -169,7 +173,7 @@ fn parse_param_attrs(attrs: &[Attribute]) -> syn::Result<ParamAttrs> {
                     return Err(syn::Error::new_spanned(
                         &m,
                         "unknown #[param] setting; expected one of: default = .., range = LO..=HI, unit = \"..\", \
-                         choices = [..], positive, odd, check = fn_path, name = \"..\"",
+                         choices = [..], positive, odd, check = fn_path, name = \"..\", flatten",
                     ));
                 }
             }
@@ -195,10 +199,38 @@ fn params_impl(input: &DeriveInput) -> syn::Result<TokenStream2> {
     let mut specs = Vec::new();
     let mut reads = Vec::new();
     let mut names = Vec::new();
-    for (i, f) in fields.iter().enumerate() {
+    // The specs of the struct in field order: one per own field, a flattened
+    // field's all; `own` are the own fields' alone, which `from_params`
+    // checks (a flattened struct checks its own).
+    let mut parts = Vec::new();
+    let mut own = 0usize;
+    for f in fields.iter() {
         let field = f.ident.as_ref().expect("named");
         let ty = &f.ty;
         let a = parse_param_attrs(&f.attrs)?;
+        if a.flatten {
+            let alone = a.name.is_none()
+                && a.default.is_none()
+                && a.range.is_none()
+                && a.unit.is_none()
+                && a.choices.is_empty()
+                && !a.positive
+                && !a.odd
+                && a.check.is_none();
+            if !alone {
+                return Err(syn::Error::new_spanned(
+                    f,
+                    "`flatten` takes no other #[param] setting: the flattened struct declares its params",
+                ));
+            }
+            parts.push(quote!(<#ty as #rf::stage::ParamSet>::specs()));
+            reads.push(quote! {
+                #field: <#ty as #rf::stage::ParamSet>::from_params(params)?
+            });
+            continue;
+        }
+        let i = own;
+        own += 1;
         let key = a.name.as_ref().map_or_else(|| key_of(field), LitStr::value);
         let key_lit = LitStr::new(&key, Span::call_site());
         let doc = LitStr::new(&doc_of(&f.attrs), Span::call_site());
@@ -242,7 +274,8 @@ fn params_impl(input: &DeriveInput) -> syn::Result<TokenStream2> {
                 }))
             };
         }
-        specs.push(spec);
+        specs.push(spec.clone());
+        parts.push(quote!(::std::vec![#spec]));
         reads.push(quote! {
             #field: <#ty as #rf::stage::ParamType>::from_value(&values[#i], #key_lit)?
         });
@@ -260,12 +293,15 @@ fn params_impl(input: &DeriveInput) -> syn::Result<TokenStream2> {
     Ok(quote! {
         impl #impl_g #rf::stage::ParamSet for #ident #ty_g #where_g {
             fn specs() -> ::std::vec::Vec<#rf::params::ParamSpec> {
-                ::std::vec![#(#specs),*]
+                let parts: ::std::vec::Vec<::std::vec::Vec<#rf::params::ParamSpec>> =
+                    ::std::vec![#(#parts),*];
+                parts.into_iter().flatten().collect()
             }
             fn from_params(
                 params: &#rf::params::Params,
             ) -> ::std::result::Result<Self, #rf::params::ParamError> {
-                let values = #rf::stage::checked_values(&<Self as #rf::stage::ParamSet>::specs(), params)?;
+                let own: ::std::vec::Vec<#rf::params::ParamSpec> = ::std::vec![#(#specs),*];
+                let values = #rf::stage::checked_values(&own, params)?;
                 ::std::result::Result::Ok(#ident { #(#reads),* })
             }
         }
