@@ -25,31 +25,33 @@ pub struct DepthNetNode {
     result: FrameInference,
 }
 
-/// The params every learned stage shares: `weights`, `threshold`,
-/// `empty_depth`.
-pub fn common_params(d: PluginDescriptor) -> PluginDescriptor {
-    d.param(ParamSpec::optional("weights", ParamKind::String, ParamValue::String("builtin".into()),
-        "safetensors weights file (relative to the graph file), or `builtin` for the shipped weights"))
-        .param(ParamSpec::optional("threshold", ParamKind::Float, ParamValue::Float(0.4),
-            "in range where the classifier's P(in range) exceeds this (0.4 as the published eval)").with_range(0.0, 1.0))
-        .param(ParamSpec::optional("empty_depth", ParamKind::Float, ParamValue::Float(10.0),
-            "depth written at out-of-range pixels, m"))
+/// The params every learned stage shares (`#[param(flatten)]` into each).
+#[derive(Params)]
+pub struct LearnedParams {
+    /// safetensors weights file (relative to the graph file), or `builtin` for the shipped weights
+    #[param(default = "builtin")]
+    pub weights: String,
+    /// in range where the classifier's P(in range) exceeds this (0.4 as the published eval)
+    #[param(default = 0.4, range = 0.0..=1.0)]
+    pub threshold: f64,
+    /// depth written at out-of-range pixels, m
+    #[param(default = 10.0)]
+    pub empty_depth: f64,
 }
 
-/// The weights named by the `weights` param, checked (the file's type and
-/// size, its safetensors header and the network's tensor shapes; see
-/// [`WeightsSource::check`]) without reading the tensors. One check for
-/// `output_schemas` (what `radarflow check` runs) and `new`.
+/// The weights named by the `weights` param (`value`), checked (the
+/// file's type and size, its safetensors header and the network's tensor
+/// shapes; see [`WeightsSource::check`]) without reading the tensors. One
+/// check for `output_schemas` (what `radarflow check` runs) and `new`.
 ///
 /// `resolve` resolves a relative path against the graph's folder. It is
 /// `None` in `output_schemas`, which is not told the folder: a relative path
 /// is then left to `new` (`Ok(None)`); `builtin`, an empty value and
 /// absolute paths are checked in full.
 pub fn checked_weights(
-    params: &Params,
+    value: &str,
     resolve: Option<&dyn Fn(&str) -> PathBuf>,
 ) -> Result<Option<WeightsSource>, String> {
-    let value = params.str("weights").map_err(|e| e.0)?;
     if value.trim().is_empty() {
         return Err(
             "param `weights` is empty: expected a safetensors file (relative to the graph file) or `builtin`"
@@ -70,60 +72,83 @@ pub fn checked_weights(
 }
 
 /// Loads the weights named by the `weights` param, after [`checked_weights`].
-pub fn load_net(params: &Params, ctx: &NodeContext) -> Result<DepthNet, PluginError> {
+pub fn load_net(weights: &str, ctx: &NodeContext) -> Result<DepthNet, PluginError> {
     let resolve = |p: &str| ctx.resolve_path(p);
-    let source = checked_weights(params, Some(&resolve))?
+    let source = checked_weights(weights, Some(&resolve))?
         .ok_or_else(|| PluginError::new("param `weights`: no path to check"))?;
     DepthNet::load(&source).map_err(|e| PluginError::new(format!("param `weights`: {e}")))
 }
 
+/// Params of `depth-net`.
+#[derive(Params)]
+pub struct DepthNetParams {
+    #[param(flatten)]
+    learned: LearnedParams,
+    /// run the range classifier head here and put its mask into `valid`
+    #[param(default = true)]
+    fuse: bool,
+}
+
+/// Ports of `depth-net`.
+#[derive(Ports)]
+pub struct DepthNetPorts {
+    /// heat volume
+    #[input(schema = RadarVolume::schema(None, None, None))]
+    radar: Port,
+    /// learned depth image [elev, azim]
+    #[output(schema = DepthImage::schema(None, None))]
+    depth: Port,
+    /// probability volume P [range, elev, azim]
+    #[output(schema = probability_volume::schema(None, None, None))]
+    prob: Port,
+}
+const IO: DepthNetPorts = DepthNetPorts::PORTS;
+
 /// (elev, azim, range) of a radar-volume input schema, where known.
 fn radar_dims(inputs: &PortSchemas) -> (Option<usize>, Option<usize>, Option<usize>) {
     let dim = |name: &str| -> Option<usize> {
-        let t = inputs.get("radar")?.tensor(name)?;
+        let t = inputs.get(IO.radar.name())?.tensor(name)?;
         t.shape.concrete().and_then(|s| s.first().copied())
     };
     (dim("elevation"), dim("azimuth"), dim("range"))
 }
 
-impl Plugin for DepthNetNode {
-    fn descriptor() -> PluginDescriptor {
-        common_params(
-            PluginDescriptor::new("depth-net", "Learned radar depth: 3D U-Net, soft-argmax depth image and probability volume P.")
-                .version(env!("CARGO_PKG_VERSION"))
-                .doc("Input `radar` (radar-volume, 128 range bins, elevation and azimuth multiples of 8; the \
+impl Stage for DepthNetNode {
+    const NAME: &'static str = "depth-net";
+    const SUMMARY: &'static str =
+        "Learned radar depth: 3D U-Net, soft-argmax depth image and probability volume P.";
+    const DOC: &'static str = "Input `radar` (radar-volume, 128 range bins, elevation and azimuth multiples of 8; the \
                       coloradar/sim default crop of 16 x 128 is what the shipped weights were trained on). \
                       Intensity normalised as stored in the weights, U-Net, softmax over range = P, \
                       depth = sum_r range(r) P(r) (thesis eq. 4.1). Outputs `depth` (depth-image, the schema \
                       of `cfar`) and `prob` (P, [range, elev, azim], with the bin tables). `fuse = true` runs \
                       the range classifier head too and sets `valid` to its in-range mask; `fuse = false` \
-                      leaves every pixel valid (use a `range-classifier` stage on `prob`)."),
-        )
-        .param(ParamSpec::optional("fuse", ParamKind::Bool, ParamValue::Bool(true),
-            "run the range classifier head here and put its mask into `valid`"))
-        .input(PortSpec::new("radar", RadarVolume::schema(None, None, None), "heat volume"))
-        .output(PortSpec::new("depth", DepthImage::schema(None, None), "learned depth image [elev, azim]"))
-        .output(PortSpec::new("prob", probability_volume::schema(None, None, None), "probability volume P [range, elev, azim]"))
-    }
+                      leaves every pixel valid (use a `range-classifier` stage on `prob`).";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = DepthNetParams;
+    type Ports = DepthNetPorts;
 
-    fn output_schemas(params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        checked_weights(params, None)?;
+    fn output_schemas(
+        params: &DepthNetParams,
+        inputs: &PortSchemas,
+    ) -> Result<PortSchemas, String> {
+        checked_weights(&params.learned.weights, None)?;
         let (e, a, r) = radar_dims(inputs);
         if let (Some(e), Some(a), Some(r)) = (e, a, r) {
             check_dims((e, a, r))?;
         }
-        Ok(PortSchemas::from([
-            ("depth".to_string(), DepthImage::schema(e, a)),
-            ("prob".to_string(), probability_volume::schema(r, e, a)),
+        Ok(schemas([
+            (IO.depth, DepthImage::schema(e, a)),
+            (IO.prob, probability_volume::schema(r, e, a)),
         ]))
     }
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
+    fn new(params: DepthNetParams, ctx: &NodeContext) -> Result<Self, PluginError> {
         Ok(DepthNetNode {
-            net: load_net(params, ctx)?,
-            fuse: params.bool("fuse")?,
-            threshold: params.f64("threshold")? as f32,
-            empty: params.f64("empty_depth")? as f32,
+            net: load_net(&params.learned.weights, ctx)?,
+            fuse: params.fuse,
+            threshold: params.learned.threshold as f32,
+            empty: params.learned.empty_depth as f32,
             scratch: Vec::new(),
             mask: Vec::new(),
             result: FrameInference::default(),
@@ -131,7 +156,7 @@ impl Plugin for DepthNetNode {
     }
 
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let radar = inputs.require("radar")?;
+        let radar = inputs.require(IO.radar)?;
         let vol = RadarVolume::view(radar)?;
         let (ne, na, nr) = vol.dims();
         check_dims((ne, na, nr)).map_err(PluginError::new)?;
@@ -147,7 +172,7 @@ impl Plugin for DepthNetNode {
 
         let mut out = DepthImage::lend(
             outputs,
-            "depth",
+            IO.depth,
             *radar.header(),
             vol.azimuth(),
             vol.elevation(),
@@ -171,9 +196,9 @@ impl Plugin for DepthNetNode {
         {
             *d = if v != 0 { x } else { self.empty };
         }
-        outputs.send("depth", out)?;
+        outputs.send(IO.depth, out)?;
 
-        let mut out = outputs.lend_shaped("prob", &[&[nr, ne, na], &[nr], &[na], &[ne]])?;
+        let mut out = outputs.lend_shaped(IO.prob, &[&[nr, ne, na], &[nr], &[na], &[ne]])?;
         *out.header_mut() = *radar.header();
         out.tensor_mut::<f32>("prob")?
             .data_mut()
@@ -187,7 +212,7 @@ impl Plugin for DepthNetNode {
         out.tensor_mut::<f32>("elevation")?
             .data_mut()
             .copy_from_slice(vol.elevation());
-        outputs.send("prob", out)?;
+        outputs.send(IO.prob, out)?;
         Ok(Flow::Continue)
     }
 }
@@ -202,12 +227,12 @@ mod tests {
 
     #[test]
     fn the_weights_param_is_checked_by_output_schemas_as_by_new() {
-        let e = checked_weights(&params(""), None).unwrap_err();
+        let e = checked_weights("", None).unwrap_err();
         assert_eq!(
             e,
             "param `weights` is empty: expected a safetensors file (relative to the graph file) or `builtin`"
         );
-        let e = DepthNetNode::output_schemas(&params("/dev/zero"), &PortSchemas::new())
+        let e = <DepthNetNode as Plugin>::output_schemas(&params("/dev/zero"), &PortSchemas::new())
             .err()
             .unwrap();
         assert_eq!(
@@ -219,11 +244,14 @@ mod tests {
             ..NodeContext::default()
         };
         // `new` refuses the same value, resolved against the graph's folder, with the same words.
-        let e = DepthNetNode::new(&params("zero").with("fuse", ParamValue::Bool(true)), &ctx)
-            .err()
-            .unwrap();
+        let e = <DepthNetNode as Plugin>::new(
+            &params("zero").with("fuse", ParamValue::Bool(true)),
+            &ctx,
+        )
+        .err()
+        .unwrap();
         assert!(e.to_string().starts_with(&e_of("/dev/zero")), "{e}");
-        let e = crate::RangeClassifierNode::output_schemas(
+        let e = <crate::RangeClassifierNode as Plugin>::output_schemas(
             &params("/nonexistent/w.safetensors"),
             &PortSchemas::new(),
         )
@@ -234,9 +262,9 @@ mod tests {
             "{e}"
         );
         // Relative paths need the graph's folder, which output_schemas is not told.
-        assert_eq!(checked_weights(&params("w.safetensors"), None), Ok(None));
+        assert_eq!(checked_weights("w.safetensors", None), Ok(None));
         assert_eq!(
-            checked_weights(&params("builtin"), None),
+            checked_weights("builtin", None),
             Ok(Some(WeightsSource::Builtin))
         );
     }

@@ -7,7 +7,7 @@
 //! is below `std_threshold` (by default the threshold fitted on the training
 //! set and stored in the weights).
 
-use crate::depth_net_plugin::{checked_weights, common_params, load_net};
+use crate::depth_net_plugin::{LearnedParams, checked_weights, load_net};
 use crate::inference::classify;
 use crate::network::DepthNet;
 use crate::probability_volume::{self, ProbabilityVolume};
@@ -38,43 +38,68 @@ pub struct RangeClassifierNode {
     score: Vec<f32>,
 }
 
-impl Plugin for RangeClassifierNode {
-    fn descriptor() -> PluginDescriptor {
-        common_params(
-            PluginDescriptor::new("range-classifier", "In-range mask of a learned depth image: the classifier head on P, or the std baseline.")
-                .version(env!("CARGO_PKG_VERSION"))
-                .doc("Inputs `prob` (range-probability, from `depth-net` with `fuse = false`) and `depth` \
+/// Params of `range-classifier`.
+#[derive(Params)]
+pub struct RangeClassifierParams {
+    #[param(flatten)]
+    learned: LearnedParams,
+    /// classifier
+    #[param(default = "net", choices = ["net", "std"])]
+    method: String,
+    /// std method: spread threshold, m (negative: the fitted one in the weights)
+    #[param(default = -1.0)]
+    std_threshold: f64,
+}
+
+/// Ports of `range-classifier`.
+#[derive(Ports)]
+pub struct RangeClassifierPorts {
+    /// probability volume P
+    #[input(schema = probability_volume::schema(None, None, None))]
+    prob: Port,
+    /// depth image to mask
+    #[input(name = "depth", schema = DepthImage::schema(None, None))]
+    depth_in: Port,
+    /// the depth image with valid = in-range mask
+    #[output(schema = DepthImage::schema(None, None))]
+    depth: Port,
+}
+const IO: RangeClassifierPorts = RangeClassifierPorts::PORTS;
+
+impl Stage for RangeClassifierNode {
+    const NAME: &'static str = "range-classifier";
+    const SUMMARY: &'static str =
+        "In-range mask of a learned depth image: the classifier head on P, or the std baseline.";
+    const DOC: &'static str = "Inputs `prob` (range-probability, from `depth-net` with `fuse = false`) and `depth` \
                       (the depth image to mask). Output `depth`: the input's depths with `valid` = in-range \
                       mask, `empty_depth` where out of range. `method = \"net\"`: strided 3D convs collapse \
                       range (thesis §4.3.4), in range where P(in range) > `threshold`. `method = \"std\"`: \
                       in range where the standard deviation of P along range is below `std_threshold` m \
-                      (negative: the value fitted on the training set, stored in the weights)."),
-        )
-        .param(ParamSpec::optional("method", ParamKind::String, ParamValue::String("net".into()), "classifier").with_choices(&["net", "std"]))
-        .param(ParamSpec::optional("std_threshold", ParamKind::Float, ParamValue::Float(-1.0),
-            "std method: spread threshold, m (negative: the fitted one in the weights)"))
-        .input(PortSpec::new("prob", probability_volume::schema(None, None, None), "probability volume P"))
-        .input(PortSpec::new("depth", DepthImage::schema(None, None), "depth image to mask"))
-        .output(PortSpec::new("depth", DepthImage::schema(None, None), "the depth image with valid = in-range mask"))
-    }
+                      (negative: the value fitted on the training set, stored in the weights).";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = RangeClassifierParams;
+    type Ports = RangeClassifierPorts;
 
-    fn output_schemas(params: &Params, inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        checked_weights(params, None)?;
+    fn output_schemas(
+        params: &RangeClassifierParams,
+        inputs: &PortSchemas,
+    ) -> Result<PortSchemas, String> {
+        checked_weights(&params.learned.weights, None)?;
         let depth = inputs
-            .get("depth")
+            .get(IO.depth_in.name())
             .cloned()
             .unwrap_or_else(|| DepthImage::schema(None, None));
-        Ok(PortSchemas::from([("depth".to_string(), depth)]))
+        Ok(schemas([(IO.depth, depth)]))
     }
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let net = load_net(params, ctx)?;
-        let method = match params.str("method")? {
+    fn new(params: RangeClassifierParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let net = load_net(&params.learned.weights, ctx)?;
+        let method = match params.method.as_str() {
             "net" => Method::Net {
-                threshold: params.f64("threshold")? as f32,
+                threshold: params.learned.threshold as f32,
             },
             "std" => {
-                let t = params.f64("std_threshold")? as f32;
+                let t = params.std_threshold as f32;
                 Method::Std {
                     threshold: if t < 0.0 { net.meta.std_threshold } else { t },
                 }
@@ -84,14 +109,14 @@ impl Plugin for RangeClassifierNode {
         Ok(RangeClassifierNode {
             net,
             method,
-            empty: params.f64("empty_depth")? as f32,
+            empty: params.learned.empty_depth as f32,
             score: Vec::new(),
         })
     }
 
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let pmsg = inputs.require("prob")?;
-        let dmsg = inputs.require("depth")?;
+        let pmsg = inputs.require(IO.prob)?;
+        let dmsg = inputs.require(IO.depth_in)?;
         let p = ProbabilityVolume::view(pmsg)?;
         let d = DepthImage::view(dmsg)?;
         let (nr, ne, na) = p.dims();
@@ -114,8 +139,13 @@ impl Plugin for RangeClassifierNode {
                 Box::new(move |s| s < threshold)
             }
         };
-        let mut out =
-            DepthImage::lend(outputs, "depth", *dmsg.header(), d.azimuth(), d.elevation())?;
+        let mut out = DepthImage::lend(
+            outputs,
+            IO.depth,
+            *dmsg.header(),
+            d.azimuth(),
+            d.elevation(),
+        )?;
         {
             let mut valid = out.tensor_mut::<u8>("valid")?;
             for (v, &s) in valid.data_mut().iter_mut().zip(&self.score) {
@@ -128,7 +158,7 @@ impl Plugin for RangeClassifierNode {
                 *o = if in_range(s) { x } else { self.empty };
             }
         }
-        outputs.send("depth", out)?;
+        outputs.send(IO.depth, out)?;
         Ok(Flow::Continue)
     }
 }
