@@ -1067,7 +1067,13 @@ fn a_graph_built_in_code_is_held_to_the_memory_budget() {
     let e = start(&g, StopSignal::new()).err().expect("refused");
     let text = e.to_string();
     assert!(matches!(e, RunError::MemoryBudget(_)), "{text}");
-    assert!(text.contains("memory_budget") && text.contains("src/out"), "{text}");
+    assert!(
+        text.contains("memory_budget") && text.contains("src/out"),
+        "{text}"
+    );
     g.runtime.memory_budget = None;
-    assert!(run_with_timeout(&g).succeeded(), "within the default budget it runs");
+    assert!(
+        run_with_timeout(&g).succeeded(),
+        "within the default budget it runs"
+    );
 }
