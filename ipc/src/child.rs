@@ -8,7 +8,7 @@
 //! with the core executor's rules and writes its figures as JSON.
 
 pub use crate::error::{ChildError, PortError};
-use crate::io::{CONNECT_TIMEOUT, InputBridge, ShmOutPort, ShmOutputs};
+use crate::io::{CONNECT_TIMEOUT, InputBridge, RESTART_CONNECT_TIMEOUT, ShmOutPort, ShmOutputs};
 use crate::transport::{EdgeService, ServiceSpec, cleanup_dead_nodes, open_node};
 use radarflow_core::PluginRegistry;
 use radarflow_core::executor::{
@@ -624,7 +624,15 @@ fn run(
                 || crate::transport::FINISHING.load(Ordering::Relaxed)
                 || (!bridges.is_empty() && bridges.iter().all(|(_, b)| b.ended()))
         };
-        if !s.wait_for_readers_unless(*n, CONNECT_TIMEOUT, stopping) {
+        // A restarted instance waits briefly: live readers were connected
+        // before and reconnect at once, and one that is gone for good (it
+        // took the end of stream of an earlier instance) would never come.
+        let limit = if hooks.incarnation > 0 {
+            RESTART_CONNECT_TIMEOUT
+        } else {
+            CONNECT_TIMEOUT
+        };
+        if !s.wait_for_readers_unless(*n, limit, stopping) {
             tracing::warn!(
                 service = %s.spec.name,
                 "only {} of {n} consumers connected; going on",

@@ -63,6 +63,12 @@ impl ExternalStorage for SampleStorage {
 /// How long the ends of an edge wait for each other at start.
 pub const CONNECT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(20);
 
+/// How long a restarted node's outputs wait for their readers: they were
+/// connected to the instance before and reconnect within milliseconds; a
+/// reader still missing after this is gone (or restarting itself, and then
+/// the frames it misses are reported as gaps).
+pub const RESTART_CONNECT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
+
 static NEXT_OWNER: AtomicU64 = AtomicU64::new(1);
 
 /// One output port of an isolated node.

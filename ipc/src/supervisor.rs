@@ -549,6 +549,22 @@ fn watch(
             }
         }
         let mut all_done = true;
+        // Nodes whose processes have ended for good, as of this pass.
+        let mut ended = vec![false; graph.nodes.len()];
+        for p in &procs {
+            ended[p.index] = matches!(p.state, State::Done);
+        }
+        // Whether every consumer of node `i` is a process that has ended
+        // for good: then a restarted `i` would wait for readers that never
+        // come (a source killed just after its end of stream) and its output
+        // would go nowhere. (A restarted child also waits for its readers
+        // only briefly, for the consumers still exiting: see `child`.)
+        let nobody_left = |i: usize| {
+            let mut consumers = (0..graph.nodes.len())
+                .filter(|&j| graph.nodes[j].inputs.iter().any(|e| e.from_node == i))
+                .peekable();
+            consumers.peek().is_some() && consumers.all(|j| graph.is_isolated(j) && ended[j])
+        };
         for p in &mut procs {
             let id = graph.nodes[p.index].id.clone();
             let status = match &mut p.state {
@@ -561,6 +577,21 @@ fn watch(
                     }
                 },
                 State::Waiting(at) => {
+                    if Instant::now() >= *at && nobody_left(p.index) {
+                        // Its consumers all ended while it waited to restart.
+                        let what = p.crashes.last().cloned().unwrap_or_default();
+                        tracing::warn!(node = %id, "not restarted: every consumer has ended");
+                        p.process_restarts -= 1;
+                        p.failure = Some(NodeFailure {
+                            node: id.clone(),
+                            plugin: graph.nodes[p.index].factory.descriptor().name.clone(),
+                            message: format!("{what} (not restarted: every consumer had ended)"),
+                            panicked: false,
+                        });
+                        p.state = State::Done;
+                        stop.fail();
+                        continue;
+                    }
                     if Instant::now() >= *at {
                         p.incarnation += 1;
                         match spawn(p.index, p.incarnation) {
@@ -651,7 +682,8 @@ fn watch(
                         } if p.process_restarts < max_restarts
                             && !killed_all
                             && finish_sent.is_none()
-                            && !(is_source && stop.is_requested()) =>
+                            && !(is_source && stop.is_requested())
+                            && !nobody_left(p.index) =>
                         {
                             Some(restart_delay_ms(backoff_ms, p.failures_in_a_row))
                         }

@@ -481,6 +481,88 @@ fn a_producer_killed_at_random_moments_never_takes_the_run_down() {
     }
 }
 
+/// A source killed just after its end of stream, under `on-failure`,
+/// used to be restarted into a graph whose consumers had all ended: the new
+/// instance waited 20 s for readers that never came, and the run did not
+/// end (the random-kill test above found it; about 1 kill in 6 near the
+/// end hung). Now a node whose consumer processes have all ended is not
+/// restarted, and a restarted instance waits at most
+/// `RESTART_CONNECT_TIMEOUT` (2 s) for readers that may be gone. The kill
+/// lands when the far sink has written every frame, the moment the source
+/// is sending its end of stream or exiting.
+#[test]
+fn a_source_killed_as_it_ends_does_not_hold_the_run_for_consumers_that_have_ended() {
+    let _g = serial();
+    for round in 0..6 {
+        let dir = tempfile::tempdir().unwrap();
+        let g = dir.path().join("graph.toml");
+        std::fs::write(&g, fan_out("processes", 30, true)).unwrap();
+        let metrics = dir.path().join("metrics.json");
+        let mut child = radarflow()
+            .arg("run")
+            .arg(&g)
+            .args(["--no-progress", "--metrics"])
+            .arg(&metrics)
+            .current_dir(dir.path())
+            .env("RADARFLOW_PID_DIR", dir.path())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let src = read_pid(dir.path(), "src", Duration::from_secs(10));
+        let out = dir.path().join("stats2.jsonl");
+        let t0 = std::time::Instant::now();
+        // Whole lines only: the sink may be writing the last one.
+        while std::fs::read_to_string(&out)
+            .unwrap_or_default()
+            .matches('\n')
+            .count()
+            < 30
+            && t0.elapsed() < Duration::from_secs(10)
+        {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        kill_hard(src);
+        // stderr read beside the wait, so it can be shown if the run hangs.
+        let mut pipe = child.stderr.take().unwrap();
+        let reader = std::thread::spawn(move || {
+            let mut err = String::new();
+            let _ = std::io::Read::read_to_string(&mut pipe, &mut err);
+            err
+        });
+        let t0 = std::time::Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break Some(s);
+            }
+            if t0.elapsed() > Duration::from_secs(12) {
+                let _ = child.kill();
+                break None;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let err = reader.join().unwrap();
+        let status = status.unwrap_or_else(|| panic!("round {round}: no end within 12 s\n{err}"));
+        assert!(
+            matches!(status.code(), Some(0) | Some(1)),
+            "round {round}: {status:?}\n{err}"
+        );
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+        for f in m["failures"].as_array().unwrap() {
+            assert_eq!(
+                f["node"], "src",
+                "round {round}: only the victim fails: {err}"
+            );
+        }
+        assert_eq!(
+            sequences(&std::fs::read_to_string(&out).unwrap()),
+            (0..30).collect::<Vec<u64>>(),
+            "round {round}: the far sink has every frame once"
+        );
+        assert_no_iceoryx_files();
+    }
+}
+
 #[test]
 fn a_healthy_node_that_cannot_drain_is_told_to_finish_and_keeps_its_outputs() {
     let _g = serial();
