@@ -48,17 +48,68 @@ fn pass_shift(stamps: &[u64]) -> u64 {
     span + period
 }
 
-/// Parses `elevation_bins = [lo, hi]` (half-open).
-pub fn elevation_crop(params: &Params) -> Result<(usize, usize), String> {
-    let v = params.usize_list("elevation_bins").map_err(|e| e.0)?;
-    match v.as_slice() {
-        [lo, hi] if lo < hi => Ok((*lo, *hi)),
-        _ => Err(format!(
-            "param `elevation_bins` must be [first, end) with first < end, got {v:?}"
-        )),
+/// `elevation_bins` as `[first, end)` with `first < end`.
+fn first_below_end(v: &[usize]) -> Result<(), String> {
+    match v {
+        [lo, hi] if lo < hi => Ok(()),
+        _ => Err("must be [first, end) with first < end".into()),
     }
 }
 
+/// Params of `coloradar`.
+#[derive(Params)]
+pub struct ReplayParams {
+    /// sequence folder (relative to the graph file)
+    sequence: String,
+    /// calibration folder; empty: <sequence>/../calib
+    #[param(default = "")]
+    calib: String,
+    /// elevation rows kept, [first, end)
+    #[param(default = [8, 24], range = 0..=4096, check = first_below_end)]
+    elevation_bins: Vec<usize>,
+    /// `recorded`: the recorded frame times divided by `speed`; `fast`: as fast as downstream accepts
+    #[param(default = "recorded", choices = ["recorded", "fast"])]
+    rate: String,
+    /// playback speed under `recorded` (2.0: twice as fast)
+    #[param(default = 1.0, range = 1e-3..=1e6)]
+    speed: f64,
+    /// frames to play (0: all)
+    #[param(default = 0, range = 0..=9e18)]
+    frames: usize,
+    /// first frame
+    #[param(default = 0, range = 0..=9e18)]
+    start: usize,
+    /// play `start`.. `frames` again and again, without end (sequences keep counting; stamps move on by one pass plus one frame period per pass)
+    #[param(name = "loop", default = false)]
+    r#loop: bool,
+}
+
+impl ReplayParams {
+    /// The elevation rows kept, `[lo, hi)` (checked by the derive).
+    pub fn elevation_crop(&self) -> (usize, usize) {
+        (self.elevation_bins[0], self.elevation_bins[1])
+    }
+}
+
+/// Ports of `coloradar`.
+#[derive(Ports)]
+pub struct ReplayPorts {
+    /// heat volume (cropped in elevation), frame `cascade`
+    #[output(schema = RadarVolume::schema(None, Some(AZIMUTH_BINS), Some(RANGE_BINS)))]
+    radar: Port,
+    /// nearest LiDAR scan in the cascade frame
+    #[output(schema = PointCloud::schema(Some(MAX_LIDAR_POINTS)))]
+    lidar: Port,
+    /// T_world<-cascade at the radar stamp, frame `world`
+    #[output(schema = Pose::schema())]
+    pose: Port,
+    /// nearest IMU sample: `accel` m/s^2, `gyro` rad/s
+    #[output(schema = imu_schema())]
+    imu: Port,
+}
+const IO: ReplayPorts = ReplayPorts::PORTS;
+
+/// The IMU sample: accelerometer (m/s^2) and gyro (rad/s), three axes each.
 fn imu_schema() -> PortSchema {
     PortSchema::tensors(vec![
         TensorSchema::new("accel", DType::F64, Shape::fixed(&[3])),
@@ -70,57 +121,35 @@ fn frame(name: &str) -> FrameId {
     FrameId::new(name).unwrap_or_default()
 }
 
-impl Plugin for ColoradarSource {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new("coloradar", "Replays a ColoRadar sequence folder: radar heat volume, LiDAR, ground-truth pose, IMU.")
-            .version(env!("CARGO_PKG_VERSION"))
-            .doc("Reads `<sequence>/cascade/heatmaps`, `lidar`, `groundtruth` and `imu`, with calibration from \
+impl Stage for ColoradarSource {
+    const NAME: &'static str = "coloradar";
+    const SUMMARY: &'static str =
+        "Replays a ColoRadar sequence folder: radar heat volume, LiDAR, ground-truth pose, IMU.";
+    const DOC: &'static str = "Reads `<sequence>/cascade/heatmaps`, `lidar`, `groundtruth` and `imu`, with calibration from \
                   `<sequence>/../calib` (or `calib`). Every output of radar frame k carries sequence k and the \
                   radar stamp, so `exact` sync matches them. `lidar` is the scan nearest in time, in the cascade \
                   frame; `pose` is T_world<-cascade interpolated at the radar stamp (linear + slerp); `imu` is the \
-                  nearest sample. The folder is validated when the node is created.")
-            .param(ParamSpec::required("sequence", ParamKind::String, "sequence folder (relative to the graph file)"))
-            .param(ParamSpec::optional("calib", ParamKind::String, ParamValue::String(String::new()), "calibration folder; empty: <sequence>/../calib"))
-            .param(ParamSpec::optional(
-                "elevation_bins",
-                ParamKind::IntList,
-                ParamValue::List(vec![ParamValue::Int(8), ParamValue::Int(24)]),
-                "elevation rows kept, [first, end)",
-            ).with_range(0.0, 4096.0))
-            .param(
-                ParamSpec::optional("rate", ParamKind::String, ParamValue::String("recorded".into()), "`recorded`: the recorded frame times divided by `speed`; `fast`: as fast as downstream accepts")
-                    .with_choices(&["recorded", "fast"]),
-            )
-            .param(ParamSpec::optional("speed", ParamKind::Float, ParamValue::Float(1.0), "playback speed under `recorded` (2.0: twice as fast)").with_range(1e-3, 1e6))
-            .param(ParamSpec::optional("frames", ParamKind::Int, ParamValue::Int(0), "frames to play (0: all)").with_range(0.0, 9e18))
-            .param(ParamSpec::optional("start", ParamKind::Int, ParamValue::Int(0), "first frame").with_range(0.0, 9e18))
-            .param(ParamSpec::optional("loop", ParamKind::Bool, ParamValue::Bool(false), "play `start`.. `frames` again and again, without end (sequences keep counting; stamps move on by one pass plus one frame period per pass)"))
-            .output(PortSpec::new("radar", RadarVolume::schema(None, Some(AZIMUTH_BINS), Some(RANGE_BINS)), "heat volume (cropped in elevation), frame `cascade`"))
-            .output(PortSpec::new("lidar", PointCloud::schema(Some(MAX_LIDAR_POINTS)), "nearest LiDAR scan in the cascade frame"))
-            .output(PortSpec::new("pose", Pose::schema(), "T_world<-cascade at the radar stamp, frame `world`"))
-            .output(PortSpec::new("imu", imu_schema(), "nearest IMU sample: `accel` m/s^2, `gyro` rad/s"))
-    }
+                  nearest sample. The folder is validated when the node is created.";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = ReplayParams;
+    type Ports = ReplayPorts;
 
-    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        let (lo, hi) = elevation_crop(params)?;
-        Ok(PortSchemas::from([
+    fn output_schemas(params: &ReplayParams, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        let (lo, hi) = params.elevation_crop();
+        Ok(schemas([
             (
-                "radar".to_string(),
+                IO.radar,
                 RadarVolume::schema(Some(hi - lo), Some(AZIMUTH_BINS), Some(RANGE_BINS)),
             ),
-            (
-                "lidar".to_string(),
-                PointCloud::schema(Some(MAX_LIDAR_POINTS)),
-            ),
-            ("pose".to_string(), Pose::schema()),
-            ("imu".to_string(), imu_schema()),
+            (IO.lidar, PointCloud::schema(Some(MAX_LIDAR_POINTS))),
+            (IO.pose, Pose::schema()),
+            (IO.imu, imu_schema()),
         ]))
     }
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let seq_dir = ctx.resolve_path(params.str("sequence")?);
-        let calib = params.str("calib")?;
-        let calib = (!calib.is_empty()).then(|| ctx.resolve_path(calib));
+    fn new(params: ReplayParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let seq_dir = ctx.resolve_path(&params.sequence);
+        let calib = (!params.calib.is_empty()).then(|| ctx.resolve_path(&params.calib));
         let seq = Sequence::open(&seq_dir, calib.as_deref()).map_err(|e| e.to_string())?;
         let h = &seq.calib.heatmap;
         if h.num_azimuth_bins != AZIMUTH_BINS || h.num_range_bins != RANGE_BINS {
@@ -132,7 +161,7 @@ impl Plugin for ColoradarSource {
             )
             .into());
         }
-        let (lo, hi) = elevation_crop(params)?;
+        let (lo, hi) = params.elevation_crop();
         if hi > h.num_elevation_bins {
             return Err(format!(
                 "param `elevation_bins` = [{lo}, {hi}) exceeds the {} elevation bins of the calibration",
@@ -148,7 +177,7 @@ impl Plugin for ColoradarSource {
             )
             .into());
         }
-        let first = params.usize("start")?;
+        let first = params.start;
         if first > seq.frames() {
             return Err(format!(
                 "param `start` = {first} but the sequence has {} frames",
@@ -157,19 +186,19 @@ impl Plugin for ColoradarSource {
             .into());
         }
         let mut count = seq.frames() - first;
-        let frames = params.usize("frames")?;
+        let frames = params.frames;
         if frames != 0 {
             count = count.min(frames);
         }
-        if count == 0 && params.bool("loop")? {
+        if count == 0 && params.r#loop {
             return Err("param `loop` = true but there are no frames to play (`start` is the end of the sequence)".into());
         }
         let pass_shift = params
-            .bool("loop")?
+            .r#loop
             .then(|| pass_shift(&seq.radar_stamps[first..first + count]));
-        let speed = match params.str("rate")? {
+        let speed = match params.rate.as_str() {
             "fast" => None,
-            _ => Some(params.f64("speed")?),
+            _ => Some(params.speed),
         };
         let azimuth = h.azimuth_bins.iter().map(|&x| x as f32).collect();
         let elevation = h.elevation_bins[lo..hi].iter().map(|&x| x as f32).collect();
@@ -207,7 +236,7 @@ impl Plugin for ColoradarSource {
         };
 
         // Radar: the cropped rows go straight from the file into the lent buffer.
-        let mut radar = outputs.lend("radar")?;
+        let mut radar = outputs.lend(IO.radar)?;
         *radar.header_mut() = header;
         self.seq
             .read_heatmap_into(
@@ -228,13 +257,13 @@ impl Plugin for ColoradarSource {
             .tensor_mut::<f32>("range")?
             .data_mut()
             .copy_from_slice(&self.range);
-        outputs.send("radar", radar)?;
+        outputs.send(IO.radar, radar)?;
 
         // LiDAR: read into the lent buffer, then moved into the cascade frame in place.
         let recorded = self.seq.radar_stamps[n];
         let scan = nearest(&self.seq.lidar_stamps, recorded);
         let npts = scan.map_or(0, |i| self.seq.lidar_points[i]);
-        let mut lidar = outputs.lend_shaped("lidar", &[&[npts, 4]])?;
+        let mut lidar = outputs.lend_shaped(IO.lidar, &[&[npts, 4]])?;
         *lidar.header_mut() = header;
         {
             let mut t = lidar.tensor_mut::<f32>("points")?;
@@ -252,11 +281,11 @@ impl Plugin for ColoradarSource {
                 p[2] = q[2] as f32;
             }
         }
-        outputs.send("lidar", lidar)?;
+        outputs.send(IO.lidar, lidar)?;
 
         // Pose of the cascade in the world at the radar stamp.
         let pose = self.seq.cascade_pose_at(recorded);
-        let mut msg = outputs.lend("pose")?;
+        let mut msg = outputs.lend(IO.pose)?;
         *msg.header_mut() = MessageHeader {
             frame_id: frame("world"),
             ..header
@@ -268,11 +297,11 @@ impl Plugin for ColoradarSource {
             }
             .to_array(),
         );
-        outputs.send("pose", msg)?;
+        outputs.send(IO.pose, msg)?;
 
         // IMU: nearest sample (a sequence has at least one, checked when opened).
         let imu = nearest(&self.seq.imu_stamps, recorded).map_or([0.0; 6], |i| self.seq.imu[i]);
-        let mut msg = outputs.lend("imu")?;
+        let mut msg = outputs.lend(IO.imu)?;
         *msg.header_mut() = MessageHeader {
             frame_id: frame("imu"),
             ..header
@@ -283,7 +312,7 @@ impl Plugin for ColoradarSource {
         msg.tensor_mut::<f64>("gyro")?
             .data_mut()
             .copy_from_slice(&imu[3..]);
-        outputs.send("imu", msg)?;
+        outputs.send(IO.imu, msg)?;
 
         self.sent += 1;
         Ok(if self.sent >= self.count && self.pass_shift.is_none() {
