@@ -373,9 +373,14 @@ pub fn remove_half_created_nodes(node_dir: &Path, min_age: Duration) {
         if state.exists() {
             continue;
         }
+        // Young remains are those of a node being created now, unless the
+        // process the details name (`process = PID`) is gone: a dead
+        // process creates nothing, so its remains go at once (a child killed
+        // in its first milliseconds, near the end of a run).
+        let creator_gone = || creator_pid(&details).is_some_and(|pid| !process_alive(pid));
         let remains = match std::fs::metadata(&context) {
-            Ok(m) => m.permissions().mode() & 0o777 == 0o200 && older(&context),
-            Err(_) => older(&details),
+            Ok(m) => m.permissions().mode() & 0o777 == 0o200 && (older(&context) || creator_gone()),
+            Err(_) => older(&details) || creator_gone(),
         };
         if !remains {
             continue;
@@ -385,6 +390,26 @@ pub fn remove_half_created_nodes(node_dir: &Path, min_age: Duration) {
         let _ = std::fs::remove_file(node_dir.join(format!("iox2_{id}.node_monitor_owner_lock")));
         let _ = std::fs::remove_dir_all(&details);
     }
+}
+
+/// The process that created a node, from the `process = PID` line of its
+/// `iox2_node.details` (in the node's folder `details`).
+fn creator_pid(details: &Path) -> Option<i32> {
+    let text = std::fs::read_to_string(details.join("iox2_node.details")).ok()?;
+    text.lines()
+        .find_map(|l| l.strip_prefix("process = "))
+        .and_then(|n| n.trim().parse().ok())
+}
+
+/// Whether process `pid` exists (a zombie counts: it is not reaped yet).
+fn process_alive(pid: i32) -> bool {
+    if pid <= 0 {
+        return true;
+    }
+    // SAFETY: signal 0 only checks that the process exists and may be
+    // signalled; nothing is sent.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
 }
 
 /// Whether any iceoryx2 node (alive or not) is registered on this machine.
@@ -850,6 +875,19 @@ mod tests {
                 .set_modified(std::time::SystemTime::now() - age)
                 .unwrap();
         }
+        // Young remains whose creator is dead go at once; a live creator's
+        // stay (this test process is alive; a reaped child is not).
+        let mut dead = std::process::Command::new("true").spawn().unwrap();
+        let dead_pid = dead.id();
+        dead.wait().unwrap();
+        for (id, pid) in [("777", dead_pid), ("888", std::process::id())] {
+            std::fs::create_dir(d.join(id)).unwrap();
+            std::fs::write(
+                d.join(id).join("iox2_node.details"),
+                format!("executable = \"radarflow\"\nprocess = {pid}\nname = \"rf-x\"\n"),
+            )
+            .unwrap();
+        }
         remove_half_created_nodes(d, Duration::from_secs(10));
         let mut left: Vec<String> = std::fs::read_dir(d)
             .unwrap()
@@ -864,6 +902,7 @@ mod tests {
                 "333",
                 "444",
                 "666",
+                "888",
                 "iox2_222.node_monitor_context",
                 "iox2_333.node_monitor_context",
                 "iox2_444.node_monitor",
