@@ -339,7 +339,7 @@ impl SampleDecoder {
     pub fn decode(&mut self, h: &ShmHeader, storage: Storage) -> Result<Message, DecodeError> {
         let layout = self
             .layouts
-            .receive_layout(&h.shapes())
+            .receive_layout(|| h.shapes())
             .map_err(DecodeError::Shapes)?;
         Message::from_storage_with_origin(h.message_header(), h.origin(), layout, storage)
             .map_err(DecodeError::Torn)

@@ -141,15 +141,17 @@ impl PortLayouts {
     }
 
     /// The layout to read a received message with: the schema's own when
-    /// every axis is fixed, else the schema laid out with the `shapes` the
-    /// message carries.
+    /// every axis is fixed, else the schema laid out with the shapes the
+    /// message carries. `shapes` is asked only for a schema with open axes,
+    /// so a fixed one (a radar volume) costs no allocation per message.
     pub fn receive_layout(
         &mut self,
-        shapes: &[Vec<usize>],
+        shapes: impl FnOnce() -> Vec<Vec<usize>>,
     ) -> Result<Arc<MessageLayout>, LayoutError> {
         if let Some(l) = &self.fixed {
             return Ok(l.clone());
         }
+        let shapes = shapes();
         let refs: Vec<&[usize]> = shapes.iter().map(Vec::as_slice).collect();
         self.shaped_layout(&refs)
     }
@@ -266,10 +268,10 @@ mod tests {
         let b = p.lend_layout(Some(&[&[2, 3], &[4]])).unwrap();
         assert!(Arc::ptr_eq(&a, &b), "same shapes, same layout");
         assert!(p.lent_here(&a) && p.check_send(&a).is_ok());
-        let c = p.receive_layout(&[vec![2, 3], vec![4]]).unwrap();
+        let c = p.receive_layout(|| vec![vec![2, 3], vec![4]]).unwrap();
         assert!(Arc::ptr_eq(&a, &c), "the receiving side shares the cache");
         let other = Arc::new((*a).clone());
         assert!(!p.lent_here(&other) && p.check_send(&other).is_ok());
-        assert!(p.receive_layout(&[vec![2, 3], vec![9]]).is_err());
+        assert!(p.receive_layout(|| vec![vec![2, 3], vec![9]]).is_err());
     }
 }
