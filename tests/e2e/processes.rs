@@ -375,6 +375,17 @@ impl Killed {
 
 /// Runs `graph`, `kill -9`s `victim` `delay` after its process started.
 fn run_and_kill(graph: &str, victim: &str, delay: Duration, env: &[(&str, &str)]) -> Killed {
+    run_and_kill_when(graph, victim, |_| std::thread::sleep(delay), env)
+}
+
+/// Runs `graph`, `kill -9`s `victim` once its process has started and
+/// `when` (given the run's folder) has returned.
+fn run_and_kill_when(
+    graph: &str,
+    victim: &str,
+    when: impl FnOnce(&std::path::Path),
+    env: &[(&str, &str)],
+) -> Killed {
     let dir = tempfile::tempdir().unwrap();
     let g = dir.path().join("graph.toml");
     std::fs::write(&g, graph).unwrap();
@@ -391,13 +402,11 @@ fn run_and_kill(graph: &str, victim: &str, delay: Duration, env: &[(&str, &str)]
     }
     let mut child = cmd.spawn().unwrap();
     let pid = read_pid(dir.path(), victim, Duration::from_secs(10));
-    std::thread::sleep(delay);
+    when(dir.path());
     kill_hard(pid);
     // Well under the 15 s drain timeout: a run whose consumers never saw
     // the end of stream cannot pass.
-    let status = wait_timeout(&mut child, Duration::from_secs(12));
-    let mut err = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    let (status, err) = wait_with_stderr(&mut child, Duration::from_secs(12));
     let metrics = serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap_or_default())
         .unwrap_or_else(|e| panic!("no metrics ({e}): {err}"));
     Killed {
@@ -494,68 +503,40 @@ fn a_producer_killed_at_random_moments_never_takes_the_run_down() {
 fn a_source_killed_as_it_ends_does_not_hold_the_run_for_consumers_that_have_ended() {
     let _g = serial();
     for round in 0..6 {
-        let dir = tempfile::tempdir().unwrap();
-        let g = dir.path().join("graph.toml");
-        std::fs::write(&g, fan_out("processes", 30, true)).unwrap();
-        let metrics = dir.path().join("metrics.json");
-        let mut child = radarflow()
-            .arg("run")
-            .arg(&g)
-            .args(["--no-progress", "--metrics"])
-            .arg(&metrics)
-            .current_dir(dir.path())
-            .env("RADARFLOW_PID_DIR", dir.path())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let src = read_pid(dir.path(), "src", Duration::from_secs(10));
-        let out = dir.path().join("stats2.jsonl");
-        let t0 = std::time::Instant::now();
         // Whole lines only: the sink may be writing the last one.
-        while std::fs::read_to_string(&out)
-            .unwrap_or_default()
-            .matches('\n')
-            .count()
-            < 30
-            && t0.elapsed() < Duration::from_secs(10)
-        {
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        kill_hard(src);
-        // stderr read beside the wait, so it can be shown if the run hangs.
-        let mut pipe = child.stderr.take().unwrap();
-        let reader = std::thread::spawn(move || {
-            let mut err = String::new();
-            let _ = std::io::Read::read_to_string(&mut pipe, &mut err);
-            err
-        });
-        let t0 = std::time::Instant::now();
-        let status = loop {
-            if let Some(s) = child.try_wait().unwrap() {
-                break Some(s);
+        let far_sink_has_every_frame = |dir: &std::path::Path| {
+            let t0 = std::time::Instant::now();
+            while std::fs::read_to_string(dir.join("stats2.jsonl"))
+                .unwrap_or_default()
+                .matches('\n')
+                .count()
+                < 30
+                && t0.elapsed() < Duration::from_secs(10)
+            {
+                std::thread::sleep(Duration::from_millis(1));
             }
-            if t0.elapsed() > Duration::from_secs(12) {
-                let _ = child.kill();
-                break None;
-            }
-            std::thread::sleep(Duration::from_millis(20));
         };
-        let err = reader.join().unwrap();
-        let status = status.unwrap_or_else(|| panic!("round {round}: no end within 12 s\n{err}"));
-        assert!(
-            matches!(status.code(), Some(0) | Some(1)),
-            "round {round}: {status:?}\n{err}"
+        let r = run_and_kill_when(
+            &fan_out("processes", 30, true),
+            "src",
+            far_sink_has_every_frame,
+            &[],
         );
-        let m: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
-        for f in m["failures"].as_array().unwrap() {
+        assert!(
+            matches!(r.code, Some(0) | Some(1)),
+            "round {round}: {:?}\n{}",
+            r.code,
+            r.err
+        );
+        for f in r.metrics["failures"].as_array().unwrap() {
             assert_eq!(
                 f["node"], "src",
-                "round {round}: only the victim fails: {err}"
+                "round {round}: only the victim fails: {}",
+                r.err
             );
         }
         assert_eq!(
-            sequences(&std::fs::read_to_string(&out).unwrap()),
+            r.lines("stats2.jsonl"),
             (0..30).collect::<Vec<u64>>(),
             "round {round}: the far sink has every frame once"
         );

@@ -135,6 +135,35 @@ pub fn wait_timeout(child: &mut Child, limit: Duration) -> std::process::ExitSta
     }
 }
 
+/// Waits for `child` (its stderr piped) at most `limit`, reading its stderr
+/// meanwhile: its status and stderr, or a panic that shows the stderr of a
+/// run that did not end (killed then).
+pub fn wait_with_stderr(child: &mut Child, limit: Duration) -> (std::process::ExitStatus, String) {
+    let mut pipe = child.stderr.take().expect("stderr piped");
+    let reader = std::thread::spawn(move || {
+        let mut err = String::new();
+        let _ = std::io::Read::read_to_string(&mut pipe, &mut err);
+        err
+    });
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break Some(s);
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let err = reader.join().unwrap();
+    match status {
+        Some(s) => (s, err),
+        None => panic!("radarflow did not end within {limit:?}; its stderr:\n{err}"),
+    }
+}
+
 pub fn read_pid(dir: &Path, node: &str, limit: Duration) -> i32 {
     let t0 = Instant::now();
     loop {
