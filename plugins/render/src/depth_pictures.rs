@@ -255,13 +255,8 @@ mod tests {
     #[test]
     fn an_unwritable_out_dir_is_refused_when_the_node_is_created() {
         let new_error = |out_dir: &str| {
-            let mut params = Params::new();
-            for p in DepthPictures::descriptor().params {
-                if let Some(v) = p.default {
-                    params.insert(&p.name, v);
-                }
-            }
-            params.insert("out_dir", ParamValue::String(out_dir.into()));
+            // A typed stage fills in the defaults of the params not given.
+            let params = Params::new().with("out_dir", ParamValue::String(out_dir.into()));
             <DepthPictures as Plugin>::new(&params, &NodeContext::default())
                 .err()
                 .map(|e| e.to_string())
