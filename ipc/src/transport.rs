@@ -376,7 +376,10 @@ pub fn remove_half_created_nodes(node_dir: &Path, min_age: Duration) {
         // Young remains are those of a node being created now, unless the
         // process the details name (`process = PID`) is gone: a dead
         // process creates nothing, so its remains go at once (a child killed
-        // in its first milliseconds, near the end of a run).
+        // in its first milliseconds, near the end of a run). The PID is of
+        // the creator's PID namespace: a process in another namespace
+        // sharing this folder could look gone for the milliseconds its node
+        // takes to create, so a node with a state file is never touched.
         let creator_gone = || creator_pid(&details).is_some_and(|pid| !process_alive(pid));
         let remains = match std::fs::metadata(&context) {
             Ok(m) => m.permissions().mode() & 0o777 == 0o200 && (older(&context) || creator_gone()),
