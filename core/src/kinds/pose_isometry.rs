@@ -33,6 +33,10 @@ pub fn isometry_of(pose: &Pose) -> Result<Isometry3<f64>, PoseConversionError> {
     }
     let [x, y, z, qx, qy, qz, qw] = v;
     let q = Quaternion::new(qw, qx, qy, qz);
+    // Finite components whose norm overflows would normalise to NaN.
+    if !q.norm().is_finite() {
+        return Err(PoseConversionError::NotFinite);
+    }
     if q.norm() < 1e-9 {
         return Err(PoseConversionError::ZeroQuaternion);
     }
@@ -76,5 +80,11 @@ mod tests {
             ..p
         };
         assert_eq!(isometry_of(&nan), Err(PoseConversionError::NotFinite));
+        // Finite components, a norm that overflows: refused, not NaN.
+        let huge = Pose {
+            rotation: [0.0, 0.0, 2.0, 8e304],
+            ..p
+        };
+        assert_eq!(isometry_of(&huge), Err(PoseConversionError::NotFinite));
     }
 }

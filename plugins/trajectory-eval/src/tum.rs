@@ -91,7 +91,10 @@ pub fn parse_tum(name: &str, text: &str) -> Result<(Vec<f64>, Vec<Isometry3<f64>
             return Err(format!("{}: expected 8 numbers, found {}", at(), v.len()));
         };
         let q = Quaternion::new(qw, qx, qy, qz);
-        if !v.iter().all(|x| x.is_finite()) || q.norm() < 1e-6 {
+        // A norm that overflows (a component near f64::MAX) would normalise
+        // to NaN: such a quaternion is refused with the degenerate ones.
+        let norm = q.norm();
+        if !v.iter().all(|x| x.is_finite()) || !norm.is_finite() || norm < 1e-6 {
             return Err(format!("{}: not a finite pose", at()));
         }
         stamps.push(t);
@@ -124,6 +127,22 @@ mod tests {
         let e = read_tum(&path).unwrap_err();
         assert!(e.ends_with("t.tum:3: expected 8 numbers, found 4"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_quaternion_whose_norm_overflows_is_refused_not_read_as_nan() {
+        // The fuzz target's crash: finite values, a norm of infinity.
+        let e = parse_tum("t.tum", "2 0 0 0 0 0 2 8e304\n").unwrap_err();
+        assert_eq!(e, "t.tum:1: not a finite pose");
+        let (_, poses) = parse_tum("t.tum", "2 0 0 0 0 0 2 8e150\n").unwrap();
+        assert!(
+            poses[0]
+                .rotation
+                .quaternion()
+                .coords
+                .iter()
+                .all(|c| c.is_finite())
+        );
     }
 
     #[test]
