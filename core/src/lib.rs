@@ -1,8 +1,8 @@
-//! radarflow-core: the runtime under radarflow.
+//! radarflow-core: the runtime under radarflow. It knows tensors, ports,
+//! graphs and plugins, and nothing of radar: the message kinds and the domain
+//! code the stages share live in `radarflow-kinds`, one layer up.
 //!
 //! - [`message`]: typed N-d tensors in one buffer, shared without copying.
-//! - [`kinds`]: the structured message kinds of a radar pipeline (radar
-//!   volume, depth image, point cloud, pose, velocity, planes).
 //! - [`plugin`], [`params`], [`node`], [`registry`]: what a stage implements
 //!   and how the runtime finds it.
 //! - [`testing`]: running a stage on a few messages without a graph.
@@ -12,7 +12,6 @@
 //! - [`graph`]: the TOML graph file, its validation and diagnostics.
 //! - [`executor`]: running a graph, one thread per node.
 //! - [`output_path`]: proving at start that a node's output path is writable.
-//! - [`results_file`]: result tables that several evaluators add rows to.
 //! - [`retained_heap`]: keeping freed memory for reuse (no page faults per frame).
 
 #![warn(missing_docs)]
@@ -23,14 +22,12 @@ extern crate self as radarflow_core;
 pub mod abi;
 pub mod executor;
 pub mod graph;
-pub mod kinds;
 pub mod message;
 pub mod node;
 pub mod output_path;
 pub mod params;
 pub mod plugin;
 pub mod registry;
-pub mod results_file;
 pub mod retained_heap;
 pub mod stage;
 pub mod testing;

@@ -44,7 +44,7 @@ use std::sync::Arc;
 
 /// A message of 1-D tensors, each `(name, values)`: a quick input for
 /// [`run_once`]. Reshape-free kinds have their own builders (for example
-/// [`crate::kinds::DepthImage::message`]).
+/// `radarflow_kinds::DepthImage::message`).
 pub fn message<T: Element + Copy>(header: MessageHeader, tensors: &[(&str, &[T])]) -> Message {
     let specs: Vec<(&str, crate::message::DType, Vec<usize>)> = tensors
         .iter()

@@ -12,14 +12,14 @@ use nalgebra::{Isometry3, Matrix3, Vector3};
 use radarflow_core::message::{Dim, FrameId, MessageHeader, MessageLayout, Shape};
 use radarflow_fuzz::{output_schemas, shm_header_to_bytes};
 use radarflow_ipc::transport::{ShmHeader, fnv1a};
-use radarflow_plugin_coloradar::format::{
-    AntennaConfig, Calibration, HeatmapConfig, Transform, WaveformConfig, format_stamp,
+use radarflow_kinds::coloradar::{
+    AntennaConfig, Calibration, HeatmapConfig, Pose, WaveformConfig, format_stamp,
 };
+use radarflow_kinds::tum;
 use radarflow_plugin_depth_net::weights;
 use radarflow_plugin_occupancy_mapper::{OccupancyMap, SensorModel, VoxelKey, bt};
 use radarflow_plugin_plane_slam::frontend::doppler_integration::VelocitySample;
 use radarflow_plugin_plane_slam::tools::input_log::InputLogWriter;
-use radarflow_plugin_trajectory_eval::tum;
 use std::collections::HashMap;
 use std::error::Error;
 use std::fs;
@@ -89,7 +89,7 @@ fn tiny_calibration() -> Calibration {
         tx: vec![[0.0, 0.0]],
         rx: vec![[1.0, 0.0]],
     };
-    c.base_to_cascade = Transform::from_axis_angle([0.1, -0.2, 0.3], [0.0, 0.0, 1.0], 0.5);
+    c.base_to_cascade = Pose::from_axis_angle([0.1, -0.2, 0.3], [0.0, 0.0, 1.0], 0.5);
     c
 }
 

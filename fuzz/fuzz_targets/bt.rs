@@ -8,7 +8,7 @@
 
 use libfuzzer_sys::fuzz_target;
 use radarflow_fuzz::report;
-use radarflow_plugin_occupancy_mapper::SensorModel;
+use radarflow_kinds::occupancy::SensorModel;
 use radarflow_plugin_occupancy_mapper::bt;
 use radarflow_plugin_occupancy_mapper::compare::compare_maps;
 

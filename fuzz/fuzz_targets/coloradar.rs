@@ -1,6 +1,6 @@
 //! The ColoRadar readers. The first byte picks one; the rest is its input:
 //!
-//! - 0..=3: the calibration files' parsers (`HeatmapConfig`, `Transform`,
+//! - 0..=3: the calibration files' parsers (`HeatmapConfig`, `Pose`,
 //!   `AntennaConfig`, `WaveformConfig`), from text;
 //! - 4: a timestamps file (`read_stamps`);
 //! - 5, 6: a ground-truth pose file (7 numbers a row) and an IMU file (6),
@@ -18,9 +18,10 @@
 
 use libfuzzer_sys::fuzz_target;
 use radarflow_fuzz::{report, scratch_dir, split_parts, write_or_panic};
-use radarflow_plugin_coloradar::format::{
-    AntennaConfig, FormatError, HeatmapConfig, Sequence, Transform, WaveformConfig, calib_paths,
-    read_rows, read_stamps, seq_paths,
+use radarflow_kinds::Pose;
+use radarflow_kinds::coloradar::{
+    AntennaConfig, FormatError, HeatmapConfig, Sequence, WaveformConfig, calib_paths, read_rows,
+    read_stamps, seq_paths,
 };
 use std::path::Path;
 
@@ -49,7 +50,7 @@ fn open_sequence(data: &[u8]) {
         (parts[0], parts[1], parts[2], parts[3], parts[4], parts[5]);
     let (adc_stamps, adc_frame, heatmap) = (parts[6], parts[7], parts[8]);
     let antenna = AntennaConfig::mmwcas().to_text();
-    let identity = Transform::IDENTITY.to_text();
+    let identity = Pose::IDENTITY.to_text();
     for (rel, bytes) in [
         (calib_paths::HEATMAP, heat_cfg),
         (calib_paths::WAVEFORM, wave_cfg),
@@ -132,7 +133,7 @@ fuzz_target!(|data: &[u8]| {
             HeatmapConfig::parse(path, &text(rest)),
             |c| c.size_words(),
         ),
-        1 => outcome("transform", Transform::parse(path, &text(rest)), |t| {
+        1 => outcome("transform", Pose::parse(path, &text(rest)), |t| {
             format!("{:?}", t.inverse().compose(t).translation)
         }),
         2 => outcome(

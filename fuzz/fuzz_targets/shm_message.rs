@@ -51,7 +51,10 @@ fuzz_target!(|data: &[u8]| {
     let msg = match decoder.decode(&h, Storage::Pooled(buffer)) {
         Ok(m) => m,
         Err(e @ (DecodeError::Shapes(_) | DecodeError::Torn(_))) => {
-            report("shm_message", format_args!("{e}: {:?}", std::error::Error::source(&e)));
+            report(
+                "shm_message",
+                format_args!("{e}: {:?}", std::error::Error::source(&e)),
+            );
             return;
         }
         Err(e @ DecodeError::OtherSchema { .. }) => {

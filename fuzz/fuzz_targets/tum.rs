@@ -7,7 +7,7 @@
 
 use libfuzzer_sys::fuzz_target;
 use radarflow_fuzz::{report, scratch_file};
-use radarflow_plugin_trajectory_eval::tum;
+use radarflow_kinds::tum;
 
 fuzz_target!(|data: &[u8]| {
     let path = scratch_file("trajectory.tum", data);

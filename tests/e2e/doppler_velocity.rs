@@ -100,7 +100,7 @@ fn with_people_in_view_ransac_beats_least_squares_on_the_oracle_depth() {
 
 #[test]
 fn the_body_frame_velocity_with_the_gyro_is_the_simulated_base_velocity() {
-    use radarflow_core::kinds::{Velocity, VelocityQuality};
+    use radarflow_kinds::{Velocity, VelocityQuality};
     use radarflow_plugin_doppler_velocity::Extrinsics;
     use radarflow_plugin_sim::{SceneKind, SimOptions, Simulator};
     // The exact cascade velocity (what a perfect Doppler fit returns), the

@@ -6,7 +6,7 @@
 use crate::support::{run, run_graph};
 use radarflow_core::executor::NodeOutcome;
 use radarflow_core::graph::load_graph_str;
-use radarflow_plugin_occupancy_mapper::SensorModel;
+use radarflow_kinds::occupancy::SensorModel;
 use radarflow_plugin_occupancy_mapper::bt::load_bt;
 
 #[test]

@@ -5,9 +5,9 @@
 //! docs/plane_slam.md.)
 
 use crate::support::run;
+use radarflow_kinds::tum::tum_text;
 use radarflow_plugin_plane_slam::input_log::read_input_log;
 use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
-use radarflow_plugin_trajectory_eval::tum::tum_text;
 
 #[test]
 fn the_plane_slam_graph_runs_end_to_end() {

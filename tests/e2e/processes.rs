@@ -852,7 +852,7 @@ fn a_killed_stage_takes_nothing_of_the_mappers_finished_map_with_it() {
     // The map of the frames it integrated, written by its stop.
     let bt = radarflow_plugin_occupancy_mapper::bt::load_bt(
         &out.join("lidar.bt"),
-        radarflow_plugin_occupancy_mapper::SensorModel::default(),
+        radarflow_kinds::occupancy::SensorModel::default(),
     )
     .unwrap_or_else(|e| panic!("{e}: {err}"));
     assert!(bt.stats().occupied_voxels > 50, "{:?}", bt.stats());

@@ -2,7 +2,8 @@
 //! small ColoRadar-layout sequence written with the format's SequenceWriter.
 
 use crate::support::radarflow;
-use radarflow_plugin_coloradar::format::{Calibration, SequenceWriter, Transform};
+use radarflow_kinds::Pose;
+use radarflow_kinds::coloradar::{Calibration, SequenceWriter};
 use std::path::Path;
 
 /// A wall 3 m ahead: LiDAR points on it, heat peaking at its range bin.
@@ -27,7 +28,7 @@ fn write_wall(root: &Path, frames: usize) {
         let t = 5_000_000_000 + n * 200_000_000;
         w.write_heatmap(t, &heat).unwrap();
         w.write_lidar(t, &wall).unwrap();
-        w.write_pose(t, &Transform::IDENTITY).unwrap();
+        w.write_pose(t, &Pose::IDENTITY).unwrap();
         w.write_imu(t, [0.0, 0.0, 9.81], [0.0; 3]).unwrap();
     }
     w.finish().unwrap();

@@ -3,7 +3,7 @@
 //! to the elevation crop of the heatmap `radarflow simulate` writes.
 
 use crate::support::{jsonl, run};
-use radarflow_plugin_coloradar::format::Sequence;
+use radarflow_kinds::coloradar::Sequence;
 use radarflow_plugin_sim::{SceneKind, SimOptions, simulate};
 
 #[test]

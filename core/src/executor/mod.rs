@@ -22,7 +22,7 @@ mod watchdog;
 
 pub use edge::EdgeStats;
 pub use metrics::{EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport};
-pub use stop_signal::{StopSignal, run_has_failed};
+pub use stop_signal::{CurrentRunGuard, StopSignal, run_has_failed};
 pub use watchdog::HungNode;
 
 use crate::graph::{Graph, RuntimeMode};

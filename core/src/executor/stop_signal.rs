@@ -91,11 +91,13 @@ thread_local! {
     static CURRENT_RUN: RefCell<Option<StopSignal>> = const { RefCell::new(None) };
 }
 
-/// Sets [`run_has_failed`]'s run for the calling thread until the guard is dropped.
-pub(crate) struct CurrentRunGuard;
+/// Sets [`run_has_failed`]'s run for the calling thread until the guard is dropped (the
+/// executor sets it on every node thread; a test of a stage's `stop` sets it by hand).
+pub struct CurrentRunGuard;
 
 impl CurrentRunGuard {
-    pub(crate) fn new(stop: &StopSignal) -> CurrentRunGuard {
+    /// Makes `stop` the calling thread's run.
+    pub fn new(stop: &StopSignal) -> CurrentRunGuard {
         CURRENT_RUN.with(|c| *c.borrow_mut() = Some(stop.clone()));
         CurrentRunGuard
     }
@@ -109,7 +111,7 @@ impl Drop for CurrentRunGuard {
 
 /// Whether a node of the calling node's run has failed for good, asked from a plugin's
 /// `stop` (on the node's thread). An evaluator asks before it replaces the result of an
-/// earlier, complete run with this one's (see [`crate::results_file::add_row`]). False
+/// earlier, complete run with this one's (see `radarflow_kinds::results_file::add_row`). False
 /// outside a node's thread, and in a plugin loaded from a shared library (it has its
 /// own copy of this crate; the plugin ABI is unchanged).
 pub fn run_has_failed() -> bool {

@@ -174,7 +174,7 @@ impl fmt::Display for TensorSchema {
 /// What a port carries.
 ///
 /// `kind` names a structured message kind (`"radar-volume"`, `"depth-image"`,
-/// see [`crate::kinds`]) or is `None` for plain tensors; `tensors` lists the
+/// see the `radarflow-kinds` crate) or is `None` for plain tensors; `tensors` lists the
 /// tensors, or is `None` on an input that accepts any message (a generic sink).
 #[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct PortSchema {

@@ -43,9 +43,9 @@
 
 #![warn(missing_docs)]
 
-use radarflow_core::kinds::RadarVolume;
 use radarflow_core::prelude::*;
-use radarflow_plugin_coloradar::format::{Calibration, SPEED_OF_LIGHT};
+use radarflow_kinds::RadarVolume;
+use radarflow_kinds::coloradar::{Calibration, SPEED_OF_LIGHT};
 use rustfft::num_complex::Complex32;
 use rustfft::{Fft, FftPlanner};
 use std::f32::consts::PI;

@@ -14,8 +14,8 @@
 pub mod detector;
 
 pub use detector::{Cfar, CfarConfig, Mode};
-use radarflow_core::kinds::{DepthImage, PointCloud, RadarVolume};
 use radarflow_core::prelude::*;
+use radarflow_kinds::{DepthImage, PointCloud, RadarVolume};
 
 /// The `cfar` plugin.
 pub struct CfarNode {
@@ -120,13 +120,6 @@ fn config_from(p: &CfarParams) -> Result<CfarConfig, String> {
     })
 }
 
-/// Extent of the input volume's axis `name` (`elevation`, `azimuth`,
-/// `range`), when the producer's schema fixes it.
-fn input_dim(inputs: &PortSchemas, name: &str) -> Option<usize> {
-    let t = inputs.get(IO.radar.name())?.tensor(name)?;
-    t.shape.concrete().and_then(|s| s.first().copied())
-}
-
 /// `min_range_bin` against the volume's range bins: at or past the last,
 /// no cell is tested and the node detects nothing, frame after frame.
 fn check_range_bins(min_range_bin: usize, range_bins: usize) -> Result<(), String> {
@@ -144,7 +137,7 @@ fn check_range_bins(min_range_bin: usize, range_bins: usize) -> Result<(), Strin
 /// all that run would.
 fn validate(p: &CfarParams, inputs: &PortSchemas) -> Result<Cfar, String> {
     let cfar = Cfar::new(config_from(p)?)?;
-    if let Some(nr) = input_dim(inputs, "range") {
+    if let (_, _, Some(nr)) = RadarVolume::dims_of(inputs.get(IO.radar.name())) {
         check_range_bins(cfar.config().min_range_bin, nr)?;
     }
     Ok(cfar)
@@ -168,8 +161,7 @@ impl Stage for CfarNode {
 
     fn output_schemas(params: &CfarParams, inputs: &PortSchemas) -> Result<PortSchemas, String> {
         validate(params, inputs)?;
-        let dim = |name: &str| input_dim(inputs, name);
-        let (e, a, r) = (dim("elevation"), dim("azimuth"), dim("range"));
+        let (e, a, r) = RadarVolume::dims_of(inputs.get(IO.radar.name()));
         // Room for every cell; a volume of unknown size gets the cascade's
         // full 32 x 128 x 128.
         let max = e.unwrap_or(32) * a.unwrap_or(128) * r.unwrap_or(128);
@@ -231,8 +223,7 @@ impl Stage for CfarNode {
         outputs.send(IO.depth, out)?;
 
         let n = self.hits.len();
-        let mut out = outputs.lend_shaped(IO.detections, &[&[n, 4]])?;
-        *out.header_mut() = *radar.header();
+        let mut out = PointCloud::lend(outputs, IO.detections, *radar.header(), n)?;
         let nr = dims.2;
         let mut pts = out.tensor_mut::<f32>("points")?;
         for (p, &h) in pts.data_mut().chunks_exact_mut(4).zip(&self.hits) {

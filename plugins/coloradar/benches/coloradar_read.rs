@@ -18,8 +18,9 @@ use radarflow_core::PluginRegistry;
 use radarflow_core::executor::{self, StopSignal};
 use radarflow_core::graph::load_graph_str;
 use radarflow_core::prelude::*;
+use radarflow_kinds::Pose;
+use radarflow_kinds::coloradar::*;
 use radarflow_plugin_coloradar::ColoradarSource;
-use radarflow_plugin_coloradar::format::*;
 use std::path::Path;
 use std::time::Duration;
 
@@ -57,7 +58,7 @@ fn write(root: &Path) {
         let t = 1_000_000_000 + n * 200_000_000;
         w.write_heatmap(t, &heat).unwrap();
         w.write_lidar(t, &scan).unwrap();
-        w.write_pose(t, &Transform::IDENTITY).unwrap();
+        w.write_pose(t, &Pose::IDENTITY).unwrap();
         w.write_imu(t, [0.0; 3], [0.0; 3]).unwrap();
     }
     w.finish().unwrap();

@@ -1,8 +1,8 @@
 //! The `coloradar` source: replays a ColoRadar sequence folder.
 
-use crate::format::{Sequence, Transform, nearest};
-use radarflow_core::kinds::{PointCloud, Pose, RadarVolume};
 use radarflow_core::prelude::*;
+use radarflow_kinds::coloradar::{Sequence, nearest};
+use radarflow_kinds::{Imu, PointCloud, Pose, RadarVolume};
 use std::time::{Duration, Instant};
 
 /// Most points a LiDAR output can hold (Ouster OS1-64: 64 x 1024, twice over).
@@ -22,7 +22,7 @@ pub struct ColoradarSource {
     azimuth: Vec<f32>,
     elevation: Vec<f32>,
     range: Vec<f32>,
-    cascade_from_lidar: Transform,
+    cascade_from_lidar: Pose,
     speed: Option<f64>,
     first: usize,
     count: usize,
@@ -104,18 +104,10 @@ pub struct ReplayPorts {
     #[output(schema = Pose::schema())]
     pose: Port,
     /// nearest IMU sample: `accel` m/s^2, `gyro` rad/s
-    #[output(schema = imu_schema())]
+    #[output(schema = Imu::schema())]
     imu: Port,
 }
 const IO: ReplayPorts = ReplayPorts::PORTS;
-
-/// The IMU sample: accelerometer (m/s^2) and gyro (rad/s), three axes each.
-fn imu_schema() -> PortSchema {
-    PortSchema::tensors(vec![
-        TensorSchema::new("accel", DType::F64, Shape::fixed(&[3])),
-        TensorSchema::new("gyro", DType::F64, Shape::fixed(&[3])),
-    ])
-}
 
 fn frame(name: &str) -> FrameId {
     FrameId::new(name).unwrap_or_default()
@@ -143,7 +135,7 @@ impl Stage for ColoradarSource {
             ),
             (IO.lidar, PointCloud::schema(Some(MAX_LIDAR_POINTS))),
             (IO.pose, Pose::schema()),
-            (IO.imu, imu_schema()),
+            (IO.imu, Imu::schema()),
         ]))
     }
 
@@ -263,8 +255,7 @@ impl Stage for ColoradarSource {
         let recorded = self.seq.radar_stamps[n];
         let scan = nearest(&self.seq.lidar_stamps, recorded);
         let npts = scan.map_or(0, |i| self.seq.lidar_points[i]);
-        let mut lidar = outputs.lend_shaped(IO.lidar, &[&[npts, 4]])?;
-        *lidar.header_mut() = header;
+        let mut lidar = PointCloud::lend(outputs, IO.lidar, header, npts)?;
         {
             let mut t = lidar.tensor_mut::<f32>("points")?;
             let pts = t.data_mut();
@@ -285,34 +276,23 @@ impl Stage for ColoradarSource {
 
         // Pose of the cascade in the world at the radar stamp.
         let pose = self.seq.cascade_pose_at(recorded);
-        let mut msg = outputs.lend(IO.pose)?;
-        *msg.header_mut() = MessageHeader {
+        let world = MessageHeader {
             frame_id: frame("world"),
             ..header
         };
-        msg.tensor_mut::<f64>("pose")?.data_mut().copy_from_slice(
-            &Pose {
-                translation: pose.translation,
-                rotation: pose.rotation,
-            }
-            .to_array(),
-        );
-        outputs.send(IO.pose, msg)?;
+        pose.send(outputs, IO.pose, world)?;
 
         // IMU: nearest sample (a sequence has at least one, checked when opened).
         let imu = nearest(&self.seq.imu_stamps, recorded).map_or([0.0; 6], |i| self.seq.imu[i]);
-        let mut msg = outputs.lend(IO.imu)?;
-        *msg.header_mut() = MessageHeader {
+        let sample = Imu {
+            accel: [imu[0], imu[1], imu[2]],
+            gyro: [imu[3], imu[4], imu[5]],
+        };
+        let imu_frame = MessageHeader {
             frame_id: frame("imu"),
             ..header
         };
-        msg.tensor_mut::<f64>("accel")?
-            .data_mut()
-            .copy_from_slice(&imu[..3]);
-        msg.tensor_mut::<f64>("gyro")?
-            .data_mut()
-            .copy_from_slice(&imu[3..]);
-        outputs.send(IO.imu, msg)?;
+        sample.send(outputs, IO.imu, imu_frame)?;
 
         self.sent += 1;
         Ok(if self.sent >= self.count && self.pass_shift.is_none() {

@@ -3,10 +3,10 @@
 use radarflow_core::PluginRegistry;
 use radarflow_core::executor::{self, StopSignal};
 use radarflow_core::graph::load_graph_str;
-use radarflow_core::kinds::{PointCloud, Pose, RadarVolume};
 use radarflow_core::prelude::*;
+use radarflow_kinds::coloradar::*;
+use radarflow_kinds::{PointCloud, Pose, RadarVolume};
 use radarflow_plugin_coloradar::ColoradarSource;
-use radarflow_plugin_coloradar::format::*;
 use std::path::Path;
 use std::sync::Mutex;
 
@@ -73,8 +73,8 @@ const T0: u64 = 1_000_000_000_000;
 fn write(root: &Path, frames: usize) {
     let mut calib = Calibration::mmwcas_default();
     // Cascade 10 cm ahead of the base, LiDAR 20 cm above it, yawed 90 deg.
-    calib.base_to_cascade = Transform::from_axis_angle([0.1, 0.0, 0.0], [0.0, 0.0, 1.0], 0.0);
-    calib.base_to_lidar = Transform::from_axis_angle(
+    calib.base_to_cascade = Pose::from_axis_angle([0.1, 0.0, 0.0], [0.0, 0.0, 1.0], 0.0);
+    calib.base_to_lidar = Pose::from_axis_angle(
         [0.0, 0.0, 0.2],
         [0.0, 0.0, 1.0],
         std::f64::consts::FRAC_PI_2,
@@ -99,7 +99,7 @@ fn write(root: &Path, frames: usize) {
         let t = T0 + n as u64 * 200_000_000 + 100_000_000;
         w.write_pose(
             t,
-            &Transform::from_axis_angle([n as f64 + 0.5, 0.0, 0.0], [0.0, 0.0, 1.0], 0.0),
+            &Pose::from_axis_angle([n as f64 + 0.5, 0.0, 0.0], [0.0, 0.0, 1.0], 0.0),
         )
         .unwrap();
         w.write_imu(t, [0.0, 0.0, 9.8], [0.0, 0.0, n as f64])

@@ -31,9 +31,9 @@
 
 #![warn(missing_docs)]
 
-use radarflow_core::kinds::DepthImage;
 use radarflow_core::output_path::ensure_writable_file;
 use radarflow_core::prelude::*;
+use radarflow_kinds::DepthImage;
 use serde_json::{Value, json};
 use std::path::PathBuf;
 
@@ -422,7 +422,7 @@ impl Stage for DepthEval {
         let output = ctx.resolve_path(&params.output);
         let table = (!params.table.is_empty()).then(|| ctx.resolve_path(&params.table));
         // Checked now, not after the whole stream: an unwritable output would lose the run.
-        radarflow_core::results_file::check_writable(&output)
+        radarflow_kinds::results_file::check_writable(&output)
             .map_err(|e| PluginError::new(format!("param `output`: {e}")))?;
         if let Some(t) = &table {
             ensure_writable_file(t).map_err(|e| PluginError::new(format!("param `table`: {e}")))?;
@@ -472,12 +472,15 @@ impl Stage for DepthEval {
         };
         // Under the results file's lock: another evaluator writing the same file at the same
         // moment neither loses its row nor overwrites the table with fewer rows.
-        radarflow_core::results_file::add_row(&self.output, row, &["method", "sequence"], |rows| {
-            match &self.table {
+        radarflow_kinds::results_file::add_row(
+            &self.output,
+            row,
+            &["method", "sequence"],
+            |rows| match &self.table {
                 Some(t) => write(t, markdown_table(rows)),
                 None => Ok(()),
-            }
-        })
+            },
+        )
         .map_err(|e| PluginError::new(e.to_string()))??;
         let m = s.metrics.map(|m| m.as_array());
         tracing::info!(node = %self.id, frames = s.frames, evaluated = s.evaluated_frames,
@@ -640,7 +643,7 @@ mod tests {
 
     #[test]
     fn rows_render_as_a_table() {
-        // (Merging rows into the results file is radarflow_core::results_file's, tested there.)
+        // (Merging rows into the results file is radarflow_kinds::results_file's, tested there.)
         let s = summarize(&[evaluate_frame(0, &[2.0], &[1], &[1.0], &[1])]);
         let rows = vec![
             row_json("CFAR", "hallway", &s, &[]),

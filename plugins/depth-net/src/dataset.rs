@@ -9,8 +9,8 @@
 use crate::error::DatasetError;
 use crate::normalisation::InputNorm;
 use crate::volume::network_input;
-use radarflow_plugin_coloradar::format::{Sequence, nearest};
-use radarflow_plugin_lidar_depth::project;
+use radarflow_kinds::coloradar::{Sequence, nearest};
+use radarflow_kinds::lidar::project;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 

@@ -8,10 +8,9 @@
 
 use crate::inference::{FrameInference, check_dims, infer_frame};
 use crate::network::DepthNet;
-use crate::probability_volume;
 use crate::weights::WeightsSource;
-use radarflow_core::kinds::{DepthImage, RadarVolume};
 use radarflow_core::prelude::*;
+use radarflow_kinds::{DepthImage, ProbabilityVolume, RadarVolume};
 use std::path::{Path, PathBuf};
 
 /// The `depth-net` plugin.
@@ -99,19 +98,10 @@ pub struct DepthNetPorts {
     #[output(schema = DepthImage::schema(None, None))]
     depth: Port,
     /// probability volume P [range, elev, azim]
-    #[output(schema = probability_volume::schema(None, None, None))]
+    #[output(schema = ProbabilityVolume::schema(None, None, None))]
     prob: Port,
 }
 const IO: DepthNetPorts = DepthNetPorts::PORTS;
-
-/// (elev, azim, range) of a radar-volume input schema, where known.
-fn radar_dims(inputs: &PortSchemas) -> (Option<usize>, Option<usize>, Option<usize>) {
-    let dim = |name: &str| -> Option<usize> {
-        let t = inputs.get(IO.radar.name())?.tensor(name)?;
-        t.shape.concrete().and_then(|s| s.first().copied())
-    };
-    (dim("elevation"), dim("azimuth"), dim("range"))
-}
 
 impl Stage for DepthNetNode {
     const NAME: &'static str = "depth-net";
@@ -133,13 +123,13 @@ impl Stage for DepthNetNode {
         inputs: &PortSchemas,
     ) -> Result<PortSchemas, String> {
         checked_weights(&params.learned.weights, None)?;
-        let (e, a, r) = radar_dims(inputs);
+        let (e, a, r) = RadarVolume::dims_of(inputs.get(IO.radar.name()));
         if let (Some(e), Some(a), Some(r)) = (e, a, r) {
             check_dims((e, a, r))?;
         }
         Ok(schemas([
             (IO.depth, DepthImage::schema(e, a)),
-            (IO.prob, probability_volume::schema(r, e, a)),
+            (IO.prob, ProbabilityVolume::schema(r, e, a)),
         ]))
     }
 
@@ -198,20 +188,17 @@ impl Stage for DepthNetNode {
         }
         outputs.send(IO.depth, out)?;
 
-        let mut out = outputs.lend_shaped(IO.prob, &[&[nr, ne, na], &[nr], &[na], &[ne]])?;
-        *out.header_mut() = *radar.header();
+        let mut out = ProbabilityVolume::lend(
+            outputs,
+            IO.prob,
+            *radar.header(),
+            vol.range(),
+            vol.azimuth(),
+            vol.elevation(),
+        )?;
         out.tensor_mut::<f32>("prob")?
             .data_mut()
             .copy_from_slice(&self.result.prob);
-        out.tensor_mut::<f32>("range")?
-            .data_mut()
-            .copy_from_slice(vol.range());
-        out.tensor_mut::<f32>("azimuth")?
-            .data_mut()
-            .copy_from_slice(vol.azimuth());
-        out.tensor_mut::<f32>("elevation")?
-            .data_mut()
-            .copy_from_slice(vol.elevation());
         outputs.send(IO.prob, out)?;
         Ok(Flow::Continue)
     }

@@ -1,7 +1,7 @@
 //! Error types, one per operation: loading or saving weights, reading a
 //! training set, training.
 
-use radarflow_plugin_coloradar::format::FormatError;
+use radarflow_kinds::coloradar::FormatError;
 use std::fmt;
 use std::path::PathBuf;
 

@@ -29,7 +29,6 @@ pub mod init;
 pub mod loss;
 pub mod network;
 pub mod normalisation;
-pub mod probability_volume;
 pub mod range_classifier_plugin;
 pub mod std_baseline;
 pub mod train;

@@ -10,10 +10,10 @@
 use crate::depth_net_plugin::{LearnedParams, checked_weights, load_net};
 use crate::inference::classify;
 use crate::network::DepthNet;
-use crate::probability_volume::{self, ProbabilityVolume};
 use crate::std_baseline::ray_std;
-use radarflow_core::kinds::DepthImage;
 use radarflow_core::prelude::*;
+use radarflow_kinds::DepthImage;
+use radarflow_kinds::ProbabilityVolume;
 
 /// How a direction is judged in range.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -55,7 +55,7 @@ pub struct RangeClassifierParams {
 #[derive(Ports)]
 pub struct RangeClassifierPorts {
     /// probability volume P
-    #[input(schema = probability_volume::schema(None, None, None))]
+    #[input(schema = ProbabilityVolume::schema(None, None, None))]
     prob: Port,
     /// depth image to mask
     #[input(name = "depth", schema = DepthImage::schema(None, None))]

@@ -5,10 +5,10 @@
 //! `robust` fits, and a whole frame (extraction + fit) for each mode.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use radarflow_core::kinds::{DepthImage, RadarVolume};
 use radarflow_core::message::{
     Message, MessageHeader, MessageLayout, OutputMessage, PooledBuffer, PortSchema, Storage,
 };
+use radarflow_kinds::{DepthImage, RadarVolume};
 use radarflow_plugin_doppler_velocity::measurement::extract;
 use radarflow_plugin_doppler_velocity::{
     DopplerConvention, EstimatorConfig, Mode, VelocityEstimator,
@@ -32,7 +32,7 @@ fn message(schema: &PortSchema, fill: impl FnOnce(&mut OutputMessage)) -> Messag
 }
 
 fn inputs() -> (Message, Message) {
-    let c = radarflow_plugin_coloradar::format::Calibration::mmwcas_default();
+    let c = radarflow_kinds::coloradar::Calibration::mmwcas_default();
     let az: Vec<f32> = c.heatmap.azimuth_bins.iter().map(|&x| x as f32).collect();
     let el: Vec<f32> = c.heatmap.elevation_bins[8..24]
         .iter()

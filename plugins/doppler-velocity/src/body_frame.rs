@@ -9,7 +9,7 @@
 //! counts carry over unchanged.
 
 use crate::linalg::{Mat3, Vec3, cross, mul, mul_vec, transpose};
-use radarflow_core::kinds::Velocity;
+use radarflow_kinds::Velocity;
 use std::fmt;
 
 /// T_body<-radar: where the radar sits on the body.
@@ -110,7 +110,7 @@ impl Extrinsics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use radarflow_core::kinds::VelocityQuality;
+    use radarflow_kinds::VelocityQuality;
 
     #[test]
     fn a_turning_body_sees_the_lever_arm_at_the_radar() {

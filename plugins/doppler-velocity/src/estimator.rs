@@ -27,7 +27,7 @@ use crate::linalg::{Mat3, ZERO3, scaled};
 use crate::measurement::Measurement;
 use crate::ransac;
 use crate::sampling::SplitMix64;
-use radarflow_core::kinds::{Velocity, VelocityQuality};
+use radarflow_kinds::{Velocity, VelocityQuality};
 use std::fmt;
 use std::str::FromStr;
 

@@ -5,7 +5,7 @@ use super::*;
 use crate::linalg::Vec3;
 
 fn tables() -> (Vec<f64>, Vec<f64>) {
-    let c = radarflow_plugin_coloradar::format::Calibration::mmwcas_default();
+    let c = radarflow_kinds::coloradar::Calibration::mmwcas_default();
     (
         c.heatmap.azimuth_bins.clone(),
         c.heatmap.elevation_bins[8..24].to_vec(),

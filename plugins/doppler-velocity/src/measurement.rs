@@ -10,7 +10,7 @@
 
 use crate::convention::DopplerConvention;
 use crate::linalg::Vec3;
-use radarflow_core::kinds::{DepthImage, RadarVolume};
+use radarflow_kinds::{DepthImage, RadarVolume};
 use std::fmt;
 
 /// One target: its unit direction in the sensor frame and its range rate

@@ -15,8 +15,8 @@ use crate::convention::DopplerConvention;
 use crate::estimator::{EstimatorConfig, VelocityEstimator};
 use crate::measurement::{Measurement, extract};
 use crate::sampling::frame_seed;
-use radarflow_core::kinds::{DepthImage, RadarVolume, Velocity};
 use radarflow_core::prelude::*;
+use radarflow_kinds::{DepthImage, Imu, RadarVolume, Velocity};
 
 /// The plugin; `IMU` says whether it has the `imu` input.
 pub struct DopplerVelocityNode<const IMU: bool> {
@@ -31,33 +31,6 @@ pub struct DopplerVelocityNode<const IMU: bool> {
 pub type DopplerVelocity = DopplerVelocityNode<false>;
 /// `doppler-velocity-imu`: radar + depth image + IMU gyro.
 pub type DopplerVelocityImu = DopplerVelocityNode<true>;
-
-fn imu_schema() -> PortSchema {
-    PortSchema::tensors(vec![
-        TensorSchema::new("accel", DType::F64, Shape::fixed(&[3])),
-        TensorSchema::new("gyro", DType::F64, Shape::fixed(&[3])),
-    ])
-}
-
-fn write(
-    outputs: &mut Outputs,
-    port: Port,
-    header: MessageHeader,
-    v: &Velocity,
-) -> Result<(), PluginError> {
-    let mut msg = outputs.lend(port)?;
-    *msg.header_mut() = header;
-    msg.tensor_mut::<f64>("velocity")?
-        .data_mut()
-        .copy_from_slice(&v.velocity);
-    msg.tensor_mut::<f64>("covariance")?
-        .data_mut()
-        .copy_from_slice(v.covariance.as_flattened());
-    msg.tensor_mut::<u32>("quality")?
-        .data_mut()
-        .copy_from_slice(&[v.inliers, v.quality as u32]);
-    outputs.send(port, msg)
-}
 
 /// Params of `doppler-velocity` and `doppler-velocity-imu`; the estimator's
 /// defaults are [`EstimatorConfig::default`]'s.
@@ -129,7 +102,7 @@ pub struct DopplerImuPorts {
     #[input(schema = DepthImage::schema(None, None))]
     depth: Port,
     /// IMU sample: `gyro` rad/s, body frame
-    #[input(schema = imu_schema())]
+    #[input(schema = Imu::schema())]
     imu: Port,
     /// radar-frame velocity
     #[output(schema = Velocity::schema())]
@@ -252,17 +225,12 @@ impl<const IMU: bool> DopplerVelocityNode<IMU> {
             }
             None => [0.0; 3],
         };
-        write(outputs, io.velocity, header, &v)?;
+        v.send(outputs, io.velocity, header)?;
         let body_header = MessageHeader {
             frame_id: FrameId::new("body").unwrap_or_default(),
             ..header
         };
-        write(
-            outputs,
-            io.body,
-            body_header,
-            &self.extrinsics.to_body(&v, omega),
-        )?;
+        (self.extrinsics.to_body(&v, omega)).send(outputs, io.body, body_header)?;
         Ok(Flow::Continue)
     }
 }

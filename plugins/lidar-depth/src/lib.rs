@@ -10,76 +10,14 @@
 
 #![warn(missing_docs)]
 
-use radarflow_core::kinds::{DepthImage, PointCloud, RadarVolume};
 use radarflow_core::prelude::*;
+pub use radarflow_kinds::lidar::{nearest_bin, project};
+use radarflow_kinds::{DepthImage, PointCloud, RadarVolume};
 
 /// The `lidar-depth` plugin.
 pub struct LidarDepth {
     empty: f32,
     mask: Vec<u8>,
-}
-
-/// Nearest index of `x` in ascending `table`, or `None` when `x` lies more
-/// than half a bin outside the table's ends.
-pub fn nearest_bin(table: &[f32], x: f32) -> Option<usize> {
-    let n = table.len();
-    if n == 0 || !x.is_finite() {
-        return None;
-    }
-    if n == 1 {
-        return Some(0);
-    }
-    let lo_edge = table[0] - 0.5 * (table[1] - table[0]);
-    let hi_edge = table[n - 1] + 0.5 * (table[n - 1] - table[n - 2]);
-    if x < lo_edge || x > hi_edge {
-        return None;
-    }
-    let i = table.partition_point(|&t| t < x);
-    Some(if i == 0 {
-        0
-    } else if i == n {
-        n - 1
-    } else if x - table[i - 1] <= table[i] - x {
-        i - 1
-    } else {
-        i
-    })
-}
-
-/// Projects points into a depth image over the given tables; returns
-/// `(depth, valid)`, row-major `[elev][azim]`.
-pub fn project(
-    points: impl Iterator<Item = [f32; 4]>,
-    azimuth: &[f32],
-    elevation: &[f32],
-    r_max: f32,
-    empty: f32,
-    depth: &mut [f32],
-    valid: &mut [u8],
-) {
-    let na = azimuth.len();
-    depth.fill(f32::INFINITY);
-    for p in points {
-        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-        if r.is_nan() || r <= 0.0 || !r.is_finite() {
-            continue;
-        }
-        let az = p[1].atan2(p[0]);
-        let el = (p[2] / r).clamp(-1.0, 1.0).asin();
-        let (Some(a), Some(e)) = (nearest_bin(azimuth, az), nearest_bin(elevation, el)) else {
-            continue;
-        };
-        let d = &mut depth[e * na + a];
-        if r < *d {
-            *d = r;
-        }
-    }
-    for (d, v) in depth.iter_mut().zip(valid.iter_mut()) {
-        if d.is_infinite() {
-            *d = empty;
-        }
-        *v = u8::from(*d < r_max);
-    }
 }
 
 /// Params of `lidar-depth`.
@@ -117,14 +55,8 @@ impl Stage for LidarDepth {
     type Ports = LidarDepthPorts;
 
     fn output_schemas(_: &LidarDepthParams, inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        let dim = |name: &str| -> Option<usize> {
-            let t = inputs.get(IO.radar.name())?.tensor(name)?;
-            t.shape.concrete().and_then(|s| s.first().copied())
-        };
-        Ok(schemas([(
-            IO.depth,
-            DepthImage::schema(dim("elevation"), dim("azimuth")),
-        )]))
+        let (e, a, _) = RadarVolume::dims_of(inputs.get(IO.radar.name()));
+        Ok(schemas([(IO.depth, DepthImage::schema(e, a))]))
     }
 
     fn new(params: LidarDepthParams, _ctx: &NodeContext) -> Result<Self, PluginError> {
@@ -173,7 +105,7 @@ mod tests {
     use super::*;
 
     fn tables() -> (Vec<f32>, Vec<f32>) {
-        let c = radarflow_plugin_coloradar::format::Calibration::mmwcas_default();
+        let c = radarflow_kinds::coloradar::Calibration::mmwcas_default();
         let az = c.heatmap.azimuth_bins.iter().map(|&x| x as f32).collect();
         let el = c.heatmap.elevation_bins[8..24]
             .iter()

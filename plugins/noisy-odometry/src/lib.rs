@@ -14,8 +14,8 @@ pub mod drift_model;
 pub mod gaussian;
 
 use drift_model::{DriftParams, DriftingOdometry};
-use radarflow_core::kinds::{Pose, pose_isometry};
 use radarflow_core::prelude::*;
+use radarflow_kinds::{Pose, pose_isometry};
 
 /// The `noisy-odometry` plugin.
 pub struct NoisyOdometry {

@@ -251,16 +251,11 @@ pub fn top_down(map: &OccupancyMap, ceiling: f64, scale: u32) -> Result<TopDown,
 
 /// Writes a [`TopDown`] as PNG.
 pub fn write_png(img: &TopDown, path: &Path) -> Result<(), ExportError> {
-    let f = std::io::BufWriter::new(std::fs::File::create(path)?);
-    let mut enc = png::Encoder::new(f, img.width, img.height);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut w = enc
-        .write_header()
-        .map_err(|e| ExportError::Png(e.to_string()))?;
-    w.write_image_data(&img.rgb)
-        .map_err(|e| ExportError::Png(e.to_string()))?;
-    w.finish().map_err(|e| ExportError::Png(e.to_string()))
+    use radarflow_kinds::picture::{CanvasError, write_rgb_png};
+    write_rgb_png(path, img.width as usize, img.height as usize, &img.rgb).map_err(|e| match e {
+        CanvasError::Io { source, .. } => ExportError::Io(source),
+        CanvasError::Png { source, .. } => ExportError::Png(source.to_string()),
+    })
 }
 
 #[cfg(test)]

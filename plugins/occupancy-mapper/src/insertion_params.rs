@@ -2,8 +2,8 @@
 //! sensor's mounting. `occupancy-mapper` and `map-eval` both build maps this way and must agree,
 //! so they share these specs and their parsing (and the file-stem check of their outputs).
 
-use crate::transform::Rigid;
 use radarflow_core::prelude::*;
+use radarflow_kinds::Pose;
 
 /// `resolution`: the voxel edge, m.
 pub fn resolution_param() -> ParamSpec {
@@ -65,7 +65,7 @@ pub fn max_range(params: &Params) -> Result<Option<f64>, PluginError> {
 /// The `extrinsics` param as a rigid transform, naming the value when it is
 /// not one: 7 numbers, all finite, and a quaternion that is not zero (it is
 /// normalised; a zero one has no rotation to normalise to).
-pub fn extrinsics(params: &Params) -> Result<Rigid, PluginError> {
+pub fn extrinsics(params: &Params) -> Result<Pose, PluginError> {
     let e = params.f64_list("extrinsics")?;
     let bad = |why: String| {
         PluginError::new(format!(
@@ -77,7 +77,7 @@ pub fn extrinsics(params: &Params) -> Result<Rigid, PluginError> {
     if let Some(i) = a.iter().position(|x| !x.is_finite()) {
         return Err(bad(format!("element {i} ({}) is not finite", a[i])));
     }
-    Rigid::from_array(a).ok_or_else(|| bad("the quaternion is zero".to_string()))
+    Pose::from_array(a).ok_or_else(|| bad("the quaternion is zero".to_string()))
 }
 
 /// The `name` param, checked to be a plain file stem (the outputs are `<out_dir>/<name>...`).

@@ -21,10 +21,9 @@ use crate::map::OccupancyMap;
 use crate::plugin::{DepthPixels, pixels_to_world};
 use crate::scan::ScanIntegrator;
 use crate::sensor_model::SensorModel;
-use crate::transform::Rigid;
-use radarflow_core::kinds::{DepthImage, Pose};
 use radarflow_core::output_path::ensure_writable_dir;
 use radarflow_core::prelude::*;
+use radarflow_kinds::{DepthImage, Pose};
 use std::path::PathBuf;
 
 /// The `map-eval` plugin.
@@ -33,7 +32,7 @@ pub struct MapEval {
     estimate: OccupancyMap,
     reference: OccupancyMap,
     integrator: ScanIntegrator,
-    extrinsics: Rigid,
+    extrinsics: Pose,
     max_range: Option<f64>,
     out_dir: PathBuf,
     name: String,
@@ -46,7 +45,7 @@ pub struct MapEval {
 
 impl MapEval {
     /// Inserts one depth image into `map` from `sensor` = T_world<-sensor.
-    fn integrate(&mut self, which: Which, depth: &DepthImage<'_>, sensor: &Rigid) {
+    fn integrate(&mut self, which: Which, depth: &DepthImage<'_>, sensor: &Pose) {
         pixels_to_world(
             DepthPixels {
                 depth: depth.depth(),
@@ -77,7 +76,7 @@ impl MapEval {
 /// `output_schemas` (what `radarflow check` runs) and `new` call.
 struct EvalConfig {
     resolution: f64,
-    extrinsics: Rigid,
+    extrinsics: Pose,
     max_range: Option<f64>,
     threads: usize,
     /// `out_dir` as given (relative to the graph).
@@ -238,7 +237,7 @@ impl Plugin for MapEval {
         let estimate = DepthImage::view(inputs.require("estimate")?)?;
         let reference = DepthImage::view(inputs.require("reference")?)?;
         let pose = Pose::read(inputs.require("pose")?)?;
-        let world = Rigid::from_array(pose.to_array())
+        let world = Pose::from_array(pose.to_array())
             .ok_or_else(|| PluginError::new(format!("pose {pose:?} is not a rigid transform")))?;
         let sensor = world.compose(&self.extrinsics);
         self.integrate(Which::Estimate, &estimate, &sensor);

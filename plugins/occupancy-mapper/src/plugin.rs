@@ -21,10 +21,9 @@ use crate::insertion_params::{
 use crate::map::OccupancyMap;
 use crate::scan::ScanIntegrator;
 use crate::sensor_model::SensorModel;
-use crate::transform::Rigid;
-use radarflow_core::kinds::{DepthImage, Pose};
 use radarflow_core::output_path::ensure_writable_dir;
 use radarflow_core::prelude::*;
+use radarflow_kinds::{DepthImage, Pose};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -45,7 +44,7 @@ pub const STATS_FIELDS: [&str; 9] = [
 pub struct OccupancyMapper {
     map: OccupancyMap,
     integrator: ScanIntegrator,
-    extrinsics: Rigid,
+    extrinsics: Pose,
     max_range: Option<f64>,
     clear_invalid: bool,
     out_dir: Option<PathBuf>,
@@ -88,7 +87,7 @@ pub struct DepthPixels<'a> {
 /// free space as max-range rays), and are skipped otherwise.
 pub fn pixels_to_world(
     px: DepthPixels<'_>,
-    sensor: &Rigid,
+    sensor: &Pose,
     invalid_range: Option<f64>,
     out: &mut Vec<[f32; 3]>,
 ) {
@@ -123,7 +122,7 @@ pub fn pixels_to_world(
 struct MapperConfig {
     model: SensorModel,
     resolution: f64,
-    extrinsics: Rigid,
+    extrinsics: Pose,
     max_range: Option<f64>,
     clear_invalid: bool,
     threads: usize,
@@ -299,7 +298,7 @@ impl Plugin for OccupancyMapper {
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
         let depth = DepthImage::view(inputs.require("depth")?)?;
         let pose = Pose::read(inputs.require("pose")?)?;
-        let world = Rigid::from_array(pose.to_array())
+        let world = Pose::from_array(pose.to_array())
             .ok_or_else(|| PluginError::new(format!("pose {pose:?} is not a rigid transform")))?;
         let sensor = world.compose(&self.extrinsics);
         let start = Instant::now();
@@ -368,8 +367,8 @@ pub(crate) mod tests {
         };
         let s = std::f64::consts::FRAC_1_SQRT_2;
         // Pose: at (1, 2, 1.5), yawed 90 deg left; sensor 0.1 m ahead of it.
-        let pose = Rigid::from_array([1.0, 2.0, 1.5, 0.0, 0.0, s, s]).unwrap();
-        let ext = Rigid::from_array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).unwrap();
+        let pose = Pose::from_array([1.0, 2.0, 1.5, 0.0, 0.0, s, s]).unwrap();
+        let ext = Pose::from_array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).unwrap();
         let sensor = pose.compose(&ext);
         let mut out = Vec::new();
         pixels_to_world(px, &sensor, None, &mut out);

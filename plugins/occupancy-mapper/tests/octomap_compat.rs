@@ -196,3 +196,81 @@ fn leaf_lines_parse_and_bad_ones_are_reported() {
     assert_eq!(l[0].log_odds, SensorModel::default().hit);
     assert!(parse_leaves("16 1 2\n").is_err());
 }
+
+/// Pruning (merging uniform blocks into coarse leaves) changes no answer of a
+/// point query, a ray cast or a box query; over synthetic hallway scans, so
+/// here beside the synthetic scanner rather than in the map library.
+#[test]
+fn pruning_keeps_every_query_answer() {
+    // The same few poses scanned again and again: free space clamps at
+    // the lower bound, so whole blocks become uniform and prune away.
+    let scans = hallway_sequence(&RayPattern::radar(), 3);
+    let mut m = OccupancyMap::new(0.1, SensorModel::default()).unwrap();
+    for _ in 0..8 {
+        for s in &scans {
+            m.insert_point_cloud(s.origin, &s.points, Some(4.0));
+        }
+    }
+    let before = m.clone();
+    m.prune();
+    let (a, b) = (before.stats(), m.stats());
+    assert!(b.blocks < a.blocks && b.coarse_leaves > 0, "{a:?} -> {b:?}");
+    assert_eq!(
+        (a.known_voxels, a.occupied_voxels),
+        (b.known_voxels, b.occupied_voxels)
+    );
+    assert!(b.memory_bytes < a.memory_bytes);
+    // Point queries over the whole box, rays in many directions, boxes.
+    for x in -10..60 {
+        for y in -25..25 {
+            for z in -14..16 {
+                let p = [
+                    x as f32 * 0.1 + 0.05,
+                    y as f32 * 0.1 + 0.05,
+                    z as f32 * 0.1 + 0.05,
+                ];
+                assert_eq!(
+                    before.value_at(p).map(f32::to_bits),
+                    m.value_at(p).map(f32::to_bits),
+                    "{p:?}"
+                );
+            }
+        }
+    }
+    for i in 0..200 {
+        let a = i as f32 * 0.0314;
+        let d = [a.cos(), a.sin(), 0.3 * (i as f32 * 0.7).sin()];
+        for unknown in [false, true] {
+            assert_eq!(
+                before.cast_ray(scans[1].origin, d, Some(6.0), unknown),
+                m.cast_ray(scans[1].origin, d, Some(6.0), unknown)
+            );
+        }
+    }
+    let voxels = |map: &OccupancyMap| {
+        let mut v: Vec<(VoxelKey, u32)> = map
+            .leaves_in_box([0.0, -1.0, -1.0], [2.0, 1.0, 1.0])
+            .iter()
+            .flat_map(|l| {
+                let e = l.edge_voxels() as u16;
+                let k = l.key.0;
+                (0..e * e * e).map(move |i| {
+                    let off = [i % e, (i / e) % e, i / (e * e)];
+                    (
+                        VoxelKey([k[0] + off[0], k[1] + off[1], k[2] + off[2]]),
+                        l.value.to_bits(),
+                    )
+                })
+            })
+            .filter(|(k, _)| {
+                // Coarse leaves reach outside the box: clip to it.
+                let lo = [32768u16, 32768 - 10, 32768 - 10];
+                let hi = [32768u16 + 20, 32768 + 10, 32768 + 10];
+                (0..3).all(|i| k.0[i] >= lo[i] && k.0[i] <= hi[i])
+            })
+            .collect();
+        v.sort_unstable();
+        v
+    };
+    assert_eq!(voxels(&before), voxels(&m));
+}

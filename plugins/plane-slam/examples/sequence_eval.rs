@@ -18,7 +18,7 @@
 //! example with exit status 2. Only this example reads it (docs/plane_slam.md).
 
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
-use radarflow_plugin_lidar_depth::project;
+use radarflow_kinds::lidar::project;
 use radarflow_plugin_noisy_odometry::drift_model::{DriftParams, DriftingOdometry};
 use radarflow_plugin_plane_slam::plane_slam_system::{PlaneSlam, SlamParams};
 use radarflow_plugin_plane_slam::tools::slam_overrides;

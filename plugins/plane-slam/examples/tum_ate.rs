@@ -9,8 +9,8 @@
 //!
 //! cargo run --release -p radarflow-plugin-plane-slam --example tum_ate -- NAME=DIR...
 
+use radarflow_kinds::tum::read_tum;
 use radarflow_plugin_trajectory_eval::report::evaluate;
-use radarflow_plugin_trajectory_eval::tum::read_tum;
 use std::path::Path;
 
 /// The variant folders of a run (those with a `slam.tum`), sorted.

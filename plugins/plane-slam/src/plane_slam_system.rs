@@ -29,7 +29,7 @@ use crate::frontend::octree_local_map::OctreeLocalMap;
 use crate::frontend::plane_extraction::{RansacParams, extract_planes};
 use crate::tools::graph_export::export_graph;
 use nalgebra::{Isometry3, Point3, Vector3};
-use radarflow_plugin_occupancy_mapper::SensorModel;
+use radarflow_kinds::occupancy::SensorModel;
 use serde::Serialize;
 
 /// Which [`LocalMap`] the submaps are built in.

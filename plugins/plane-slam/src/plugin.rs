@@ -20,11 +20,11 @@ use crate::frontend::plane_extraction::RansacParams;
 use crate::plane_slam_system::{LocalMapKind, PlaneSlam, SlamParams};
 use crate::tools::input_log::InputLogWriter;
 use nalgebra::{Isometry3, Point3};
-use radarflow_core::kinds::pose_isometry::{isometry_of, pose_of};
-use radarflow_core::kinds::{DepthImage, PlaneSet, Pose, Velocity, VelocityQuality};
 use radarflow_core::prelude::*;
-use radarflow_plugin_trajectory_eval::canvas::{Canvas, palette};
-use radarflow_plugin_trajectory_eval::tum::write_tum;
+use radarflow_kinds::picture::{Canvas, palette};
+use radarflow_kinds::pose_isometry::{isometry_of, pose_of};
+use radarflow_kinds::tum::write_tum;
+use radarflow_kinds::{DepthImage, PlaneSet, Pose, Velocity, VelocityQuality};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 

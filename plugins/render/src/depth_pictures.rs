@@ -15,8 +15,8 @@
 //! The `depth-pictures` sink draws them every `every` frames.
 
 use crate::{DEPTH_SCALE, Image, colormap, render_depth};
-use radarflow_core::kinds::{DepthImage, PointCloud};
 use radarflow_core::prelude::*;
+use radarflow_kinds::{DepthImage, PointCloud};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -38,7 +38,7 @@ pub fn render_depth_strip(
     let top = render_depth(label.0, label.1, ne, na, r_max);
     let mid = render_depth(estimate.0, estimate.1, ne, na, r_max);
     let panel = top.height;
-    let mut img = Image::new(top.width, 3 * panel + 2 * GAP);
+    let mut img = Image::filled(top.width, 3 * panel + 2 * GAP, [0, 0, 0]);
     img.rgb.fill(90);
     let row_bytes = top.width * 3;
     for (k, p) in [&top, &mid].into_iter().enumerate() {
@@ -56,7 +56,7 @@ pub fn render_depth_strip(
             } else {
                 [40, 40, 40]
             };
-            img.put(x, y0 + y, c);
+            img.put(x as i64, (y0 + y) as i64, c);
         }
     }
     img
@@ -182,7 +182,8 @@ impl Stage for DepthPictures {
             r_max,
             self.max_error,
         )
-        .save_png(&self.out_dir.join(format!("strip_{seq:06}.png")))?;
+        .save_png(&self.out_dir.join(format!("strip_{seq:06}.png")))
+        .map_err(|e| e.to_string())?;
         let estimate: Vec<[f32; 3]> = est.points().collect();
         let lidar: Vec<[f32; 3]> = match inputs.get(IO.lidar) {
             Some(m) => PointCloud::view(m)?

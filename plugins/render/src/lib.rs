@@ -17,74 +17,12 @@ pub mod depth_pictures;
 
 pub use depth_pictures::DepthPictures;
 
-use radarflow_core::kinds::{DepthImage, PointCloud, RadarVolume};
 use radarflow_core::prelude::*;
-use radarflow_plugin_coloradar::format::{Sequence, nearest};
-use radarflow_plugin_lidar_depth::{nearest_bin, project};
-use std::fs::File;
-use std::io::BufWriter;
+use radarflow_kinds::coloradar::{Sequence, nearest};
+use radarflow_kinds::lidar::{nearest_bin, project};
+pub use radarflow_kinds::picture::{Image, colormap};
+use radarflow_kinds::{DepthImage, PointCloud, RadarVolume};
 use std::path::{Path, PathBuf};
-
-/// An RGB image.
-pub struct Image {
-    /// Width, pixels.
-    pub width: usize,
-    /// Height, pixels.
-    pub height: usize,
-    /// RGB bytes, row-major from the top.
-    pub rgb: Vec<u8>,
-}
-
-impl Image {
-    fn new(width: usize, height: usize) -> Image {
-        Image {
-            width,
-            height,
-            rgb: vec![0; width * height * 3],
-        }
-    }
-
-    fn put(&mut self, x: usize, y: usize, c: [u8; 3]) {
-        if x < self.width && y < self.height {
-            let o = (y * self.width + x) * 3;
-            self.rgb[o..o + 3].copy_from_slice(&c);
-        }
-    }
-
-    /// Writes the image as an 8-bit RGB PNG.
-    pub fn save_png(&self, path: &Path) -> Result<(), String> {
-        let f = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut enc = png::Encoder::new(BufWriter::new(f), self.width as u32, self.height as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc
-            .write_header()
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        w.write_image_data(&self.rgb)
-            .map_err(|e| format!("{}: {e}", path.display()))
-    }
-}
-
-/// An inferno-like colour map, `t` in [0, 1].
-pub fn colormap(t: f32) -> [u8; 3] {
-    const STOPS: [[f32; 3]; 6] = [
-        [0.0, 0.0, 4.0],
-        [40.0, 11.0, 84.0],
-        [101.0, 21.0, 110.0],
-        [188.0, 55.0, 84.0],
-        [249.0, 142.0, 9.0],
-        [252.0, 255.0, 164.0],
-    ];
-    let t = if t.is_finite() {
-        t.clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let x = t * (STOPS.len() - 1) as f32;
-    let i = (x.floor() as usize).min(STOPS.len() - 2);
-    let f = x - i as f32;
-    std::array::from_fn(|c| (STOPS[i][c] + f * (STOPS[i + 1][c] - STOPS[i][c])).round() as u8)
-}
 
 /// Max over elevation of `heat` ([elev][azim][range][2]) in log10, as
 /// `[azim][range]`, with its (min, max).
@@ -119,12 +57,12 @@ const NATIVE_SCALE: usize = 4;
 /// The native (range x azimuth) picture of a heat volume.
 pub fn render_native(heat: &[f32], ne: usize, na: usize, nr: usize) -> Image {
     let (s, lo, hi) = log_slice(heat, ne, na, nr);
-    let mut img = Image::new(na * NATIVE_SCALE, nr * NATIVE_SCALE);
+    let mut img = Image::filled(na * NATIVE_SCALE, nr * NATIVE_SCALE, [0, 0, 0]);
     for y in 0..img.height {
         let r = nr - 1 - y / NATIVE_SCALE; // far range at the top
         for x in 0..img.width {
             let a = na - 1 - x / NATIVE_SCALE; // positive azimuth (left) on the left
-            img.put(x, y, colormap(norm(s[a * nr + r], lo, hi)));
+            img.put(x as i64, y as i64, colormap(norm(s[a * nr + r], lo, hi)));
         }
     }
     img
@@ -147,7 +85,7 @@ pub fn render_topdown(
     let r_max = range.last().copied().unwrap_or(1.0);
     let half = (r_max / TOPDOWN_RES).ceil() as usize;
     let (w, h) = (2 * half + 1, half + 1);
-    let mut img = Image::new(w, h);
+    let mut img = Image::filled(w, h, [0, 0, 0]);
     let to_xy = |px: usize, py: usize| {
         (
             (h - 1 - py) as f32 * TOPDOWN_RES,
@@ -162,7 +100,7 @@ pub fn render_topdown(
             else {
                 continue;
             };
-            img.put(px, py, colormap(norm(s[a * nr + ri], lo, hi)));
+            img.put(px as i64, py as i64, colormap(norm(s[a * nr + ri], lo, hi)));
         }
     }
     // 1 m grid.
@@ -183,7 +121,7 @@ pub fn render_topdown(
         let px = half as f32 - p[1] / TOPDOWN_RES;
         let py = (h - 1) as f32 - p[0] / TOPDOWN_RES;
         if px >= 0.0 && py >= 0.0 {
-            img.put(px as usize, py as usize, [255, 255, 255]);
+            img.put(px as i64, py as i64, [255, 255, 255]);
         }
     }
     img
@@ -194,7 +132,7 @@ const DEPTH_SCALE: usize = 4;
 
 /// The depth image picture: near = bright, invalid dark grey.
 pub fn render_depth(depth: &[f32], valid: &[u8], ne: usize, na: usize, r_max: f32) -> Image {
-    let mut img = Image::new(na * DEPTH_SCALE, ne * DEPTH_SCALE);
+    let mut img = Image::filled(na * DEPTH_SCALE, ne * DEPTH_SCALE, [0, 0, 0]);
     for y in 0..img.height {
         let e = ne - 1 - y / DEPTH_SCALE; // up at the top
         for x in 0..img.width {
@@ -205,7 +143,7 @@ pub fn render_depth(depth: &[f32], valid: &[u8], ne: usize, na: usize, r_max: f3
             } else {
                 [40, 40, 40]
             };
-            img.put(x, y, c);
+            img.put(x as i64, y as i64, c);
         }
     }
     img
@@ -279,11 +217,13 @@ impl Stage for RenderSink {
             let v = RadarVolume::view(radar)?;
             let (ne, na, nr) = v.dims();
             render_native(v.heat(), ne, na, nr)
-                .save_png(&self.out_dir.join(format!("native_{seq:06}.png")))?;
+                .save_png(&self.out_dir.join(format!("native_{seq:06}.png")))
+                .map_err(|e| e.to_string())?;
             let cloud = inputs.get(IO.lidar).map(PointCloud::view).transpose()?;
             let pts = cloud.iter().flat_map(|c| c.iter());
             render_topdown(v.heat(), v.azimuth(), v.range(), ne, pts)
-                .save_png(&self.out_dir.join(format!("topdown_{seq:06}.png")))?;
+                .save_png(&self.out_dir.join(format!("topdown_{seq:06}.png")))
+                .map_err(|e| e.to_string())?;
         }
         if let Some(depth) = inputs.get(IO.depth) {
             let d = DepthImage::view(depth)?;
@@ -294,7 +234,8 @@ impl Stage for RenderSink {
                 .and_then(|v| v.range().last().copied())
                 .unwrap_or(7.59);
             render_depth(d.depth(), d.valid(), ne, na, r_max)
-                .save_png(&self.out_dir.join(format!("depth_{seq:06}.png")))?;
+                .save_png(&self.out_dir.join(format!("depth_{seq:06}.png")))
+                .map_err(|e| e.to_string())?;
         }
         self.written += 1;
         Ok(Flow::Continue)
@@ -335,9 +276,12 @@ pub fn render_sequence(seq_dir: &Path, out_dir: &Path, frames: usize) -> Result<
                 .collect(),
             None => Vec::new(),
         };
-        render_native(&heat, ne, na, nr).save_png(&out_dir.join(format!("native_{k:06}.png")))?;
+        render_native(&heat, ne, na, nr)
+            .save_png(&out_dir.join(format!("native_{k:06}.png")))
+            .map_err(|e| e.to_string())?;
         render_topdown(&heat, &azimuth, &range, ne, pts.iter().copied())
-            .save_png(&out_dir.join(format!("topdown_{k:06}.png")))?;
+            .save_png(&out_dir.join(format!("topdown_{k:06}.png")))
+            .map_err(|e| e.to_string())?;
         let r_max = range.last().copied().unwrap_or(7.59);
         project(
             pts.iter().copied(),
@@ -349,7 +293,8 @@ pub fn render_sequence(seq_dir: &Path, out_dir: &Path, frames: usize) -> Result<
             &mut valid,
         );
         render_depth(&depth, &valid, elevation.len(), na, r_max)
-            .save_png(&out_dir.join(format!("depth_{k:06}.png")))?;
+            .save_png(&out_dir.join(format!("depth_{k:06}.png")))
+            .map_err(|e| e.to_string())?;
     }
     Ok(n)
 }
@@ -357,15 +302,6 @@ pub fn render_sequence(seq_dir: &Path, out_dir: &Path, frames: usize) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn colormap_runs_dark_to_bright() {
-        assert_eq!(colormap(0.0), [0, 0, 4]);
-        assert_eq!(colormap(1.0), [252, 255, 164]);
-        assert_eq!(colormap(f32::NAN), [0, 0, 4]);
-        let sum = |c: [u8; 3]| c.iter().map(|&x| x as u32).sum::<u32>();
-        assert!(sum(colormap(0.3)) < sum(colormap(0.7)));
-    }
 
     #[test]
     fn a_hot_bin_shows_where_it_should() {

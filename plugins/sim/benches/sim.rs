@@ -5,7 +5,7 @@
 //! `cargo bench -p radarflow-plugin-sim --bench sim`
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use radarflow_plugin_coloradar::format::Calibration;
+use radarflow_kinds::coloradar::Calibration;
 use radarflow_plugin_sim::lidar::LidarModel;
 use radarflow_plugin_sim::math::{Stream, rng_for};
 use radarflow_plugin_sim::radar::{RadarModel, RadarSim};

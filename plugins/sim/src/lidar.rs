@@ -13,7 +13,7 @@
 
 use crate::math::{Rand, dot, scale};
 use crate::scene::Scene;
-use radarflow_plugin_coloradar::format::Transform;
+use radarflow_kinds::Pose;
 
 /// The LiDAR's parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -63,7 +63,7 @@ impl LidarModel {
     }
 
     /// One scan from `pose` (T_world<-lidar), points in the LiDAR frame.
-    pub fn scan(&self, scene: &Scene, pose: &Transform, rng: &mut Rand) -> Vec<[f32; 4]> {
+    pub fn scan(&self, scene: &Scene, pose: &Pose, rng: &mut Rand) -> Vec<[f32; 4]> {
         let els: Vec<(f64, f64)> = self.ring_elevations().iter().map(|e| e.sin_cos()).collect();
         let mut out = Vec::with_capacity(self.max_points());
         let o = pose.translation;
@@ -127,11 +127,7 @@ mod tests {
         assert!((els[0].to_degrees() + 16.6).abs() < 1e-9);
         assert!((els[63].to_degrees() - 16.6).abs() < 1e-9);
         let scene = wall_scene(5.0);
-        let pts = m.scan(
-            &scene,
-            &Transform::IDENTITY,
-            &mut rng_for(1, Stream::Lidar, 0),
-        );
+        let pts = m.scan(&scene, &Pose::IDENTITY, &mut rng_for(1, Stream::Lidar, 0));
         // The wall is within 30 m for |azimuth| < acos(5 / 30) = 80.4 deg: 457 columns.
         assert!(
             pts.len() > 64 * 450 && pts.len() < 64 * 465,
@@ -167,12 +163,8 @@ mod tests {
         let mut scene = wall_scene(40.0);
         let m = LidarModel::default();
         assert!(
-            m.scan(
-                &scene,
-                &Transform::IDENTITY,
-                &mut rng_for(1, Stream::Lidar, 0)
-            )
-            .is_empty()
+            m.scan(&scene, &Pose::IDENTITY, &mut rng_for(1, Stream::Lidar, 0))
+                .is_empty()
         );
         scene.patches[0] = Patch::new(
             [5.0, -50.0, -50.0],
@@ -182,12 +174,8 @@ mod tests {
             false,
         );
         assert!(
-            m.scan(
-                &scene,
-                &Transform::IDENTITY,
-                &mut rng_for(1, Stream::Lidar, 0)
-            )
-            .is_empty()
+            m.scan(&scene, &Pose::IDENTITY, &mut rng_for(1, Stream::Lidar, 0))
+                .is_empty()
         );
     }
 }

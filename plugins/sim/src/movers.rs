@@ -286,7 +286,8 @@ mod tests {
     fn the_radar_gives_a_moving_surface_the_relative_range_rate() {
         use crate::math::{Stream, rng_for};
         use crate::radar::{RadarModel, RadarSim};
-        use radarflow_plugin_coloradar::format::{Calibration, Transform};
+        use radarflow_kinds::Pose;
+        use radarflow_kinds::coloradar::Calibration;
         // Two walls 4 m ahead: the left one static, the right one (patch 1)
         // coming toward the radar at 1 m/s; the radar moves forward at 0.5 m/s.
         let wall = |y0: f64| {
@@ -308,7 +309,7 @@ mod tests {
             ceiling: 3.0,
         };
         let radar = RadarSim::new(&Calibration::mmwcas_default(), RadarModel::noiseless()).unwrap();
-        let pose = Transform {
+        let pose = Pose {
             translation: [0.0; 3],
             rotation: [0.0, 0.0, 0.0, 1.0],
         };

@@ -24,8 +24,8 @@
 use crate::radar::RadarModel;
 use crate::scene::SceneKind;
 use crate::simulator::{IMU_PERIOD, SimOptions, Simulator, stamp_ns};
-use radarflow_core::kinds::{PointCloud, Pose, RadarVolume, Velocity};
 use radarflow_core::prelude::*;
+use radarflow_kinds::{Imu, PointCloud, Pose, RadarVolume, Velocity, VelocityQuality};
 use std::ops::Range;
 
 /// Most points per LiDAR message (the `coloradar` source's bound).
@@ -109,20 +109,13 @@ pub struct SimPorts {
     #[output(schema = Pose::schema())]
     pose: Port,
     /// IMU sample at the radar stamp, base frame
-    #[output(schema = imu_schema())]
+    #[output(schema = Imu::schema())]
     imu: Port,
     /// ground-truth cascade velocity in the cascade frame
     #[output(schema = Velocity::schema())]
     gt_velocity: Port,
 }
 const IO: SimPorts = SimPorts::PORTS;
-
-fn imu_schema() -> PortSchema {
-    PortSchema::tensors(vec![
-        TensorSchema::new("accel", DType::F64, Shape::fixed(&[3])),
-        TensorSchema::new("gyro", DType::F64, Shape::fixed(&[3])),
-    ])
-}
 
 fn header(seq: u64, stamp: u64, frame: &str) -> MessageHeader {
     MessageHeader {
@@ -210,8 +203,7 @@ impl Stage for SimSource {
         let scan = sim.lidar_scan(t, (1 << 40) | k);
         let n = scan.len().min(MAX_LIDAR_POINTS);
         let c_from_l = sim.cascade_from_lidar();
-        let mut lidar = outputs.lend_shaped(IO.lidar, &[&[n, 4]])?;
-        *lidar.header_mut() = header(k, stamp, "cascade");
+        let mut lidar = PointCloud::lend(outputs, IO.lidar, header(k, stamp, "cascade"), n)?;
         {
             let mut pts = lidar.tensor_mut::<f32>("points")?;
             for (o, p) in pts.data_mut().chunks_exact_mut(4).zip(&scan) {
@@ -222,39 +214,18 @@ impl Stage for SimSource {
         outputs.send(IO.lidar, lidar)?;
 
         let pose = sim.cascade_pose(t);
-        let mut msg = outputs.lend(IO.pose)?;
-        *msg.header_mut() = header(k, stamp, "world");
-        let p = Pose {
-            translation: pose.translation,
-            rotation: pose.rotation,
-        };
-        msg.tensor_mut::<f64>("pose")?
-            .data_mut()
-            .copy_from_slice(&p.to_array());
-        outputs.send(IO.pose, msg)?;
+        pose.send(outputs, IO.pose, header(k, stamp, "world"))?;
 
         let (accel, gyro) = sim.imu_sample((t / IMU_PERIOD).round() as u64);
-        let mut msg = outputs.lend(IO.imu)?;
-        *msg.header_mut() = header(k, stamp, "imu");
-        msg.tensor_mut::<f64>("accel")?
-            .data_mut()
-            .copy_from_slice(&accel);
-        msg.tensor_mut::<f64>("gyro")?
-            .data_mut()
-            .copy_from_slice(&gyro);
-        outputs.send(IO.imu, msg)?;
+        Imu { accel, gyro }.send(outputs, IO.imu, header(k, stamp, "imu"))?;
 
-        let v = sim.cascade_velocity(t);
-        let mut msg = outputs.lend(IO.gt_velocity)?;
-        *msg.header_mut() = header(k, stamp, "cascade");
-        msg.tensor_mut::<f64>("velocity")?
-            .data_mut()
-            .copy_from_slice(&v);
-        msg.tensor_mut::<f64>("covariance")?.data_mut().fill(0.0);
-        msg.tensor_mut::<u32>("quality")?
-            .data_mut()
-            .copy_from_slice(&[0, 0]);
-        outputs.send(IO.gt_velocity, msg)?;
+        let truth = Velocity {
+            velocity: sim.cascade_velocity(t),
+            covariance: [[0.0; 3]; 3],
+            inliers: 0,
+            quality: VelocityQuality::Good,
+        };
+        truth.send(outputs, IO.gt_velocity, header(k, stamp, "cascade"))?;
 
         self.sent += 1;
         Ok(if self.sent >= self.frames {

@@ -82,7 +82,8 @@
 
 use crate::math::{Rand, Stream, V3, add as add3, dot, norm, rng_for, scale, sub};
 use crate::scene::Scene;
-use radarflow_plugin_coloradar::format::{Calibration, Transform};
+use radarflow_kinds::Pose;
+use radarflow_kinds::coloradar::Calibration;
 use rustfft::num_complex::Complex32;
 use rustfft::{Fft, FftPlanner};
 use std::f64::consts::PI;
@@ -516,7 +517,7 @@ impl RadarSim {
     /// Samples the scene's scatterers seen from `pose` (T_world<-radar) and
     /// returns their echoes (direct and multipath); `v` is the radar's
     /// velocity in its own frame.
-    pub fn echoes(&self, scene: &Scene, pose: &Transform, v: V3, rng: &mut Rand) -> Vec<Echo> {
+    pub fn echoes(&self, scene: &Scene, pose: &Pose, v: V3, rng: &mut Rand) -> Vec<Echo> {
         self.echoes_with_motion(scene, pose, v, rng, &|_, _| [0.0; 3])
     }
 
@@ -527,7 +528,7 @@ impl RadarSim {
     pub fn echoes_with_motion(
         &self,
         scene: &Scene,
-        pose: &Transform,
+        pose: &Pose,
         v_sensor: V3,
         rng: &mut Rand,
         target_velocity: &dyn Fn(usize, V3) -> V3,
@@ -987,7 +988,7 @@ impl RadarSim {
     pub fn frame(
         &self,
         scene: &Scene,
-        pose: &Transform,
+        pose: &Pose,
         v: V3,
         seed: u64,
         frame: u64,
@@ -1006,7 +1007,7 @@ impl RadarSim {
     pub fn frame_with_motion(
         &self,
         scene: &Scene,
-        pose: &Transform,
+        pose: &Pose,
         v: V3,
         seed: u64,
         frame: u64,

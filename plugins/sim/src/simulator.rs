@@ -17,7 +17,8 @@ use crate::movers::Movers;
 use crate::radar::{RadarModel, RadarSim};
 use crate::scene::{Scene, SceneKind};
 use crate::trajectory::{ImuModel, Trajectory, TrajectoryParams};
-use radarflow_plugin_coloradar::format::{Calibration, Transform};
+use radarflow_kinds::Pose;
+use radarflow_kinds::coloradar::Calibration;
 use std::ops::Range;
 
 /// Stamp of simulated time 0, ns (2020-09-13).
@@ -49,12 +50,11 @@ pub struct SimOptions {
 /// The calibration of the simulated rig (see the module docs).
 pub fn rig_calibration() -> Calibration {
     let mut c = Calibration::mmwcas_default();
-    c.base_to_cascade = Transform {
+    c.base_to_cascade = Pose {
         translation: [0.08, 0.0, -0.05],
         rotation: [0.0, 0.0, 0.0, 1.0],
     };
-    c.base_to_lidar =
-        Transform::from_axis_angle([0.0, 0.0, 0.10], [0.0, 0.0, 1.0], 2f64.to_radians());
+    c.base_to_lidar = Pose::from_axis_angle([0.0, 0.0, 0.10], [0.0, 0.0, 1.0], 2f64.to_radians());
     c
 }
 
@@ -124,17 +124,17 @@ impl Simulator {
     }
 
     /// T_world<-cascade at `t`.
-    pub fn cascade_pose(&self, t: f64) -> Transform {
+    pub fn cascade_pose(&self, t: f64) -> Pose {
         self.trajectory.pose(t).compose(&self.calib.base_to_cascade)
     }
 
     /// T_world<-lidar at `t`.
-    pub fn lidar_pose(&self, t: f64) -> Transform {
+    pub fn lidar_pose(&self, t: f64) -> Pose {
         self.trajectory.pose(t).compose(&self.calib.base_to_lidar)
     }
 
     /// T_cascade<-lidar.
-    pub fn cascade_from_lidar(&self) -> Transform {
+    pub fn cascade_from_lidar(&self) -> Pose {
         self.calib
             .base_to_cascade
             .inverse()

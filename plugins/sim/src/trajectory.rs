@@ -16,7 +16,7 @@
 
 use crate::math::{Rand, Stream, V3, add, norm, rng_for, scale, sub};
 use crate::scene::Scene;
-use radarflow_plugin_coloradar::format::Transform;
+use radarflow_kinds::Pose;
 use std::f64::consts::TAU;
 
 /// Standard gravity, m/s^2.
@@ -266,8 +266,8 @@ pub struct Trajectory {
     imu: ImuModel,
 }
 
-fn rot(axis: [f64; 3], angle: f64) -> Transform {
-    Transform::from_axis_angle([0.0; 3], axis, angle)
+fn rot(axis: [f64; 3], angle: f64) -> Pose {
+    Pose::from_axis_angle([0.0; 3], axis, angle)
 }
 
 impl Trajectory {
@@ -353,7 +353,7 @@ impl Trajectory {
     }
 
     /// T_world<-base at `t`.
-    pub fn pose(&self, t: f64) -> Transform {
+    pub fn pose(&self, t: f64) -> Pose {
         let yaw = self.heading(t) + eval(&self.wiggles[4], t);
         let (mut roll, mut pitch) = (eval(&self.wiggles[2], t), eval(&self.wiggles[3], t));
         if self.params.tilt && self.params.speed > 0.0 {
@@ -372,7 +372,7 @@ impl Trajectory {
         let q = rot([0.0, 0.0, 1.0], yaw)
             .compose(&rot([0.0, 1.0, 0.0], pitch))
             .compose(&rot([1.0, 0.0, 0.0], roll));
-        Transform {
+        Pose {
             translation: self.position(t),
             rotation: q.rotation,
         }

@@ -10,7 +10,7 @@
 
 use crate::scene::SceneKind;
 use crate::simulator::{IMU_PERIOD, SimOptions, Simulator, stamp_ns};
-use radarflow_plugin_coloradar::format::SequenceWriter;
+use radarflow_kinds::coloradar::SequenceWriter;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};

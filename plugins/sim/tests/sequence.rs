@@ -1,7 +1,7 @@
 //! The written sequence: ColoRadar layout, read back by the `coloradar`
 //! format module's reader, and deterministic for a seed.
 
-use radarflow_plugin_coloradar::format::{Calibration, Sequence, seq_paths};
+use radarflow_kinds::coloradar::{Calibration, Sequence, seq_paths};
 use radarflow_plugin_sim::simulator::rig_calibration;
 use radarflow_plugin_sim::{SceneKind, SimOptions, simulate};
 use std::path::Path;

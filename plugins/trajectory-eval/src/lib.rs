@@ -10,14 +10,13 @@
 #![warn(missing_docs)]
 
 pub mod alignment;
-pub mod canvas;
+
 pub mod report;
 pub mod trajectory_error;
-pub mod tum;
 
 use nalgebra::Isometry3;
-use radarflow_core::kinds::{Pose, pose_isometry};
 use radarflow_core::prelude::*;
+use radarflow_kinds::{Pose, pose_isometry};
 use std::path::PathBuf;
 
 /// The `trajectory-eval` plugin.

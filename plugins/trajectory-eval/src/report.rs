@@ -1,9 +1,9 @@
 //! The evaluation table of one sequence and the files it is written to.
 
-use crate::canvas::{Canvas, CanvasError};
 use crate::trajectory_error::{TrajectoryErrors, trajectory_errors};
-use crate::tum::write_tum;
 use nalgebra::Isometry3;
+use radarflow_kinds::picture::{Canvas, CanvasError};
+use radarflow_kinds::tum::write_tum;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;

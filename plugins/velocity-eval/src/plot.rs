@@ -11,8 +11,7 @@
 //! the evaluation JSON (`plot_scale_mps`).
 
 use crate::rmse::FrameRecord;
-use std::fs::File;
-use std::io::BufWriter;
+use radarflow_kinds::picture::Image;
 use std::path::Path;
 
 /// Plot width, px.
@@ -27,35 +26,11 @@ const TRUTH: [u8; 3] = [0, 0, 0];
 const ESTIMATE: [u8; 3] = [220, 30, 30];
 const FLAGGED: [u8; 3] = [40, 80, 220];
 
-/// An RGB canvas.
-struct Canvas {
-    width: usize,
-    height: usize,
-    rgb: Vec<u8>,
-}
-
-impl Canvas {
-    fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
-            let o = (y as usize * self.width + x as usize) * 3;
-            self.rgb[o..o + 3].copy_from_slice(&c);
-        }
-    }
-
-    fn line(&mut self, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: [u8; 3]) {
-        let steps = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
-        for i in 0..=steps {
-            let t = i as f64 / steps as f64;
-            let (x, y) = (x0 + t * (x1 - x0), y0 + t * (y1 - y0));
-            self.put(x.round() as i64, y.round() as i64, c);
-        }
-    }
-
-    fn square(&mut self, x: f64, y: f64, c: [u8; 3]) {
-        for dy in -2..=2 {
-            for dx in -2..=2 {
-                self.put(x.round() as i64 + dx, y.round() as i64 + dy, c);
-            }
+/// A 5 x 5 square centred at pixel (`x`, `y`).
+fn square(c: &mut Image, x: f64, y: f64, colour: [u8; 3]) {
+    for dy in -2..=2 {
+        for dx in -2..=2 {
+            c.put(x.round() as i64 + dx, y.round() as i64 + dy, colour);
         }
     }
 }
@@ -77,11 +52,7 @@ pub fn scale_of(frames: &[FrameRecord]) -> f64 {
 /// Draws `frames` and writes the PNG to `path`.
 pub fn write_plot(frames: &[FrameRecord], path: &Path) -> Result<(), String> {
     let height = 3 * PANEL_HEIGHT;
-    let mut c = Canvas {
-        width: WIDTH,
-        height,
-        rgb: vec![255; WIDTH * height * 3],
-    };
+    let mut c = Image::filled(WIDTH, height, [255, 255, 255]);
     let scale = scale_of(frames);
     let t_end = frames
         .iter()
@@ -124,9 +95,9 @@ pub fn write_plot(frames: &[FrameRecord], path: &Path) -> Result<(), String> {
         }
         for f in frames {
             if f.usable() {
-                c.square(px(f.time), py(f.estimate[axis]), ESTIMATE);
+                square(&mut c, px(f.time), py(f.estimate[axis]), ESTIMATE);
             } else {
-                c.square(px(f.time), py(-scale), FLAGGED);
+                square(&mut c, px(f.time), py(-scale), FLAGGED);
             }
         }
     }
@@ -134,21 +105,13 @@ pub fn write_plot(frames: &[FrameRecord], path: &Path) -> Result<(), String> {
         let y = (axis * PANEL_HEIGHT) as f64;
         c.line((0.0, y), (WIDTH as f64, y), AXIS);
     }
-    let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut enc = png::Encoder::new(BufWriter::new(file), WIDTH as u32, height as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut w = enc
-        .write_header()
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    w.write_image_data(&c.rgb)
-        .map_err(|e| format!("{}: {e}", path.display()))
+    c.save_png(path).map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use radarflow_core::kinds::VelocityQuality;
+    use radarflow_kinds::VelocityQuality;
 
     #[test]
     fn the_plot_is_a_png_of_three_panels_with_both_curves() {
@@ -168,7 +131,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("v.png");
         write_plot(&frames, &path).unwrap();
-        let dec = png::Decoder::new(std::io::BufReader::new(File::open(&path).unwrap()));
+        let file = std::fs::File::open(&path).unwrap();
+        let dec = png::Decoder::new(std::io::BufReader::new(file));
         let mut r = dec.read_info().unwrap();
         let mut buf = vec![0; r.output_buffer_size().unwrap()];
         let info = r.next_frame(&mut buf).unwrap();

@@ -3,9 +3,9 @@
 use crate::plot::{scale_of, write_plot};
 use crate::report::{markdown_table, row_json};
 use crate::rmse::FrameRecord;
-use radarflow_core::kinds::Velocity;
 use radarflow_core::output_path::ensure_writable_file;
 use radarflow_core::prelude::*;
+use radarflow_kinds::Velocity;
 use std::path::{Path, PathBuf};
 
 /// The plugin: collects (estimate, truth) pairs, writes the report on stop.
@@ -88,7 +88,7 @@ impl Stage for VelocityEval {
         let table = optional_path(&params.table, ctx);
         let plot = optional_path(&params.plot, ctx);
         // Checked now, not after the whole stream: an unwritable output would lose the run.
-        radarflow_core::results_file::check_writable(&output)
+        radarflow_kinds::results_file::check_writable(&output)
             .map_err(|e| PluginError::new(format!("param `output`: {e}")))?;
         for (name, path) in [("table", &table), ("plot", &plot)] {
             if let Some(p) = path {
@@ -124,7 +124,7 @@ impl Stage for VelocityEval {
         // Under the results file's lock: another evaluator writing the same file at the same
         // moment neither loses its row nor overwrites the table with fewer rows.
         let table = self.table.clone();
-        radarflow_core::results_file::add_row(
+        radarflow_kinds::results_file::add_row(
             &self.output,
             row.clone(),
             &["method", "sequence"],

@@ -9,8 +9,8 @@
 //! stream gets no velocity. At 5 Hz and 1.2 m/s the central difference is
 //! within about 1% of the true speed on a 1 m turn radius.
 
-use radarflow_core::kinds::{Pose, Velocity};
 use radarflow_core::prelude::*;
+use radarflow_kinds::{Pose, Velocity};
 
 /// One received pose with its stamp and header.
 #[derive(Clone, Copy, Debug)]

@@ -71,11 +71,11 @@ pub fn markdown_table(rows: &[Value]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use radarflow_core::kinds::VelocityQuality;
+    use radarflow_kinds::VelocityQuality;
 
     #[test]
     fn rows_render_as_a_table() {
-        // (Merging rows into the results file is radarflow_core::results_file's, tested there.)
+        // (Merging rows into the results file is radarflow_kinds::results_file's, tested there.)
         let f = [FrameRecord {
             time: 0.0,
             estimate: [0.1, 1.0, 0.0],

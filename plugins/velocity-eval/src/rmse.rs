@@ -1,6 +1,6 @@
 //! Per-axis RMSE of velocity estimates against ground truth.
 
-use radarflow_core::kinds::{Velocity, VelocityQuality};
+use radarflow_kinds::{Velocity, VelocityQuality};
 
 /// One evaluated frame.
 #[derive(Clone, Copy, Debug, PartialEq)]

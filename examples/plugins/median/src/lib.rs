@@ -1,8 +1,8 @@
 //! `median`: a k x k median of the valid pixels of a depth image (written
 //! from the filter template of docs/plugins.md, built as a shared library).
 
-use radarflow_core::kinds::DepthImage;
 use radarflow_core::prelude::*;
+use radarflow_kinds::DepthImage;
 
 /// The `median` plugin; its params are its state.
 #[derive(Params)]

@@ -1,10 +1,10 @@
 //! The median filter on small depth images, run without a graph
 //! (`radarflow_core::testing::run_once`), as docs/plugins.md shows.
 
-use radarflow_core::kinds::DepthImage;
 use radarflow_core::prelude::*;
 use radarflow_core::testing::run_once;
 use radarflow_example_median::Median;
+use radarflow_kinds::DepthImage;
 
 /// A 3 x 4 image: depths 1..=12 row-major, pixel (1, 1) invalid.
 fn image() -> Message {
@@ -15,7 +15,13 @@ fn image() -> Message {
         sequence: 7,
         ..Default::default()
     };
-    DepthImage::message(header, &[0.1, 0.2, 0.3, 0.4], &[-0.1, 0.0, 0.1], &depth, &valid)
+    DepthImage::message(
+        header,
+        &[0.1, 0.2, 0.3, 0.4],
+        &[-0.1, 0.0, 0.1],
+        &depth,
+        &valid,
+    )
 }
 
 #[test]
@@ -37,7 +43,10 @@ fn each_pixel_takes_the_median_of_the_valid_pixels_in_its_window() {
     let one = Params::new().with("window", ParamValue::Int(1));
     let sent = run_once::<Median>(&one, &[("in", image())]).unwrap();
     let out = DepthImage::view(&sent[0].1).unwrap();
-    assert_eq!((out.at(0, 0), out.at(1, 1), out.at(2, 3)), (Some(1.0), None, Some(12.0)));
+    assert_eq!(
+        (out.at(0, 0), out.at(1, 1), out.at(2, 3)),
+        (Some(1.0), None, Some(12.0))
+    );
 }
 
 #[test]

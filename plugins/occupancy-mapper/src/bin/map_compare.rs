@@ -7,7 +7,7 @@
 //! more than `CHAMFER_VOXEL_CAP` voxel queries (see the `compare` module).
 //! Errors name the file (and for a corrupt `.bt`, the byte offset).
 
-use radarflow_plugin_occupancy_mapper::SensorModel;
+use radarflow_kinds::occupancy::SensorModel;
 use radarflow_plugin_occupancy_mapper::bt::load_bt;
 use radarflow_plugin_occupancy_mapper::compare::{compare_maps, markdown_table};
 use std::path::Path;

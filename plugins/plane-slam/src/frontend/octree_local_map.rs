@@ -8,7 +8,7 @@
 
 use crate::frontend::local_map::LocalMap;
 use nalgebra::{Isometry3, Point3};
-use radarflow_plugin_occupancy_mapper::{MapError, OccupancyMap, SensorModel, VoxelKey};
+use radarflow_kinds::occupancy::{MapError, OccupancyMap, SensorModel, VoxelKey};
 
 /// The occupancy-octree submap.
 #[derive(Clone, Debug)]

@@ -6,7 +6,7 @@
 use crate::plane_slam_system::{PlaneSlam, SlamParams};
 use crate::tools::input_log::{InputLog, read_input_log};
 use nalgebra::Isometry3;
-use radarflow_plugin_trajectory_eval::tum::read_tum;
+use radarflow_kinds::tum::read_tum;
 use std::path::Path;
 
 /// The log and the true pose of each of its frames.

@@ -146,7 +146,7 @@ fn rows_of(path: &Path, text: &str) -> Result<Vec<Value>, ResultsFileError> {
 /// regular, writable results file within [`MAX_RESULTS_BYTES`] (it is read, not changed).
 pub fn check_writable(path: &Path) -> Result<(), ResultsFileError> {
     refuse_non_regular(path)?;
-    crate::output_path::ensure_writable_file(path).map_err(|e| ResultsFileError::Io {
+    radarflow_core::output_path::ensure_writable_file(path).map_err(|e| ResultsFileError::Io {
         path: e.path,
         action: e.action,
         source: e.source,
@@ -173,7 +173,7 @@ pub fn is_from_failed_run(row: &Value) -> bool {
 /// Adds `row` to the results file at `path` (created with its directories if missing),
 /// replacing an earlier row with the same values of the `key` fields, and returns all rows.
 ///
-/// When a node of the calling node's run has failed ([`crate::executor::run_has_failed`],
+/// When a node of the calling node's run has failed ([`radarflow_core::executor::run_has_failed`],
 /// asked from a plugin's `stop`), the row is marked [`RUN_FAILED`] and does not replace an
 /// earlier row of a complete run: a run cut short at frame 2 leaves the good row in place.
 /// `derived` runs while the file is still locked, with the rows, to write what depends on
@@ -208,7 +208,7 @@ pub fn add_row<E>(
     let text = read_bounded(path, &mut file)?;
     let mut rows = rows_of(path, &text)?;
     let mut row = row;
-    let failed = crate::executor::run_has_failed();
+    let failed = radarflow_core::executor::run_has_failed();
     if failed && let Some(obj) = row.as_object_mut() {
         obj.insert(RUN_FAILED.into(), Value::Bool(true));
     }
@@ -274,8 +274,8 @@ mod tests {
         let key = ["method", "sequence"];
         let good = json!({"method": "net", "sequence": "h7", "frames": 150});
         add_row(&p, good, &key, ok).unwrap().unwrap();
-        let stop = crate::executor::StopSignal::new();
-        let _run = crate::executor::stop_signal::CurrentRunGuard::new(&stop);
+        let stop = radarflow_core::executor::StopSignal::new();
+        let _run = radarflow_core::executor::CurrentRunGuard::new(&stop);
         stop.fail();
         let short = json!({"method": "net", "sequence": "h7", "frames": 2});
         let rows = add_row(&p, short, &key, ok).unwrap().unwrap();

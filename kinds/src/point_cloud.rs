@@ -1,7 +1,11 @@
 //! `point-cloud`: points with intensity.
 
-use super::inconsistent;
-use crate::message::{DType, Dim, Message, MessageError, PortSchema, Shape, TensorSchema};
+use crate::inconsistent;
+use radarflow_core::message::{
+    DType, Dim, Message, MessageError, MessageHeader, OutputMessage, PortSchema, Shape,
+    TensorSchema,
+};
+use radarflow_core::plugin::{Outputs, PluginError, PortId};
 
 /// Kind name of point clouds.
 pub const POINT_CLOUD: &str = "point-cloud";
@@ -25,6 +29,20 @@ impl<'a> PointCloud<'a> {
                 Shape(vec![n, Dim::Fixed(4)]),
             )],
         )
+    }
+
+    /// Lends an output message of `n` points on `port` with `header` set; the
+    /// producer fills tensor `points` (`[n, 4]`: x, y, z, intensity) and
+    /// sends it.
+    pub fn lend(
+        outputs: &mut Outputs<'_>,
+        port: impl PortId,
+        header: MessageHeader,
+        n: usize,
+    ) -> Result<OutputMessage, PluginError> {
+        let mut out = outputs.lend_shaped(port, &[&[n, 4]])?;
+        *out.header_mut() = header;
+        Ok(out)
     }
 
     /// Views `msg` as a point cloud.

@@ -11,10 +11,10 @@
 //! `toMaxLikelihood` + `prune`), and `size` is the node count: the root plus
 //! every non-`00` child entry.
 
-use crate::block::{BLOCK_BITS, BLOCK_DEPTH, LeafBlock, voxel_index};
-use crate::key::{TREE_DEPTH, VoxelKey};
-use crate::map::{Leaf, OccupancyMap, prefix_key};
-use crate::sensor_model::SensorModel;
+use crate::occupancy::block::{BLOCK_BITS, BLOCK_DEPTH, LeafBlock, voxel_index};
+use crate::occupancy::key::{TREE_DEPTH, VoxelKey};
+use crate::occupancy::map::{Leaf, OccupancyMap, prefix_key};
+use crate::occupancy::sensor_model::SensorModel;
 use std::fmt;
 use std::io::{BufRead, Read, Write};
 use std::path::Path;

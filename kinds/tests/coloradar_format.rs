@@ -1,6 +1,7 @@
 //! The ColoRadar layout: round trips, layout facts, and bad input.
 
-use radarflow_plugin_coloradar::format::*;
+use radarflow_kinds::Pose;
+use radarflow_kinds::coloradar::*;
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -20,8 +21,8 @@ fn heat_with(n: usize) -> Vec<f32> {
 /// as many LiDAR scans, poses and IMU samples.
 fn write_sequence(root: &Path, frames: usize) -> PathBuf {
     let mut calib = Calibration::mmwcas_default();
-    calib.base_to_cascade = Transform::from_axis_angle([0.1, 0.0, 0.2], [0.0, 0.0, 1.0], 0.3);
-    calib.base_to_lidar = Transform::from_axis_angle([0.0, 0.05, 0.3], [0.0, 1.0, 0.0], 0.1);
+    calib.base_to_cascade = Pose::from_axis_angle([0.1, 0.0, 0.2], [0.0, 0.0, 1.0], 0.3);
+    calib.base_to_lidar = Pose::from_axis_angle([0.0, 0.05, 0.3], [0.0, 1.0, 0.0], 0.1);
     calib.write(&root.join("calib")).unwrap();
     let seq = root.join("seq");
     let mut w = SequenceWriter::create(&seq).unwrap();
@@ -38,7 +39,7 @@ fn write_sequence(root: &Path, frames: usize) -> PathBuf {
             .unwrap();
     }
     for n in 0..=frames {
-        let p = Transform::from_axis_angle([n as f64, 0.0, 0.0], [0.0, 0.0, 1.0], 0.0);
+        let p = Pose::from_axis_angle([n as f64, 0.0, 0.0], [0.0, 0.0, 1.0], 0.0);
         w.write_pose(t0 + n as u64 * 200_000_000, &p).unwrap();
         w.write_imu(
             t0 + n as u64 * 200_000_000,
@@ -59,8 +60,8 @@ fn round_trip_of_every_file_kind() {
     let seq_dir = write_sequence(dir.path(), 3);
     let seq = Sequence::open(&seq_dir, None).unwrap();
     let mut calib = Calibration::mmwcas_default();
-    calib.base_to_cascade = Transform::from_axis_angle([0.1, 0.0, 0.2], [0.0, 0.0, 1.0], 0.3);
-    calib.base_to_lidar = Transform::from_axis_angle([0.0, 0.05, 0.3], [0.0, 1.0, 0.0], 0.1);
+    calib.base_to_cascade = Pose::from_axis_angle([0.1, 0.0, 0.2], [0.0, 0.0, 1.0], 0.3);
+    calib.base_to_lidar = Pose::from_axis_angle([0.0, 0.05, 0.3], [0.0, 1.0, 0.0], 0.1);
     assert_eq!(seq.calib.heatmap, calib.heatmap);
     assert_eq!(seq.calib.antenna, calib.antenna);
     assert_eq!(seq.calib.waveform, calib.waveform);
@@ -358,8 +359,8 @@ fn frame_count_mismatch_names_both_files() {
 
 #[test]
 fn pose_interpolation_matches_hand_computed_values() {
-    let a = Transform::IDENTITY;
-    let b = Transform::from_axis_angle(
+    let a = Pose::IDENTITY;
+    let b = Pose::from_axis_angle(
         [2.0, -4.0, 1.0],
         [0.0, 0.0, 1.0],
         std::f64::consts::FRAC_PI_2,
@@ -386,7 +387,7 @@ fn pose_interpolation_matches_hand_computed_values() {
     assert_eq!(interpolate_pose(&stamps, &poses, 0).unwrap(), a);
     assert_eq!(interpolate_pose(&stamps, &poses, 9_000).unwrap(), b);
     // Shortest arc: q and -q are the same rotation.
-    let neg = Transform {
+    let neg = Pose {
         rotation: b.rotation.map(|v| -v),
         ..b
     };
@@ -397,7 +398,7 @@ fn pose_interpolation_matches_hand_computed_values() {
 
 #[test]
 fn transforms_compose_invert_and_apply() {
-    let t = Transform::from_axis_angle(
+    let t = Pose::from_axis_angle(
         [1.0, 2.0, 3.0],
         [0.0, 0.0, 1.0],
         std::f64::consts::FRAC_PI_2,
@@ -409,7 +410,7 @@ fn transforms_compose_invert_and_apply() {
     let id = t.compose(&t.inverse());
     let p = id.apply([0.3, -0.2, 5.0]);
     assert!((p[0] - 0.3).abs() < 1e-12 && (p[1] + 0.2).abs() < 1e-12 && (p[2] - 5.0).abs() < 1e-12);
-    let u = Transform::from_axis_angle([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], 0.7);
+    let u = Pose::from_axis_angle([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], 0.7);
     let q = [0.5, 0.25, -1.0];
     let a = t.compose(&u).apply(q);
     let b = t.apply(u.apply(q));
@@ -417,11 +418,9 @@ fn transforms_compose_invert_and_apply() {
         assert!((a[i] - b[i]).abs() < 1e-12);
     }
     let path = Path::new("x.txt");
-    let back = Transform::parse(path, &t.to_text()).unwrap();
+    let back = Pose::parse(path, &t.to_text()).unwrap();
     assert_eq!(back, t);
-    let e = Transform::parse(path, "1 2 3\n0 0 1\n")
-        .unwrap_err()
-        .to_string();
+    let e = Pose::parse(path, "1 2 3\n0 0 1\n").unwrap_err().to_string();
     assert!(
         e.contains("x.txt:2: expected 4 numbers \"qx qy qz qw\", found 3"),
         "{e}"

@@ -1,9 +1,9 @@
 //! Queries on a map: ray casting to the first occupied voxel, and the
 //! leaves within an axis-aligned box.
 
-use crate::block::{BLOCK_BITS, voxel_index};
-use crate::key::{TREE_DEPTH, VoxelKey};
-use crate::map::{Leaf, OccupancyMap};
+use crate::occupancy::block::{BLOCK_BITS, voxel_index};
+use crate::occupancy::key::{TREE_DEPTH, VoxelKey};
+use crate::occupancy::map::{Leaf, OccupancyMap};
 
 /// Where a cast ray stopped.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -111,7 +111,7 @@ impl OccupancyMap {
         };
         let mut out = Vec::new();
         for (bk, b) in self.blocks() {
-            let base = crate::map::prefix_key(bk, TREE_DEPTH - BLOCK_BITS).0;
+            let base = crate::occupancy::map::prefix_key(bk, TREE_DEPTH - BLOCK_BITS).0;
             if !inside(base, 1 << BLOCK_BITS) {
                 continue;
             }
@@ -137,7 +137,7 @@ impl OccupancyMap {
             }
         }
         for (depth, p, value) in self.coarse_leaves() {
-            let key = crate::map::prefix_key(p, depth);
+            let key = crate::occupancy::map::prefix_key(p, depth);
             if inside(key.0, 1 << (TREE_DEPTH - depth)) {
                 out.push(Leaf { key, depth, value });
             }
@@ -149,7 +149,7 @@ impl OccupancyMap {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sensor_model::SensorModel;
+    use crate::occupancy::sensor_model::SensorModel;
 
     fn k(x: i32, y: i32, z: i32) -> VoxelKey {
         VoxelKey([(x + 32768) as u16, (y + 32768) as u16, (z + 32768) as u16])
@@ -204,81 +204,5 @@ mod tests {
         let leaves = p.leaves_in_box([0.35; 3], [0.36; 3]);
         assert_eq!(leaves.len(), 1);
         assert_eq!(leaves[0].depth, 13);
-    }
-
-    #[test]
-    fn pruning_keeps_every_query_answer() {
-        use crate::synthetic::{RayPattern, hallway_sequence};
-        // The same few poses scanned again and again: free space clamps at
-        // the lower bound, so whole blocks become uniform and prune away.
-        let scans = hallway_sequence(&RayPattern::radar(), 3);
-        let mut m = OccupancyMap::new(0.1, SensorModel::default()).unwrap();
-        for _ in 0..8 {
-            for s in &scans {
-                m.insert_point_cloud(s.origin, &s.points, Some(4.0));
-            }
-        }
-        let before = m.clone();
-        m.prune();
-        let (a, b) = (before.stats(), m.stats());
-        assert!(b.blocks < a.blocks && b.coarse_leaves > 0, "{a:?} -> {b:?}");
-        assert_eq!(
-            (a.known_voxels, a.occupied_voxels),
-            (b.known_voxels, b.occupied_voxels)
-        );
-        assert!(b.memory_bytes < a.memory_bytes);
-        // Point queries over the whole box, rays in many directions, boxes.
-        for x in -10..60 {
-            for y in -25..25 {
-                for z in -14..16 {
-                    let p = [
-                        x as f32 * 0.1 + 0.05,
-                        y as f32 * 0.1 + 0.05,
-                        z as f32 * 0.1 + 0.05,
-                    ];
-                    assert_eq!(
-                        before.value_at(p).map(f32::to_bits),
-                        m.value_at(p).map(f32::to_bits),
-                        "{p:?}"
-                    );
-                }
-            }
-        }
-        for i in 0..200 {
-            let a = i as f32 * 0.0314;
-            let d = [a.cos(), a.sin(), 0.3 * (i as f32 * 0.7).sin()];
-            for unknown in [false, true] {
-                assert_eq!(
-                    before.cast_ray(scans[1].origin, d, Some(6.0), unknown),
-                    m.cast_ray(scans[1].origin, d, Some(6.0), unknown)
-                );
-            }
-        }
-        let voxels = |map: &OccupancyMap| {
-            let mut v: Vec<(VoxelKey, u32)> = map
-                .leaves_in_box([0.0, -1.0, -1.0], [2.0, 1.0, 1.0])
-                .iter()
-                .flat_map(|l| {
-                    let e = l.edge_voxels() as u16;
-                    let k = l.key.0;
-                    (0..e * e * e).map(move |i| {
-                        let off = [i % e, (i / e) % e, i / (e * e)];
-                        (
-                            VoxelKey([k[0] + off[0], k[1] + off[1], k[2] + off[2]]),
-                            l.value.to_bits(),
-                        )
-                    })
-                })
-                .filter(|(k, _)| {
-                    // Coarse leaves reach outside the box: clip to it.
-                    let lo = [32768u16, 32768 - 10, 32768 - 10];
-                    let hi = [32768u16 + 20, 32768 + 10, 32768 + 10];
-                    (0..3).all(|i| k.0[i] >= lo[i] && k.0[i] <= hi[i])
-                })
-                .collect();
-            v.sort_unstable();
-            v
-        };
-        assert_eq!(voxels(&before), voxels(&m));
     }
 }

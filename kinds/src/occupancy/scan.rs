@@ -13,10 +13,10 @@
 //! or-ed together (order-independent, so the result is deterministic) and
 //! applied block by block.
 
-use crate::block::{BLOCK_EDGE, BlockKey, BuildKeyHasher, block_key, voxel_index};
-use crate::key::{KeyConverter, VoxelKey};
-use crate::map::OccupancyMap;
-use crate::ray::{RayError, RayWalk};
+use crate::occupancy::block::{BLOCK_EDGE, BlockKey, BuildKeyHasher, block_key, voxel_index};
+use crate::occupancy::key::{KeyConverter, VoxelKey};
+use crate::occupancy::map::OccupancyMap;
+use crate::occupancy::ray::{RayError, RayWalk};
 use std::collections::HashMap;
 
 /// The free and occupied voxels of one scan within one block.
@@ -337,7 +337,7 @@ impl OccupancyMap {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sensor_model::SensorModel;
+    use crate::occupancy::sensor_model::SensorModel;
 
     fn map() -> OccupancyMap {
         OccupancyMap::new(0.1, SensorModel::default()).unwrap()
@@ -401,7 +401,7 @@ mod tests {
             let mut fast = ScanKeySets::default();
             let mut slow = ScanKeySets::default();
             fast.mark_ray_free(&conv, o, e).unwrap();
-            crate::ray::for_each_ray_key(&conv, o, e, |k| slow.mark_free(k)).unwrap();
+            crate::occupancy::ray::for_each_ray_key(&conv, o, e, |k| slow.mark_free(k)).unwrap();
             let mut a = fast.blocks().to_vec();
             let mut b = slow.blocks().to_vec();
             a.sort_unstable_by_key(|m| m.block);

@@ -7,12 +7,12 @@
 //! node), and updating inside it expands it first, as OctoMap's
 //! `expandNode` does, so updates give the same values in both libraries.
 
-use crate::block::{
+use crate::occupancy::block::{
     BLOCK_DEPTH, BLOCK_VOXELS, BlockKey, BuildKeyHasher, LeafBlock, block_key, voxel_index,
     voxel_key,
 };
-use crate::key::{KeyConverter, TREE_DEPTH, VoxelKey};
-use crate::sensor_model::SensorModel;
+use crate::occupancy::key::{KeyConverter, TREE_DEPTH, VoxelKey};
+use crate::occupancy::sensor_model::SensorModel;
 use std::collections::HashMap;
 use std::fmt;
 
@@ -81,7 +81,7 @@ pub(crate) fn unpack(p: u64) -> [u16; 3] {
 
 /// Prefix of `key` at `depth` (the key's top `depth` bits per axis).
 #[inline]
-pub(crate) fn prefix(key: VoxelKey, depth: u32) -> u64 {
+pub fn prefix(key: VoxelKey, depth: u32) -> u64 {
     let s = TREE_DEPTH - depth;
     let k = key.0;
     if s == TREE_DEPTH {

@@ -17,7 +17,7 @@
 
 use super::error::FormatError;
 use super::text::{count, join, key_values, lookup, parse_floats, read_text, scalar};
-use super::transform::Transform;
+use crate::pose::Pose;
 use std::fs;
 use std::io;
 use std::path::Path;
@@ -343,9 +343,9 @@ pub struct Calibration {
     /// Heat volume bins.
     pub heatmap: HeatmapConfig,
     /// T_base<-cascade.
-    pub base_to_cascade: Transform,
+    pub base_to_cascade: Pose,
     /// T_base<-lidar.
-    pub base_to_lidar: Transform,
+    pub base_to_lidar: Pose,
     /// Antenna positions.
     pub antenna: AntennaConfig,
     /// Chirp parameters.
@@ -427,11 +427,8 @@ impl Calibration {
         let p = |rel: &str| calib_dir.join(rel);
         Ok(Calibration {
             heatmap: HeatmapConfig::parse(&p(calib_paths::HEATMAP), texts.heatmap)?,
-            base_to_cascade: Transform::parse(
-                &p(calib_paths::BASE_TO_CASCADE),
-                texts.base_to_cascade,
-            )?,
-            base_to_lidar: Transform::parse(&p(calib_paths::BASE_TO_LIDAR), texts.base_to_lidar)?,
+            base_to_cascade: Pose::parse(&p(calib_paths::BASE_TO_CASCADE), texts.base_to_cascade)?,
+            base_to_lidar: Pose::parse(&p(calib_paths::BASE_TO_LIDAR), texts.base_to_lidar)?,
             antenna: AntennaConfig::parse(&p(calib_paths::ANTENNA), texts.antenna)?,
             waveform: WaveformConfig::parse(&p(calib_paths::WAVEFORM), texts.waveform)?,
         })
@@ -471,8 +468,8 @@ impl Calibration {
                 azimuth_bins: sine_spaced(128, 78.32),
                 elevation_bins: sine_spaced(32, 72.97),
             },
-            base_to_cascade: Transform::IDENTITY,
-            base_to_lidar: Transform::IDENTITY,
+            base_to_cascade: Pose::IDENTITY,
+            base_to_lidar: Pose::IDENTITY,
             antenna: AntennaConfig::mmwcas(),
             waveform: WaveformConfig::mmwcas(),
         }

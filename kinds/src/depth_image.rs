@@ -1,7 +1,7 @@
 //! `depth-image`: a cylindrical depth image with a validity mask.
 
-use super::{dims, inconsistent};
-use crate::message::{DType, Message, MessageError, PortSchema, TensorSchema};
+use crate::{dims, inconsistent};
+use radarflow_core::message::{DType, Message, MessageError, PortSchema, TensorSchema};
 
 /// Kind name of depth images.
 pub const DEPTH_IMAGE: &str = "depth-image";
@@ -19,6 +19,15 @@ pub struct DepthImage<'a> {
 }
 
 impl<'a> DepthImage<'a> {
+    /// (elevation, azimuth) bins of a depth-image schema, each where the
+    /// schema fixes it (from the angle tables).
+    pub fn dims_of(schema: Option<&PortSchema>) -> (Option<usize>, Option<usize>) {
+        (
+            crate::table_len(schema, "elevation"),
+            crate::table_len(schema, "azimuth"),
+        )
+    }
+
     /// The schema of a depth image; `None` axes are wildcards.
     pub fn schema(elev: Option<usize>, azim: Option<usize>) -> PortSchema {
         PortSchema::of_kind(
@@ -37,12 +46,12 @@ impl<'a> DepthImage<'a> {
     /// it. Every depth stage (CFAR, LiDAR projection, the learned net, the classifier) starts its
     /// output this way, so they agree on the layout by construction.
     pub fn lend(
-        outputs: &mut crate::plugin::Outputs<'_>,
-        port: impl crate::plugin::PortId,
-        header: crate::message::MessageHeader,
+        outputs: &mut radarflow_core::plugin::Outputs<'_>,
+        port: impl radarflow_core::plugin::PortId,
+        header: radarflow_core::message::MessageHeader,
         azimuth: &[f32],
         elevation: &[f32],
-    ) -> Result<crate::message::OutputMessage, crate::plugin::PluginError> {
+    ) -> Result<radarflow_core::message::OutputMessage, radarflow_core::plugin::PluginError> {
         let (ne, na) = (elevation.len(), azimuth.len());
         let mut out = outputs.lend_shaped(port, &[&[ne, na], &[ne, na], &[na], &[ne]])?;
         *out.header_mut() = header;
@@ -58,7 +67,7 @@ impl<'a> DepthImage<'a> {
     /// A depth-image message from its parts (row-major `[elev][azim]`), for
     /// tests and tools; panics when the lengths disagree.
     pub fn message(
-        header: crate::message::MessageHeader,
+        header: radarflow_core::message::MessageHeader,
         azimuth: &[f32],
         elevation: &[f32],
         depth: &[f32],
@@ -71,15 +80,15 @@ impl<'a> DepthImage<'a> {
             ne * na
         );
         let layout = std::sync::Arc::new(
-            crate::message::MessageLayout::for_schema(&Self::schema(Some(ne), Some(na)))
+            radarflow_core::message::MessageLayout::for_schema(&Self::schema(Some(ne), Some(na)))
                 .expect("a fixed schema lays out"),
         );
-        let mut out = crate::message::OutputMessage::new(
+        let mut out = radarflow_core::message::OutputMessage::new(
             header,
             layout.clone(),
-            crate::message::Storage::Pooled(crate::message::PooledBuffer::unpooled(
-                layout.total_bytes(),
-            )),
+            radarflow_core::message::Storage::Pooled(
+                radarflow_core::message::PooledBuffer::unpooled(layout.total_bytes()),
+            ),
         );
         let f32s: [(&str, &[f32]); 3] = [
             ("depth", depth),
@@ -104,15 +113,15 @@ impl<'a> DepthImage<'a> {
     /// `valid` (row-major `[elev][azim]`, as long as this image), sends it.
     pub fn send_like(
         &self,
-        outputs: &mut crate::plugin::Outputs<'_>,
-        port: impl crate::plugin::PortId,
-        header: crate::message::MessageHeader,
+        outputs: &mut radarflow_core::plugin::Outputs<'_>,
+        port: impl radarflow_core::plugin::PortId,
+        header: radarflow_core::message::MessageHeader,
         depth: &[f32],
         valid: &[u8],
-    ) -> Result<(), crate::plugin::PluginError> {
+    ) -> Result<(), radarflow_core::plugin::PluginError> {
         let n = self.depth.len();
         if depth.len() != n || valid.len() != n {
-            return Err(crate::plugin::PluginError::new(format!(
+            return Err(radarflow_core::plugin::PluginError::new(format!(
                 "output `{}`: {} depths and {} flags for a {n}-pixel depth image",
                 port.port_name(),
                 depth.len(),
@@ -205,7 +214,9 @@ impl<'a> DepthImage<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::message::{MessageHeader, MessageLayout, OutputMessage, PooledBuffer, Storage};
+    use radarflow_core::message::{
+        MessageHeader, MessageLayout, OutputMessage, PooledBuffer, Storage,
+    };
     use std::f32::consts::FRAC_PI_2;
     use std::sync::Arc;
 

@@ -3,7 +3,7 @@
 //! through a hash table keyed by the block's coordinates. A ray step within
 //! a block is an array index instead of a 16-level pointer walk.
 
-use crate::key::VoxelKey;
+use crate::occupancy::key::VoxelKey;
 use std::hash::{BuildHasherDefault, Hasher};
 
 /// log2 of the block edge in voxels.
@@ -13,7 +13,7 @@ pub const BLOCK_EDGE: usize = 1 << BLOCK_BITS;
 /// Voxels per block.
 pub const BLOCK_VOXELS: usize = BLOCK_EDGE * BLOCK_EDGE * BLOCK_EDGE;
 /// Octree depth of a block's root node.
-pub const BLOCK_DEPTH: u32 = crate::key::TREE_DEPTH - BLOCK_BITS;
+pub const BLOCK_DEPTH: u32 = crate::occupancy::key::TREE_DEPTH - BLOCK_BITS;
 
 /// A block's address: the voxel key shifted right by [`BLOCK_BITS`] per
 /// axis, packed as `x | y << 16 | z << 32`.

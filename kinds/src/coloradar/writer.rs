@@ -17,7 +17,7 @@ use super::calibration::{Calibration, HeatmapConfig, WaveformConfig};
 use super::layout::{adc_name, heatmap_name, lidar_name, seq_paths};
 use super::stamps::format_stamp;
 use super::text::join;
-use super::transform::Transform;
+use crate::pose::Pose;
 use std::fs::{self, File};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -120,7 +120,7 @@ impl SequenceWriter {
     }
 
     /// Appends a ground-truth pose (base in world).
-    pub fn write_pose(&mut self, stamp_ns: u64, pose: &Transform) -> io::Result<()> {
+    pub fn write_pose(&mut self, stamp_ns: u64, pose: &Pose) -> io::Result<()> {
         writeln!(
             self.gt_poses,
             "{} {}",

@@ -2,7 +2,7 @@
 //! isometries, for the plugins that do geometry with nalgebra (feature
 //! `nalgebra`).
 
-use super::Pose;
+use crate::Pose;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 /// Why a pose message cannot be used.

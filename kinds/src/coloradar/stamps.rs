@@ -12,7 +12,7 @@
 
 use super::error::FormatError;
 use super::text::read_text;
-use super::transform::Transform;
+use crate::pose::Pose;
 use std::path::Path;
 
 /// Parses a stamp in seconds ("1608581024.123456789") to nanoseconds,
@@ -84,7 +84,7 @@ pub fn nearest(stamps: &[u64], t: u64) -> Option<usize> {
 
 /// Interpolates poses at `t` (linear position, slerp rotation); clamps to the
 /// first/last pose outside the recorded span.
-pub fn interpolate_pose(stamps: &[u64], poses: &[Transform], t: u64) -> Option<Transform> {
+pub fn interpolate_pose(stamps: &[u64], poses: &[Pose], t: u64) -> Option<Pose> {
     if stamps.is_empty() || stamps.len() != poses.len() {
         return None;
     }

@@ -1,55 +1,15 @@
-//! Small geometric kinds: `pose`, `velocity`, `plane-set`.
+//! Small geometric kinds: `velocity`, `plane-set` (the `pose` kind is [`crate::pose`]).
 
-use super::inconsistent;
-use crate::message::{DType, Dim, Message, MessageError, PortSchema, Shape, TensorSchema};
+use crate::inconsistent;
+use radarflow_core::message::{
+    DType, Dim, Message, MessageError, MessageHeader, PortSchema, Shape, TensorSchema,
+};
+use radarflow_core::plugin::{Outputs, PluginError, PortId};
 
-/// Kind name of poses.
-pub const POSE: &str = "pose";
 /// Kind name of velocities.
 pub const VELOCITY: &str = "velocity";
 /// Kind name of plane sets.
 pub const PLANE_SET: &str = "plane-set";
-
-/// A rigid transform: the child frame (`frame_id`) in its parent, as
-/// translation and unit quaternion (ColoRadar's "x y z qx qy qz qw" order).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pose {
-    /// Translation, metres.
-    pub translation: [f64; 3],
-    /// Rotation quaternion (x, y, z, w).
-    pub rotation: [f64; 4],
-}
-
-impl Pose {
-    /// The schema of a pose.
-    pub fn schema() -> PortSchema {
-        PortSchema::of_kind(
-            POSE,
-            vec![TensorSchema::new("pose", DType::F64, Shape::fixed(&[7]))],
-        )
-    }
-
-    /// Reads a pose message.
-    pub fn read(msg: &Message) -> Result<Pose, MessageError> {
-        let p = msg.tensor::<f64>("pose")?.data();
-        if p.len() != 7 {
-            return Err(inconsistent(
-                POSE,
-                format!("pose has {} values, not 7", p.len()),
-            ));
-        }
-        Ok(Pose {
-            translation: [p[0], p[1], p[2]],
-            rotation: [p[3], p[4], p[5], p[6]],
-        })
-    }
-
-    /// The 7 values in message order.
-    pub fn to_array(&self) -> [f64; 7] {
-        let (t, q) = (self.translation, self.rotation);
-        [t[0], t[1], t[2], q[0], q[1], q[2], q[3]]
-    }
-}
 
 /// How far a velocity estimate can be trusted.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -93,6 +53,28 @@ pub struct Velocity {
 }
 
 impl Velocity {
+    /// Lends a message on `port`, fills it with this estimate and `header`,
+    /// and sends it.
+    pub fn send(
+        &self,
+        outputs: &mut Outputs<'_>,
+        port: impl PortId + Copy,
+        header: MessageHeader,
+    ) -> Result<(), PluginError> {
+        let mut msg = outputs.lend(port)?;
+        *msg.header_mut() = header;
+        msg.tensor_mut::<f64>("velocity")?
+            .data_mut()
+            .copy_from_slice(&self.velocity);
+        msg.tensor_mut::<f64>("covariance")?
+            .data_mut()
+            .copy_from_slice(self.covariance.as_flattened());
+        msg.tensor_mut::<u32>("quality")?
+            .data_mut()
+            .copy_from_slice(&[self.inliers, self.quality as u32]);
+        outputs.send(port, msg)
+    }
+
     /// The schema of a velocity.
     pub fn schema() -> PortSchema {
         PortSchema::of_kind(
@@ -180,7 +162,10 @@ impl<'a> PlaneSet<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::message::{MessageHeader, MessageLayout, OutputMessage, PooledBuffer, Storage};
+    use crate::Pose;
+    use radarflow_core::message::{
+        MessageHeader, MessageLayout, OutputMessage, PooledBuffer, Storage,
+    };
     use std::sync::Arc;
 
     fn message(

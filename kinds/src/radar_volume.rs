@@ -1,7 +1,7 @@
 //! `radar-volume`: one frame of the cascade radar's heat volume.
 
-use super::{dims, inconsistent};
-use crate::message::{DType, Message, MessageError, PortSchema, TensorSchema, TensorView};
+use crate::{dims, inconsistent};
+use radarflow_core::message::{DType, Message, MessageError, PortSchema, TensorSchema, TensorView};
 
 /// Kind name of radar volumes.
 pub const RADAR_VOLUME: &str = "radar-volume";
@@ -22,6 +22,17 @@ pub struct RadarVolume<'a> {
 }
 
 impl<'a> RadarVolume<'a> {
+    /// (elevation, azimuth, range) bins of a radar-volume schema, each where
+    /// the schema fixes it (from the bin tables), for a stage that sizes its
+    /// outputs from its input's schema.
+    pub fn dims_of(schema: Option<&PortSchema>) -> (Option<usize>, Option<usize>, Option<usize>) {
+        (
+            crate::table_len(schema, "elevation"),
+            crate::table_len(schema, "azimuth"),
+            crate::table_len(schema, "range"),
+        )
+    }
+
     /// The schema of a volume; `None` axes are wildcards (for inputs).
     pub fn schema(elev: Option<usize>, azim: Option<usize>, range: Option<usize>) -> PortSchema {
         PortSchema::of_kind(
@@ -115,7 +126,9 @@ impl<'a> RadarVolume<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::message::{MessageHeader, MessageLayout, OutputMessage, PooledBuffer, Storage};
+    use radarflow_core::message::{
+        MessageHeader, MessageLayout, OutputMessage, PooledBuffer, Storage,
+    };
     use std::sync::Arc;
 
     #[test]
@@ -156,7 +169,7 @@ mod tests {
         let mut schema = RadarVolume::schema(Some(2), Some(3), Some(4));
         let tensors = schema.tensors.as_mut().unwrap();
         let az = tensors.iter_mut().find(|t| t.name == "azimuth").unwrap();
-        az.shape = crate::message::Shape::fixed(&[5]);
+        az.shape = radarflow_core::message::Shape::fixed(&[5]);
         let layout = Arc::new(MessageLayout::for_schema(&schema).unwrap());
         let msg = OutputMessage::new(
             MessageHeader::default(),

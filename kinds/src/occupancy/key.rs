@@ -33,7 +33,7 @@ pub struct KeyConverter {
 
 impl KeyConverter {
     /// A converter for voxels of edge `resolution` metres (must be positive
-    /// and finite; checked by [`crate::OccupancyMap::new`]).
+    /// and finite; checked by [`crate::occupancy::OccupancyMap::new`]).
     pub fn new(resolution: f64) -> KeyConverter {
         KeyConverter {
             resolution,

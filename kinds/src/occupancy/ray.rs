@@ -3,7 +3,7 @@
 //! endpoint's, with the same f32/f64 arithmetic so both libraries visit the
 //! same voxels, including on voxel boundaries.
 
-use crate::key::{KeyConverter, VoxelKey};
+use crate::occupancy::key::{KeyConverter, VoxelKey};
 
 /// Why a ray could not be traversed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -22,7 +22,7 @@ use super::layout::{adc_name, count_numbered, heatmap_name, lidar_name, seq_path
 use super::rows::{parse_imu, parse_poses};
 use super::stamps::{interpolate_pose, read_stamps};
 use super::text::read_text;
-use super::transform::Transform;
+use crate::pose::Pose;
 use std::fs::{self, File};
 use std::io;
 use std::path::{Path, PathBuf};
@@ -44,7 +44,7 @@ pub struct Sequence {
     /// Ground-truth stamps, ns.
     pub gt_stamps: Vec<u64>,
     /// Ground-truth poses T_world<-base.
-    pub gt_poses: Vec<Transform>,
+    pub gt_poses: Vec<Pose>,
     /// IMU stamps, ns.
     pub imu_stamps: Vec<u64>,
     /// IMU samples: ax ay az gx gy gz.
@@ -313,17 +313,17 @@ impl Sequence {
     }
 
     /// Ground-truth T_world<-base at `t` (interpolated).
-    pub fn base_pose_at(&self, t: u64) -> Transform {
-        interpolate_pose(&self.gt_stamps, &self.gt_poses, t).unwrap_or(Transform::IDENTITY)
+    pub fn base_pose_at(&self, t: u64) -> Pose {
+        interpolate_pose(&self.gt_stamps, &self.gt_poses, t).unwrap_or(Pose::IDENTITY)
     }
 
     /// T_world<-cascade at `t`.
-    pub fn cascade_pose_at(&self, t: u64) -> Transform {
+    pub fn cascade_pose_at(&self, t: u64) -> Pose {
         self.base_pose_at(t).compose(&self.calib.base_to_cascade)
     }
 
     /// T_cascade<-lidar = T_base<-cascade^-1 * T_base<-lidar.
-    pub fn cascade_from_lidar(&self) -> Transform {
+    pub fn cascade_from_lidar(&self) -> Pose {
         self.calib
             .base_to_cascade
             .inverse()

@@ -8,7 +8,8 @@
 
 use super::error::FormatError;
 use super::text::{parse_floats, read_text};
-use super::transform::{Transform, unit_quaternion};
+use super::transform::unit_quaternion;
+use crate::pose::Pose;
 use std::path::Path;
 
 /// Reads rows of `n` finite numbers, one per non-empty line.
@@ -49,11 +50,11 @@ pub fn parse_rows(
 /// Parses the text of a ground-truth poses file: "x y z qx qy qz qw" lines
 /// (T_world<-base), every value finite and every quaternion of unit norm
 /// (within [`QUATERNION_NORM_TOLERANCE`](super::QUATERNION_NORM_TOLERANCE)).
-pub fn parse_poses(path: &Path, text: &str) -> Result<Vec<Transform>, FormatError> {
+pub fn parse_poses(path: &Path, text: &str) -> Result<Vec<Pose>, FormatError> {
     parse_rows(path, text, 7, "x y z qx qy qz qw")?
         .into_iter()
         .map(|(line, r)| {
-            Ok(Transform {
+            Ok(Pose {
                 translation: [r[0], r[1], r[2]],
                 rotation: unit_quaternion(path, line, [r[3], r[4], r[5], r[6]])?,
             })

@@ -23,11 +23,11 @@
 //! from `heatmap_cfg.txt`, never recomputed.
 //!
 //! One module per part of the layout, everything re-exported here
-//! (`format::Sequence`, `format::parse_stamps`, ...):
+//! (`coloradar::Sequence`, `coloradar::parse_stamps`, ...):
 //!
 //! - `calibration`: the calibration folder ([`Calibration`]: [`HeatmapConfig`],
 //!   [`AntennaConfig`], [`WaveformConfig`], the transforms);
-//! - `transform`: [`Transform`] and its file form;
+//! - `transform`: the file form of a calibration transform (a [`crate::Pose`]);
 //! - `stamps`: timestamps files and looking up by stamp;
 //! - `rows`: rows of numbers (ground-truth poses, IMU samples);
 //! - `binary`: heatmap and LiDAR bytes;
@@ -60,5 +60,5 @@ pub use stamps::{
     format_stamp, interpolate_pose, nearest, parse_stamp_ns, parse_stamps, read_stamps,
 };
 pub use text::{MAX_TEXT_BYTES, text_of};
-pub use transform::{QUATERNION_NORM_TOLERANCE, Transform, slerp};
+pub use transform::QUATERNION_NORM_TOLERANCE;
 pub use writer::SequenceWriter;
