@@ -13,10 +13,7 @@
 use crate::bt::save_bt;
 use crate::compare::{CompareError, MapComparison, compare_maps, markdown_table};
 use crate::export::{ExportError, top_down, write_png};
-use crate::insertion_params::{
-    extrinsics, extrinsics_param, file_stem, finite_f64, max_range, max_range_param,
-    resolution_param,
-};
+use crate::insertion_params::{GridParams, MountParams, ThreadParams, file_stem};
 use crate::map::OccupancyMap;
 use crate::plugin::{DepthPixels, pixels_to_world};
 use crate::scan::ScanIntegrator;
@@ -73,37 +70,65 @@ impl MapEval {
     }
 }
 
-/// The evaluator's params, parsed and checked: the one function both
-/// `output_schemas` (what `radarflow check` runs) and `new` call.
-struct EvalConfig {
-    resolution: f64,
-    extrinsics: Rigid,
-    max_range: Option<f64>,
-    threads: usize,
-    /// `out_dir` as given (relative to the graph).
+/// Params of `map-eval`.
+#[derive(Params)]
+pub struct EvalParams {
+    #[param(flatten)]
+    grid: GridParams,
+    #[param(flatten)]
+    mount: MountParams,
+    #[param(flatten)]
+    threads: ThreadParams,
+    /// output folder (relative to the graph file; created)
+    #[param(default = "map_eval")]
     out_dir: String,
+    /// file stem of the outputs
+    #[param(default = "map")]
     name: String,
+    /// method name of the table row
+    #[param(default = "estimate")]
     method: String,
+    /// sequence name of the table row
+    #[param(default = "sequence")]
     sequence: String,
+    /// top-down PNG: voxels above this world z are removed, m
+    #[param(default = 2.0)]
     ceiling: f64,
 }
 
+/// Ports of `map-eval`.
+#[derive(Ports)]
+pub struct EvalPorts {
+    /// estimated depth (cfar, learned)
+    #[input(schema = DepthImage::schema(None, None))]
+    estimate: Port,
+    /// reference depth (lidar-depth)
+    #[input(schema = DepthImage::schema(None, None))]
+    reference: Port,
+    /// T_world<-cascade at the frame's stamp
+    #[input(schema = Pose::schema())]
+    pose: Port,
+}
+const IO: EvalPorts = EvalPorts::PORTS;
+
+/// What the evaluator's params make, checked beyond what their declarations
+/// check (the map, the extrinsics, the file stem): [`EvalConfig::check`] is
+/// the one function both `output_schemas` (what `radarflow check` runs) and
+/// `new` call.
+struct EvalConfig {
+    extrinsics: Rigid,
+    max_range: Option<f64>,
+    name: String,
+}
+
 impl EvalConfig {
-    fn parse(params: &Params) -> Result<EvalConfig, PluginError> {
-        let resolution = finite_f64(params, "resolution")?;
-        OccupancyMap::new(resolution, SensorModel::default())
+    fn check(p: &EvalParams) -> Result<EvalConfig, PluginError> {
+        OccupancyMap::new(p.grid.resolution, SensorModel::default())
             .map_err(|e| PluginError::new(e.to_string()))?;
-        let out_dir = params.str("out_dir")?.to_string();
         Ok(EvalConfig {
-            resolution,
-            extrinsics: extrinsics(params)?,
-            max_range: max_range(params)?,
-            threads: params.usize("threads")?,
-            out_dir,
-            name: file_stem(params)?,
-            method: params.str("method")?.to_string(),
-            sequence: params.str("sequence")?.to_string(),
-            ceiling: finite_f64(params, "ceiling")?,
+            extrinsics: p.mount.rigid()?,
+            max_range: p.grid.max_range()?,
+            name: file_stem(&p.name)?,
         })
     }
 }
@@ -134,86 +159,30 @@ fn comparison_json(method: &str, sequence: &str, frames: u64, m: &MapComparison)
     serde_json::to_string_pretty(&doc).expect("JSON of plain values") + "\n"
 }
 
-impl Plugin for MapEval {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new(
-            "map-eval",
-            "Occupancy map of an estimated depth vs the map of the LiDAR depth, same poses: voxel F-score, Chamfer.",
-        )
-        .version(env!("CARGO_PKG_VERSION"))
-        .doc(
-            "Builds two OctoMap-compatible maps from the same poses (`pose` = T_world<-cascade, \
+impl Stage for MapEval {
+    const NAME: &'static str = "map-eval";
+    const SUMMARY: &'static str = "Occupancy map of an estimated depth vs the map of the LiDAR depth, same poses: voxel F-score, Chamfer.";
+    const DOC: &'static str = "Builds two OctoMap-compatible maps from the same poses (`pose` = T_world<-cascade, \
              `extrinsics` = T_cascade<-sensor), one from `estimate`, one from `reference`, with \
              OctoMap's default sensor model. At end of stream writes <out_dir>/<name>_eval.md and \
              <name>_eval.json (voxel precision, recall, F-score of the occupied voxels, Chamfer \
-             distance), <name>.bt and <name>_topdown.png of the estimate's map, and logs the scores.",
-        )
-        .param(resolution_param())
-        .param(max_range_param())
-        .param(extrinsics_param())
-        .param(
-            ParamSpec::optional("threads", ParamKind::Int, ParamValue::Int(2), "ray-casting threads")
-                .with_range(1.0, 64.0),
-        )
-        .param(ParamSpec::optional(
-            "out_dir",
-            ParamKind::String,
-            ParamValue::String("map_eval".into()),
-            "output folder (relative to the graph file; created)",
-        ))
-        .param(ParamSpec::optional(
-            "name",
-            ParamKind::String,
-            ParamValue::String("map".into()),
-            "file stem of the outputs",
-        ))
-        .param(ParamSpec::optional(
-            "method",
-            ParamKind::String,
-            ParamValue::String("estimate".into()),
-            "method name of the table row",
-        ))
-        .param(ParamSpec::optional(
-            "sequence",
-            ParamKind::String,
-            ParamValue::String("sequence".into()),
-            "sequence name of the table row",
-        ))
-        .param(ParamSpec::optional(
-            "ceiling",
-            ParamKind::Float,
-            ParamValue::Float(2.0),
-            "top-down PNG: voxels above this world z are removed, m",
-        ))
-        .input(PortSpec::new(
-            "estimate",
-            DepthImage::schema(None, None),
-            "estimated depth (cfar, learned)",
-        ))
-        .input(PortSpec::new(
-            "reference",
-            DepthImage::schema(None, None),
-            "reference depth (lidar-depth)",
-        ))
-        .input(PortSpec::new(
-            "pose",
-            Pose::schema(),
-            "T_world<-cascade at the frame's stamp",
-        ))
+             distance), <name>.bt and <name>_topdown.png of the estimate's map, and logs the scores.";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = EvalParams;
+    type Ports = EvalPorts;
+
+    fn output_schemas(p: &EvalParams, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        EvalConfig::check(p).map_err(|e| e.to_string())?;
+        Ok(<Self as Plugin>::descriptor().declared_outputs())
     }
 
-    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        EvalConfig::parse(params).map_err(|e| e.to_string())?;
-        Ok(Self::descriptor().declared_outputs())
-    }
-
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let c = EvalConfig::parse(params)?;
+    fn new(p: EvalParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let c = EvalConfig::check(&p)?;
         let map = || {
-            OccupancyMap::new(c.resolution, SensorModel::default())
+            OccupancyMap::new(p.grid.resolution, SensorModel::default())
                 .map_err(|e| PluginError::new(e.to_string()))
         };
-        let out_dir = ctx.resolve_path(&c.out_dir);
+        let out_dir = ctx.resolve_path(&p.out_dir);
         // Now, not after the whole run: the results are written at end of stream.
         ensure_writable_dir(&out_dir)
             .map_err(|e| PluginError::new(format!("param `out_dir`: {e}")))?;
@@ -221,23 +190,23 @@ impl Plugin for MapEval {
             id: ctx.node_id.clone(),
             estimate: map()?,
             reference: map()?,
-            integrator: ScanIntegrator::new(c.threads),
+            integrator: ScanIntegrator::new(p.threads.threads),
             extrinsics: c.extrinsics,
             max_range: c.max_range,
             out_dir,
             name: c.name,
-            method: c.method,
-            sequence: c.sequence,
-            ceiling: c.ceiling,
+            method: p.method,
+            sequence: p.sequence,
+            ceiling: p.ceiling,
             points: Vec::new(),
             frames: 0,
         })
     }
 
     fn process(&mut self, inputs: &Inputs, _outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let estimate = DepthImage::view(inputs.require("estimate")?)?;
-        let reference = DepthImage::view(inputs.require("reference")?)?;
-        let pose = Pose::read(inputs.require("pose")?)?;
+        let estimate = DepthImage::view(inputs.require(IO.estimate)?)?;
+        let reference = DepthImage::view(inputs.require(IO.reference)?)?;
+        let pose = Pose::read(inputs.require(IO.pose)?)?;
         let world = Rigid::from_array(pose.to_array())
             .ok_or_else(|| PluginError::new(format!("pose {pose:?} is not a rigid transform")))?;
         let sensor = world.compose(&self.extrinsics);
@@ -326,13 +295,13 @@ mod tests {
             ..NodeContext::default()
         };
         let ok = params_with::<MapEval>(&[]);
-        assert!(MapEval::output_schemas(&ok, &PortSchemas::new()).is_ok());
-        assert!(MapEval::new(&ok, &ctx).is_ok());
+        assert!(<MapEval as Plugin>::output_schemas(&ok, &PortSchemas::new()).is_ok());
+        assert!(<MapEval as Plugin>::new(&ok, &ctx).is_ok());
         for (name, value, words) in refused_values() {
             let p = params_with::<MapEval>(&[(name, value.clone())]);
-            let checked = MapEval::output_schemas(&p, &PortSchemas::new())
+            let checked = <MapEval as Plugin>::output_schemas(&p, &PortSchemas::new())
                 .expect_err(&format!("check accepted {name} = {value}"));
-            let run = MapEval::new(&p, &ctx)
+            let run = <MapEval as Plugin>::new(&p, &ctx)
                 .err()
                 .unwrap_or_else(|| panic!("new accepted {name} = {value}"));
             assert!(checked.contains(words), "{checked}");
@@ -350,7 +319,7 @@ mod tests {
         };
         for dir in ["plain/eval", "/proc/radarflow-eval"] {
             let p = params_with::<MapEval>(&[("out_dir", ParamValue::String(dir.into()))]);
-            let e = MapEval::new(&p, &ctx)
+            let e = <MapEval as Plugin>::new(&p, &ctx)
                 .err()
                 .unwrap_or_else(|| panic!("out_dir {dir} accepted"))
                 .to_string();

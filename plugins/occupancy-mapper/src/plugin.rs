@@ -14,10 +14,7 @@
 
 use crate::bt::save_bt;
 use crate::export::{top_down, write_ply, write_png};
-use crate::insertion_params::{
-    extrinsics, extrinsics_param, file_stem, finite_f64, max_range, max_range_param,
-    resolution_param,
-};
+use crate::insertion_params::{GridParams, MountParams, ThreadParams, file_stem};
 use crate::map::OccupancyMap;
 use crate::scan::ScanIntegrator;
 use crate::sensor_model::SensorModel;
@@ -64,10 +61,61 @@ fn stats_schema() -> PortSchema {
     )])
 }
 
-fn prob(name: &str, default: f64, doc: &str) -> ParamSpec {
-    ParamSpec::optional(name, ParamKind::Float, ParamValue::Float(default), doc)
-        .with_range(0.0, 1.0)
+/// Params of `occupancy-mapper`.
+#[derive(Params)]
+pub struct MapperParams {
+    #[param(flatten)]
+    grid: GridParams,
+    /// probability of a hit (OctoMap default 0.7)
+    #[param(default = 0.7, range = 0.0..=1.0)]
+    prob_hit: f64,
+    /// probability of a miss (OctoMap default 0.4)
+    #[param(default = 0.4, range = 0.0..=1.0)]
+    prob_miss: f64,
+    /// lower clamping probability (OctoMap default)
+    #[param(default = 0.1192, range = 0.0..=1.0)]
+    clamp_min: f64,
+    /// upper clamping probability (OctoMap default)
+    #[param(default = 0.971, range = 0.0..=1.0)]
+    clamp_max: f64,
+    /// occupied at or above this probability
+    #[param(default = 0.5, range = 0.0..=1.0)]
+    occupancy_threshold: f64,
+    #[param(flatten)]
+    mount: MountParams,
+    /// insert invalid pixels as max-range rays (free space only; needs max_range > 0)
+    #[param(default = false)]
+    clear_invalid: bool,
+    #[param(flatten)]
+    threads: ThreadParams,
+    /// folder for the end-of-stream files (relative to the graph); empty: none
+    #[param(default = "")]
+    out_dir: String,
+    /// file stem of the end-of-stream files
+    #[param(default = "map")]
+    name: String,
+    /// top-down PNG: voxels above this world z are removed, m
+    #[param(default = 0.8)]
+    ceiling: f64,
+    /// top-down PNG: pixels per voxel edge
+    #[param(default = 4, range = 1..=64)]
+    pixels_per_voxel: u32,
 }
+
+/// Ports of `occupancy-mapper`.
+#[derive(Ports)]
+pub struct MapperPorts {
+    /// depth image with validity mask (lidar-depth, cfar, learned)
+    #[input(schema = DepthImage::schema(None, None))]
+    depth: Port,
+    /// T_world<-cascade at the frame's stamp
+    #[input(schema = Pose::schema())]
+    pose: Port,
+    /// map statistics per frame
+    #[output(schema = stats_schema())]
+    stats: Port,
+}
+const IO: MapperPorts = MapperPorts::PORTS;
 
 /// A depth image as plain slices, row-major `[elevation][azimuth]`.
 #[derive(Clone, Copy, Debug)]
@@ -117,48 +165,35 @@ pub fn pixels_to_world(
     }
 }
 
-/// The mapper's params, parsed and checked: the one function both
-/// `output_schemas` (what `radarflow check` runs) and `new` call, so that
-/// `check` refuses whatever `run` would.
+/// What the mapper's params make, checked beyond what their declarations
+/// check (the sensor model, the map, the extrinsics, the file stem):
+/// [`MapperConfig::check`] is the one function both `output_schemas` (what
+/// `radarflow check` runs) and `new` call, so that `check` refuses whatever
+/// `run` would.
 struct MapperConfig {
     model: SensorModel,
-    resolution: f64,
     extrinsics: Rigid,
     max_range: Option<f64>,
-    clear_invalid: bool,
-    threads: usize,
-    /// `out_dir` as given (relative to the graph), `None` when empty.
-    out_dir: Option<String>,
     name: String,
-    ceiling: f64,
-    scale: u32,
 }
 
 impl MapperConfig {
-    fn parse(params: &Params) -> Result<MapperConfig, PluginError> {
+    fn check(p: &MapperParams) -> Result<MapperConfig, PluginError> {
         let model = SensorModel::from_probabilities(
-            params.f64("prob_hit")?,
-            params.f64("prob_miss")?,
-            params.f64("clamp_min")?,
-            params.f64("clamp_max")?,
-            params.f64("occupancy_threshold")?,
+            p.prob_hit,
+            p.prob_miss,
+            p.clamp_min,
+            p.clamp_max,
+            p.occupancy_threshold,
         )
         .map_err(|e| PluginError::new(e.to_string()))?;
-        let resolution = finite_f64(params, "resolution")?;
         // The same check the map makes, here so that `check` sees it too.
-        OccupancyMap::new(resolution, model).map_err(|e| PluginError::new(e.to_string()))?;
-        let out = params.str("out_dir")?;
+        OccupancyMap::new(p.grid.resolution, model).map_err(|e| PluginError::new(e.to_string()))?;
         Ok(MapperConfig {
             model,
-            resolution,
-            extrinsics: extrinsics(params)?,
-            max_range: max_range(params)?,
-            clear_invalid: params.bool("clear_invalid")?,
-            threads: params.usize("threads")?,
-            out_dir: (!out.is_empty()).then(|| out.to_string()),
-            name: file_stem(params)?,
-            ceiling: finite_f64(params, "ceiling")?,
-            scale: params.usize("pixels_per_voxel")? as u32,
+            extrinsics: p.mount.rigid()?,
+            max_range: p.grid.max_range()?,
+            name: file_stem(&p.name)?,
         })
     }
 }
@@ -196,86 +231,31 @@ impl OccupancyMapper {
     }
 }
 
-impl Plugin for OccupancyMapper {
-    fn descriptor() -> PluginDescriptor {
-        PluginDescriptor::new(
-            "occupancy-mapper",
-            "Depth images + poses -> OctoMap-compatible occupancy map (.bt, PLY, top-down PNG).",
-        )
-        .version(env!("CARGO_PKG_VERSION"))
-        .doc(
-            "Integrates each depth image (valid pixels) as one scan with OctoMap's insertPointCloud \
+impl Stage for OccupancyMapper {
+    const NAME: &'static str = "occupancy-mapper";
+    const SUMMARY: &'static str =
+        "Depth images + poses -> OctoMap-compatible occupancy map (.bt, PLY, top-down PNG).";
+    const DOC: &'static str = "Integrates each depth image (valid pixels) as one scan with OctoMap's insertPointCloud \
              semantics (free rays, occupied endpoints, occupied wins, once per voxel per scan, \
              max-range truncation) into hashed 8x8x8 leaf blocks, rays cast on `threads` threads. \
              `pose` is T_world<-cascade, `extrinsics` T_cascade<-sensor. Output `stats`: f64 \
              [frame, points, free_updates, occupied_updates, known_voxels, occupied_voxels, blocks, \
              memory_bytes, insert_ms]. At end of stream, with `out_dir` set: <name>.bt (opens in \
-             octovis), <name>.ply, <name>_topdown.png.",
-        )
-        .param(resolution_param())
-        .param(max_range_param())
-        .param(prob("prob_hit", 0.7, "probability of a hit (OctoMap default 0.7)"))
-        .param(prob("prob_miss", 0.4, "probability of a miss (OctoMap default 0.4)"))
-        .param(prob("clamp_min", 0.1192, "lower clamping probability (OctoMap default)"))
-        .param(prob("clamp_max", 0.971, "upper clamping probability (OctoMap default)"))
-        .param(prob("occupancy_threshold", 0.5, "occupied at or above this probability"))
-        .param(extrinsics_param())
-        .param(ParamSpec::optional(
-            "clear_invalid",
-            ParamKind::Bool,
-            ParamValue::Bool(false),
-            "insert invalid pixels as max-range rays (free space only; needs max_range > 0)",
-        ))
-        .param(
-            ParamSpec::optional("threads", ParamKind::Int, ParamValue::Int(2), "ray-casting threads")
-                .with_range(1.0, 64.0),
-        )
-        .param(ParamSpec::optional(
-            "out_dir",
-            ParamKind::String,
-            ParamValue::String(String::new()),
-            "folder for the end-of-stream files (relative to the graph); empty: none",
-        ))
-        .param(ParamSpec::optional(
-            "name",
-            ParamKind::String,
-            ParamValue::String("map".into()),
-            "file stem of the end-of-stream files",
-        ))
-        .param(ParamSpec::optional(
-            "ceiling",
-            ParamKind::Float,
-            ParamValue::Float(0.8),
-            "top-down PNG: voxels above this world z are removed, m",
-        ))
-        .param(
-            ParamSpec::optional(
-                "pixels_per_voxel",
-                ParamKind::Int,
-                ParamValue::Int(4),
-                "top-down PNG: pixels per voxel edge",
-            )
-            .with_range(1.0, 64.0),
-        )
-        .input(PortSpec::new(
-            "depth",
-            DepthImage::schema(None, None),
-            "depth image with validity mask (lidar-depth, cfar, learned)",
-        ))
-        .input(PortSpec::new("pose", Pose::schema(), "T_world<-cascade at the frame's stamp"))
-        .output(PortSpec::new("stats", stats_schema(), "map statistics per frame"))
+             octovis), <name>.ply, <name>_topdown.png.";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = MapperParams;
+    type Ports = MapperPorts;
+
+    fn output_schemas(p: &MapperParams, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
+        MapperConfig::check(p).map_err(|e| e.to_string())?;
+        Ok(<Self as Plugin>::descriptor().declared_outputs())
     }
 
-    fn output_schemas(params: &Params, _inputs: &PortSchemas) -> Result<PortSchemas, String> {
-        MapperConfig::parse(params).map_err(|e| e.to_string())?;
-        Ok(Self::descriptor().declared_outputs())
-    }
-
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let c = MapperConfig::parse(params)?;
-        let map = OccupancyMap::new(c.resolution, c.model)
+    fn new(p: MapperParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let c = MapperConfig::check(&p)?;
+        let map = OccupancyMap::new(p.grid.resolution, c.model)
             .map_err(|e| PluginError::new(e.to_string()))?;
-        let out_dir = c.out_dir.as_deref().map(|d| ctx.resolve_path(d));
+        let out_dir = (!p.out_dir.is_empty()).then(|| ctx.resolve_path(&p.out_dir));
         if let Some(dir) = &out_dir {
             // Now, not after the whole run: the map is written at end of stream.
             ensure_writable_dir(dir)
@@ -283,22 +263,22 @@ impl Plugin for OccupancyMapper {
         }
         Ok(OccupancyMapper {
             map,
-            integrator: ScanIntegrator::new(c.threads),
+            integrator: ScanIntegrator::new(p.threads.threads),
             extrinsics: c.extrinsics,
             max_range: c.max_range,
-            clear_invalid: c.clear_invalid,
+            clear_invalid: p.clear_invalid,
             out_dir,
             name: c.name,
-            ceiling: c.ceiling,
-            scale: c.scale,
+            ceiling: p.ceiling,
+            scale: p.pixels_per_voxel,
             points: Vec::new(),
             frames: 0,
         })
     }
 
     fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let depth = DepthImage::view(inputs.require("depth")?)?;
-        let pose = Pose::read(inputs.require("pose")?)?;
+        let depth = DepthImage::view(inputs.require(IO.depth)?)?;
+        let pose = Pose::read(inputs.require(IO.pose)?)?;
         let world = Rigid::from_array(pose.to_array())
             .ok_or_else(|| PluginError::new(format!("pose {pose:?} is not a rigid transform")))?;
         let sensor = world.compose(&self.extrinsics);
@@ -324,7 +304,7 @@ impl Plugin for OccupancyMapper {
             .insert(&mut self.map, origin, &self.points, self.max_range);
         let ms = start.elapsed().as_secs_f64() * 1e3;
         let m = self.map.stats();
-        let mut out = outputs.lend("stats")?;
+        let mut out = outputs.lend(IO.stats)?;
         out.tensor_mut::<f64>("stats")?
             .data_mut()
             .copy_from_slice(&[
@@ -338,7 +318,7 @@ impl Plugin for OccupancyMapper {
                 m.memory_bytes as f64,
                 ms,
             ]);
-        outputs.send("stats", out)?;
+        outputs.send(IO.stats, out)?;
         self.frames += 1;
         Ok(Flow::Continue)
     }
@@ -411,17 +391,20 @@ pub(crate) mod tests {
         vec![
             ("extrinsics", list(&[1.0, 2.0]), "2 numbers"),
             ("extrinsics", list(&[0.0; 7]), "quaternion is zero"),
+            // A non-finite number is refused by the param check the graph
+            // loader runs, in its words (`MountParams::rigid` and
+            // `GridParams::max_range` refuse it too, for a struct built in code).
             (
                 "extrinsics",
                 list(&[0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0, 1.0]),
-                "element 3 (NaN)",
+                "`extrinsics` must be a finite number, found `NaN`",
             ),
             (
                 "max_range",
                 ParamValue::Float(f64::NAN),
-                "`max_range` must be a finite number, found NaN",
+                "`max_range` must be a finite number, found `NaN`",
             ),
-            ("max_range", ParamValue::Float(f64::INFINITY), "found inf"),
+            ("max_range", ParamValue::Float(f64::INFINITY), "found `inf`"),
             (
                 "ceiling",
                 ParamValue::Float(f64::NEG_INFINITY),
@@ -434,13 +417,13 @@ pub(crate) mod tests {
     fn check_refuses_exactly_what_new_refuses() {
         let ctx = NodeContext::default();
         let ok = params_with::<OccupancyMapper>(&[]);
-        assert!(OccupancyMapper::output_schemas(&ok, &PortSchemas::new()).is_ok());
-        assert!(OccupancyMapper::new(&ok, &ctx).is_ok());
+        assert!(<OccupancyMapper as Plugin>::output_schemas(&ok, &PortSchemas::new()).is_ok());
+        assert!(<OccupancyMapper as Plugin>::new(&ok, &ctx).is_ok());
         for (name, value, words) in refused_values() {
             let p = params_with::<OccupancyMapper>(&[(name, value.clone())]);
-            let checked = OccupancyMapper::output_schemas(&p, &PortSchemas::new())
+            let checked = <OccupancyMapper as Plugin>::output_schemas(&p, &PortSchemas::new())
                 .expect_err(&format!("check accepted {name} = {value}"));
-            let run = OccupancyMapper::new(&p, &ctx)
+            let run = <OccupancyMapper as Plugin>::new(&p, &ctx)
                 .err()
                 .unwrap_or_else(|| panic!("new accepted {name} = {value}"));
             assert!(checked.contains(words), "{checked}");
@@ -463,14 +446,14 @@ pub(crate) mod tests {
             ("plain/maps", "plain/maps"),
             ("/proc/radarflow-maps", "/proc/radarflow-maps"),
         ] {
-            let e = OccupancyMapper::new(&out(dir), &ctx)
+            let e = <OccupancyMapper as Plugin>::new(&out(dir), &ctx)
                 .err()
                 .unwrap_or_else(|| panic!("out_dir {dir} accepted"))
                 .to_string();
             assert!(e.contains("`out_dir`") && e.contains(shown), "{e}");
         }
         // A fresh folder is created at start, and left empty.
-        let m = OccupancyMapper::new(&out("maps/run1"), &ctx).unwrap();
+        let m = <OccupancyMapper as Plugin>::new(&out("maps/run1"), &ctx).unwrap();
         assert!(tmp.path().join("maps/run1").is_dir());
         assert_eq!(
             std::fs::read_dir(tmp.path().join("maps/run1"))
@@ -480,6 +463,6 @@ pub(crate) mod tests {
         );
         drop(m);
         // No out_dir: nothing is checked or written.
-        assert!(OccupancyMapper::new(&out(""), &ctx).is_ok());
+        assert!(<OccupancyMapper as Plugin>::new(&out(""), &ctx).is_ok());
     }
 }
