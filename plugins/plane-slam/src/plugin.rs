@@ -50,17 +50,155 @@ pub type PlaneSlamPlugin = PlaneSlamNode<false>;
 /// `plane-doppler-slam`: depth + odometry + Doppler velocity.
 pub type PlaneDopplerSlamPlugin = PlaneSlamNode<true>;
 
-fn float(name: &str, default: f64, lo: f64, hi: f64, doc: &str) -> ParamSpec {
-    ParamSpec::optional(name, ParamKind::Float, ParamValue::Float(default), doc).with_range(lo, hi)
+/// Params of `plane-slam` and `plane-doppler-slam` (one set: the `velocity_*`
+/// ones are read by `plane-doppler-slam` only); the defaults are
+/// [`SlamParams::default`]'s.
+#[derive(Params)]
+pub struct PlaneSlamParams {
+    /// frames per submap
+    #[param(default = SlamParams::default().submap_frames, range = 1.0..=1e4)]
+    submap_frames: usize,
+    /// submap voxel edge, m
+    #[param(default = SlamParams::default().voxel_size, range = 0.01..=10.0)]
+    voxel_size: f64,
+    /// submap: voxel (mean point per hit voxel) or octree (occupied voxel centres of the occupancy octree)
+    #[param(default = local_map_name(SlamParams::default().local_map), choices = ["voxel", "octree"])]
+    local_map: String,
+    /// depth points farther are ignored, m
+    #[param(default = SlamParams::default().max_range, range = 0.1..=1e3)]
+    max_range: f64,
+    /// RANSAC inlier distance, m
+    #[param(default = SlamParams::default().ransac.distance_threshold, range = 1e-4..=10.0)]
+    ransac_threshold: f64,
+    /// RANSAC hypotheses per plane
+    #[param(default = SlamParams::default().ransac.iterations, range = 1.0..=1e6)]
+    ransac_iterations: usize,
+    /// planes per submap
+    #[param(default = SlamParams::default().ransac.max_planes, range = 1.0..=100.0)]
+    max_planes_per_submap: usize,
+    /// fewest inlier voxels of a plane
+    #[param(default = SlamParams::default().ransac.min_inliers, range = 3.0..=1e7)]
+    min_inliers: usize,
+    /// smallest in-plane extent, m
+    #[param(default = SlamParams::default().ransac.min_extent, range = 0.0..=1e3)]
+    min_extent: f64,
+    /// largest normal angle of a match, deg
+    #[param(default = SlamParams::default().association.max_angle.to_degrees(), range = 0.0..=90.0)]
+    association_angle_deg: f64,
+    /// largest average centre-to-plane distance of a match, m
+    #[param(default = SlamParams::default().association.max_distance, range = 0.0..=100.0)]
+    association_distance: f64,
+    /// tolerance of parallel / perpendicular, deg (0: no structural factors)
+    #[param(default = SlamParams::default().structural_angle.to_degrees(), range = 0.0..=45.0)]
+    structural_angle_deg: f64,
+    /// plane observation sigma (S^3 tangent); depends on the depth source: LiDAR 0.01 (tuned;
+    /// measured 0.017), learned radar depth 0.046 (measured with the plane_noise example)
+    #[param(default = SlamParams::default().plane_sigma, range = 1e-6..=10.0)]
+    plane_sigma: f64,
+    /// structural factor sigma
+    #[param(default = SlamParams::default().structural_sigma, range = 1e-6..=10.0)]
+    structural_sigma: f64,
+    /// odometry translation sigma per metre
+    #[param(default = SlamParams::default().odometry_translation_sigma, range = 1e-6..=10.0)]
+    odometry_translation_sigma: f64,
+    /// odometry rotation sigma per metre, rad
+    #[param(default = SlamParams::default().odometry_rotation_sigma, range = 1e-6..=10.0)]
+    odometry_rotation_sigma: f64,
+    /// kernel of plane factors
+    #[param(default = "huber", choices = ["none", "huber", "cauchy"])]
+    robust_kernel: String,
+    /// kernel threshold, whitened units
+    #[param(default = 1.345, range = 1e-6..=1e3)]
+    robust_threshold: f64,
+    /// LM iterations per update
+    #[param(default = SlamParams::default().solver.max_iterations, range = 1.0..=1e4)]
+    max_iterations: usize,
+    /// RANSAC seed
+    #[param(default = 0, range = 0.0..=9e15)]
+    seed: u64,
+    /// folder of the end-of-stream files (empty: none)
+    #[param(default = "")]
+    out_dir: String,
+    /// record every frame's SLAM input (stamp, odometry, depth points, velocity) to this file, for
+    /// replaying with the plane-slam `input_replay` example (empty: none)
+    #[param(default = "")]
+    input_log: String,
+    /// write every update's factor graph to out_dir/factor_graphs.jsonl
+    #[param(default = false)]
+    export_graphs: bool,
+    /// plane-doppler-slam: multiplies each frame's velocity covariance
+    #[param(default = SlamParams::default().doppler.covariance_scale, range = 1e-6..=1e6)]
+    velocity_covariance_scale: f64,
+    /// plane-doppler-slam: odometry heading error used to rotate the velocities, rad per metre
+    #[param(default = SlamParams::default().doppler.heading_sigma, range = 0.0..=10.0)]
+    velocity_heading_sigma: f64,
+    /// plane-doppler-slam: sigma added to every axis of a Doppler translation, m
+    #[param(default = SlamParams::default().doppler.floor_sigma, range = 1e-6..=10.0)]
+    velocity_floor_sigma: f64,
+    /// plane-doppler-slam: multiplies each velocity (a Doppler speed scale calibrated against
+    /// ground truth)
+    #[param(default = SlamParams::default().doppler.velocity_scale, range = 0.5..=2.0)]
+    velocity_scale: f64,
+    /// plane-doppler-slam: [x, y, z] m/s added to each frame's velocity sigma in the sensor frame
+    /// (down-weights a poorly observed axis)
+    #[param(default = SlamParams::default().doppler.sensor_sigma_floor)]
+    velocity_sigma_floor: Vec<f64>,
 }
 
-fn int(name: &str, default: i64, lo: f64, hi: f64, doc: &str) -> ParamSpec {
-    ParamSpec::optional(name, ParamKind::Int, ParamValue::Int(default), doc).with_range(lo, hi)
+/// Ports of `plane-slam` (and, with [`VelocityPort`] after its inputs, of
+/// `plane-doppler-slam`).
+#[derive(Ports)]
+pub struct PlaneSlamPorts {
+    /// depth image (lidar-depth, cfar or the learned net)
+    #[input(schema = DepthImage::schema(None, None))]
+    depth: Port,
+    /// odometry T_odom<-sensor for the same frame
+    #[input(schema = Pose::schema())]
+    odometry: Port,
+    /// the frame's pose estimate T_world<-sensor
+    #[output(schema = Pose::schema())]
+    pose: Port,
+    /// plane map, world frame
+    #[output(schema = PlaneSet::schema(Some(MAX_PLANES)))]
+    planes: Port,
 }
+const IO: PlaneSlamPorts = PlaneSlamPorts::PORTS;
+
+/// The input `plane-doppler-slam` adds to those of `plane-slam`.
+#[derive(Ports)]
+pub struct VelocityPort {
+    /// the radar's ego velocity in its own frame (doppler-velocity `velocity`), same frame
+    #[input(schema = Velocity::schema())]
+    velocity: Port,
+}
+
+/// Ports of `plane-doppler-slam`: those of `plane-slam`, then the input
+/// `velocity` (the graph language has no optional inputs, and the port
+/// derive no flattening: the two sets are joined here).
+pub struct PlaneDopplerSlamPorts {
+    /// The ports of `plane-slam`, at the same positions.
+    pub slam: PlaneSlamPorts,
+    /// `velocity`, after `plane-slam`'s inputs.
+    pub velocity: Port,
+}
+
+impl PortSet for PlaneDopplerSlamPorts {
+    const PORTS: Self = PlaneDopplerSlamPorts {
+        slam: PlaneSlamPorts::PORTS,
+        velocity: Port::new(IO.odometry.index() + 1, VelocityPort::PORTS.velocity.name()),
+    };
+    fn inputs() -> Vec<PortSpec> {
+        [PlaneSlamPorts::inputs(), VelocityPort::inputs()].concat()
+    }
+    fn outputs() -> Vec<PortSpec> {
+        PlaneSlamPorts::outputs()
+    }
+}
+const DOPPLER_IO: PlaneDopplerSlamPorts = PlaneDopplerSlamPorts::PORTS;
 
 /// `velocity_sigma_floor`: three non-negative m/s.
-fn velocity_sigma_floor(p: &Params) -> Result<[f64; 3], PluginError> {
-    let v = p.f64_list("velocity_sigma_floor")?;
+fn velocity_sigma_floor(p: &PlaneSlamParams) -> Result<[f64; 3], PluginError> {
+    let v = &p.velocity_sigma_floor;
     match v[..] {
         [x, y, z] if v.iter().all(|s| s.is_finite() && *s >= 0.0) => Ok([x, y, z]),
         _ => Err(PluginError::new(format!(
@@ -69,66 +207,50 @@ fn velocity_sigma_floor(p: &Params) -> Result<[f64; 3], PluginError> {
     }
 }
 
-fn slam_params(p: &Params) -> Result<SlamParams, PluginError> {
+fn slam_params(p: &PlaneSlamParams) -> Result<SlamParams, PluginError> {
     let d = SlamParams::default();
-    let kernel = RobustKernel::parse(p.str("robust_kernel")?, p.f64("robust_threshold")?)
+    let kernel = RobustKernel::parse(&p.robust_kernel, p.robust_threshold)
         .map_err(|e| PluginError::new(e.to_string()))?;
     Ok(SlamParams {
-        submap_frames: p.usize("submap_frames")?,
-        voxel_size: p.f64("voxel_size")?,
-        local_map: p.str("local_map")?.parse().map_err(PluginError::new)?,
-        max_range: p.f64("max_range")?,
+        submap_frames: p.submap_frames,
+        voxel_size: p.voxel_size,
+        local_map: p.local_map.parse().map_err(PluginError::new)?,
+        max_range: p.max_range,
         ransac: RansacParams {
-            distance_threshold: p.f64("ransac_threshold")?,
-            iterations: p.usize("ransac_iterations")?,
-            max_planes: p.usize("max_planes_per_submap")?,
-            min_inliers: p.usize("min_inliers")?,
-            min_extent: p.f64("min_extent")?,
-            seed: p.int("seed")? as u64,
+            distance_threshold: p.ransac_threshold,
+            iterations: p.ransac_iterations,
+            max_planes: p.max_planes_per_submap,
+            min_inliers: p.min_inliers,
+            min_extent: p.min_extent,
+            seed: p.seed,
         },
         association: AssociationParams {
-            max_angle: p.f64("association_angle_deg")?.to_radians(),
-            max_distance: p.f64("association_distance")?,
+            max_angle: p.association_angle_deg.to_radians(),
+            max_distance: p.association_distance,
         },
-        structural_angle: p.f64("structural_angle_deg")?.to_radians(),
-        plane_sigma: p.f64("plane_sigma")?,
-        structural_sigma: p.f64("structural_sigma")?,
-        odometry_translation_sigma: p.f64("odometry_translation_sigma")?,
-        odometry_rotation_sigma: p.f64("odometry_rotation_sigma")?,
+        structural_angle: p.structural_angle_deg.to_radians(),
+        plane_sigma: p.plane_sigma,
+        structural_sigma: p.structural_sigma,
+        odometry_translation_sigma: p.odometry_translation_sigma,
+        odometry_rotation_sigma: p.odometry_rotation_sigma,
         kernel,
         solver: LevenbergMarquardt {
-            max_iterations: p.usize("max_iterations")?,
+            max_iterations: p.max_iterations,
             ..d.solver
         },
-        record_graphs: p.bool("export_graphs")?,
+        record_graphs: p.export_graphs,
         doppler: IntegrationParams {
-            covariance_scale: p.f64("velocity_covariance_scale")?,
-            heading_sigma: p.f64("velocity_heading_sigma")?,
-            floor_sigma: p.f64("velocity_floor_sigma")?,
-            velocity_scale: p.f64("velocity_scale")?,
+            covariance_scale: p.velocity_covariance_scale,
+            heading_sigma: p.velocity_heading_sigma,
+            floor_sigma: p.velocity_floor_sigma,
+            velocity_scale: p.velocity_scale,
             sensor_sigma_floor: velocity_sigma_floor(p)?,
         },
     })
 }
 
-impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
-    fn descriptor() -> PluginDescriptor {
-        let d = SlamParams::default();
-        let (name, summary) = if DOPPLER {
-            (
-                "plane-doppler-slam",
-                "Plane SLAM plus Doppler translation factors from the radar's ego velocity between keyframes.",
-            )
-        } else {
-            (
-                "plane-slam",
-                "SLAM with infinite planes: submaps, RANSAC planes, relative S^3 plane factors, structural constraints, LM.",
-            )
-        };
-        let desc = PluginDescriptor::new(name, summary)
-        .version(env!("CARGO_PKG_VERSION"))
-        .doc(
-            "Thesis section 6.3. Every `submap_frames` frames, the depth points of those frames, \
+/// The documentation of both stages (what `radarflow plugins NAME` prints).
+const DOC: &str = "Thesis section 6.3. Every `submap_frames` frames, the depth points of those frames, \
              placed by the odometry, are voxel-downsampled into a submap in the frame of its last \
              frame (a keyframe); planes are extracted by RANSAC (least-squares refit, minimum \
              inliers and extent), associated with the known planes by normal angle and average \
@@ -149,64 +271,51 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
              (trapezoid) between keyframes into a translation factor with the propagated \
              covariance (times `velocity_covariance_scale`, plus the heading error \
              `velocity_heading_sigma` and a floor); frames flagged other than good or zero-velocity \
-             break the integration (no factor for the submaps next to them).",
-        )
-        .param(int("submap_frames", d.submap_frames as i64, 1.0, 1e4, "frames per submap"))
-        .param(float("voxel_size", d.voxel_size, 0.01, 10.0, "submap voxel edge, m"))
-        .param(
-            ParamSpec::optional("local_map", ParamKind::String, ParamValue::String(local_map_name(d.local_map).into()), "submap: voxel (mean point per hit voxel) or octree (occupied voxel centres of the occupancy octree)")
-                .with_choices(&["voxel", "octree"]),
-        )
-        .param(float("max_range", d.max_range, 0.1, 1e3, "depth points farther are ignored, m"))
-        .param(float("ransac_threshold", d.ransac.distance_threshold, 1e-4, 10.0, "RANSAC inlier distance, m"))
-        .param(int("ransac_iterations", d.ransac.iterations as i64, 1.0, 1e6, "RANSAC hypotheses per plane"))
-        .param(int("max_planes_per_submap", d.ransac.max_planes as i64, 1.0, 100.0, "planes per submap"))
-        .param(int("min_inliers", d.ransac.min_inliers as i64, 3.0, 1e7, "fewest inlier voxels of a plane"))
-        .param(float("min_extent", d.ransac.min_extent, 0.0, 1e3, "smallest in-plane extent, m"))
-        .param(float("association_angle_deg", d.association.max_angle.to_degrees(), 0.0, 90.0, "largest normal angle of a match, deg"))
-        .param(float("association_distance", d.association.max_distance, 0.0, 100.0, "largest average centre-to-plane distance of a match, m"))
-        .param(float("structural_angle_deg", d.structural_angle.to_degrees(), 0.0, 45.0, "tolerance of parallel / perpendicular, deg (0: no structural factors)"))
-        .param(float("plane_sigma", d.plane_sigma, 1e-6, 10.0, "plane observation sigma (S^3 tangent); depends on the depth source: LiDAR 0.01 (tuned; measured 0.017), learned radar depth 0.046 (measured with the plane_noise example)"))
-        .param(float("structural_sigma", d.structural_sigma, 1e-6, 10.0, "structural factor sigma"))
-        .param(float("odometry_translation_sigma", d.odometry_translation_sigma, 1e-6, 10.0, "odometry translation sigma per metre"))
-        .param(float("odometry_rotation_sigma", d.odometry_rotation_sigma, 1e-6, 10.0, "odometry rotation sigma per metre, rad"))
-        .param(
-            ParamSpec::optional("robust_kernel", ParamKind::String, ParamValue::String("huber".into()), "kernel of plane factors")
-                .with_choices(&["none", "huber", "cauchy"]),
-        )
-        .param(float("robust_threshold", 1.345, 1e-6, 1e3, "kernel threshold, whitened units"))
-        .param(int("max_iterations", d.solver.max_iterations as i64, 1.0, 1e4, "LM iterations per update"))
-        .param(int("seed", 0, 0.0, 9e15, "RANSAC seed"))
-        .param(ParamSpec::optional("out_dir", ParamKind::String, ParamValue::String(String::new()), "folder of the end-of-stream files (empty: none)"))
-        .param(ParamSpec::optional("input_log", ParamKind::String, ParamValue::String(String::new()), "record every frame's SLAM input (stamp, odometry, depth points, velocity) to this file, for replaying with the plane-slam `input_replay` example (empty: none)"))
-        .param(ParamSpec::optional("export_graphs", ParamKind::Bool, ParamValue::Bool(false), "write every update's factor graph to out_dir/factor_graphs.jsonl"))
-        .param(float("velocity_covariance_scale", d.doppler.covariance_scale, 1e-6, 1e6, "plane-doppler-slam: multiplies each frame's velocity covariance"))
-        .param(float("velocity_heading_sigma", d.doppler.heading_sigma, 0.0, 10.0, "plane-doppler-slam: odometry heading error used to rotate the velocities, rad per metre"))
-        .param(float("velocity_floor_sigma", d.doppler.floor_sigma, 1e-6, 10.0, "plane-doppler-slam: sigma added to every axis of a Doppler translation, m"))
-        .param(float("velocity_scale", d.doppler.velocity_scale, 0.5, 2.0, "plane-doppler-slam: multiplies each velocity (a Doppler speed scale calibrated against ground truth)"))
-        .param(ParamSpec::optional("velocity_sigma_floor", ParamKind::FloatList, ParamValue::List(d.doppler.sensor_sigma_floor.iter().map(|&x| ParamValue::Float(x)).collect()), "plane-doppler-slam: [x, y, z] m/s added to each frame's velocity sigma in the sensor frame (down-weights a poorly observed axis)"))
-        .input(PortSpec::new("depth", DepthImage::schema(None, None), "depth image (lidar-depth, cfar or the learned net)"))
-        .input(PortSpec::new("odometry", Pose::schema(), "odometry T_odom<-sensor for the same frame"));
-        let desc = if DOPPLER {
-            desc.input(PortSpec::new("velocity", Velocity::schema(), "the radar's ego velocity in its own frame (doppler-velocity `velocity`), same frame"))
-        } else {
-            desc
-        };
-        desc.output(PortSpec::new(
-            "pose",
-            Pose::schema(),
-            "the frame's pose estimate T_world<-sensor",
-        ))
-        .output(PortSpec::new(
-            "planes",
-            PlaneSet::schema(Some(MAX_PLANES)),
-            "plane map, world frame",
-        ))
-    }
+             break the integration (no factor for the submaps next to them).";
 
-    fn new(params: &Params, ctx: &NodeContext) -> Result<Self, PluginError> {
-        let out = params.str("out_dir")?;
-        let export_graphs = params.bool("export_graphs")?;
+impl Stage for PlaneSlamPlugin {
+    const NAME: &'static str = "plane-slam";
+    const SUMMARY: &'static str = "SLAM with infinite planes: submaps, RANSAC planes, relative S^3 plane factors, structural constraints, LM.";
+    const DOC: &'static str = DOC;
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = PlaneSlamParams;
+    type Ports = PlaneSlamPorts;
+
+    fn new(p: PlaneSlamParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        Self::create(p, ctx)
+    }
+    fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        self.step(inputs, outputs)
+    }
+    fn stop(&mut self) -> Result<(), PluginError> {
+        self.finish()
+    }
+}
+
+impl Stage for PlaneDopplerSlamPlugin {
+    const NAME: &'static str = "plane-doppler-slam";
+    const SUMMARY: &'static str = "Plane SLAM plus Doppler translation factors from the radar's ego velocity between keyframes.";
+    const DOC: &'static str = DOC;
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    type Params = PlaneSlamParams;
+    type Ports = PlaneDopplerSlamPorts;
+
+    fn new(p: PlaneSlamParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        Self::create(p, ctx)
+    }
+    fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        self.step(inputs, outputs)
+    }
+    fn stop(&mut self) -> Result<(), PluginError> {
+        self.finish()
+    }
+}
+
+/// What the two stages share: `DOPPLER` adds the `velocity` input.
+impl<const DOPPLER: bool> PlaneSlamNode<DOPPLER> {
+    fn create(p: PlaneSlamParams, ctx: &NodeContext) -> Result<Self, PluginError> {
+        let out = p.out_dir.as_str();
+        let export_graphs = p.export_graphs;
         if export_graphs && out.is_empty() {
             return Err(PluginError::new("param `export_graphs` needs `out_dir`"));
         }
@@ -216,7 +325,7 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
             radarflow_core::output_path::ensure_writable_dir(dir)
                 .map_err(|e| PluginError::new(format!("param `out_dir`: {e}")))?;
         }
-        let log = params.str("input_log")?;
+        let log = p.input_log.as_str();
         let input_log = if log.is_empty() {
             None
         } else {
@@ -227,7 +336,7 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         };
         Ok(PlaneSlamNode {
             id: ctx.node_id.clone(),
-            slam: PlaneSlam::new(slam_params(params)?),
+            slam: PlaneSlam::new(slam_params(&p)?),
             out_dir,
             export_graphs,
             stamps: Vec::new(),
@@ -236,9 +345,9 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         })
     }
 
-    fn process(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
-        let depth_msg = inputs.require("depth")?;
-        let odo_msg = inputs.require("odometry")?;
+    fn step(&mut self, inputs: &Inputs, outputs: &mut Outputs) -> Result<Flow, PluginError> {
+        let depth_msg = inputs.require(IO.depth)?;
+        let odo_msg = inputs.require(IO.odometry)?;
         let depth = DepthImage::view(depth_msg)?;
         let odometry = isometry_of(&Pose::read(odo_msg)?)
             .map_err(|e| PluginError::new(format!("input `odometry`: {e}")))?;
@@ -248,7 +357,7 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
             .collect();
         let stamp = depth_msg.header().stamp_ns as f64 * 1e-9;
         let sample = if DOPPLER {
-            let v = Velocity::read(inputs.require("velocity")?)?;
+            let v = Velocity::read(inputs.require(DOPPLER_IO.velocity)?)?;
             let sample = usable_velocity(&v);
             if sample.is_none() {
                 self.unusable_velocities += 1;
@@ -272,17 +381,17 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         .map_err(|e| PluginError::new(e.to_string()))?;
         self.stamps.push(stamp);
 
-        let mut msg = outputs.lend("pose")?;
+        let mut msg = outputs.lend(IO.pose)?;
         *msg.header_mut() = *depth_msg.header();
         msg.header_mut().frame_id = FrameId::new("world").unwrap_or_default();
         msg.tensor_mut::<f64>("pose")?
             .data_mut()
             .copy_from_slice(&pose_of(&pose).to_array());
-        outputs.send("pose", msg)?;
+        outputs.send(IO.pose, msg)?;
 
         let map = self.slam.plane_map();
         let n = map.len().min(MAX_PLANES);
-        let mut msg = outputs.lend_shaped("planes", &[&[n, 4], &[n]])?;
+        let mut msg = outputs.lend_shaped(IO.planes, &[&[n, 4], &[n]])?;
         *msg.header_mut() = *depth_msg.header();
         msg.header_mut().frame_id = FrameId::new("world").unwrap_or_default();
         {
@@ -300,11 +409,11 @@ impl<const DOPPLER: bool> Plugin for PlaneSlamNode<DOPPLER> {
         {
             *o = *id;
         }
-        outputs.send("planes", msg)?;
+        outputs.send(IO.planes, msg)?;
         Ok(Flow::Continue)
     }
 
-    fn stop(&mut self) -> Result<(), PluginError> {
+    fn finish(&mut self) -> Result<(), PluginError> {
         // A failing log must not cost the results: flush it last.
         let results = self.finish_and_write();
         let log = match &mut self.input_log {
@@ -450,16 +559,37 @@ mod tests {
 
     fn new_error(out_dir: &str) -> String {
         let mut params = Params::new();
-        for p in PlaneSlamPlugin::descriptor().params {
+        for p in <PlaneSlamPlugin as Plugin>::descriptor().params {
             if let Some(v) = p.default {
                 params.insert(&p.name, v);
             }
         }
         params.insert("out_dir", ParamValue::String(out_dir.into()));
-        PlaneSlamPlugin::new(&params, &NodeContext::default())
+        <PlaneSlamPlugin as Plugin>::new(&params, &NodeContext::default())
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default()
+    }
+
+    #[test]
+    fn every_port_handle_names_its_declared_position() {
+        let d = <PlaneDopplerSlamPlugin as Plugin>::descriptor();
+        let p = DOPPLER_IO;
+        for (port, specs) in [
+            (p.slam.depth, &d.inputs),
+            (p.slam.odometry, &d.inputs),
+            (p.velocity, &d.inputs),
+            (p.slam.pose, &d.outputs),
+            (p.slam.planes, &d.outputs),
+        ] {
+            assert_eq!(specs[port.index()].name, port.name());
+        }
+        let names = |s: &[PortSpec]| s.iter().map(|p| p.name.clone()).collect::<Vec<_>>();
+        assert_eq!(names(&d.inputs), ["depth", "odometry", "velocity"]);
+        let plain = <PlaneSlamPlugin as Plugin>::descriptor();
+        assert_eq!(names(&plain.inputs), ["depth", "odometry"]);
+        assert_eq!(plain.outputs, d.outputs);
+        assert_eq!(plain.params, d.params);
     }
 
     #[test]
