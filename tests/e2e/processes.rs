@@ -535,10 +535,16 @@ fn a_source_killed_as_it_ends_does_not_hold_the_run_for_consumers_that_have_ende
                 r.err
             );
         }
-        assert_eq!(
-            r.lines("stats2.jsonl"),
-            (0..30).collect::<Vec<u64>>(),
-            "round {round}: the far sink has every frame once"
+        // Every frame, once; or, where the kill landed after the last frame
+        // but before the end of stream reached the sinks, once more from a
+        // restarted source replaying the sequence (the documented on-failure
+        // behaviour, reported as repeats), never a partial or lost frame.
+        let once: Vec<u64> = (0..30).collect();
+        let replayed: Vec<u64> = (0..30).chain(0..30).collect();
+        let got = r.lines("stats2.jsonl");
+        assert!(
+            got == once || got == replayed,
+            "round {round}: the far sink has every frame once (or a full replay): {got:?}"
         );
         assert_no_iceoryx_files();
     }
