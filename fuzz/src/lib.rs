@@ -122,34 +122,29 @@ pub fn split_parts<'a>(data: &'a [u8], sep: &[u8], n: usize) -> Vec<&'a [u8]> {
 
 /// The `radarflow` binary's built-in plugins (its `builtin_registry`), less the two
 /// learned-depth stages unless the `weights` feature is on: depending on the
-/// `radarflow` package itself would build candle for every target. Keep in step with
-/// `src/lib.rs` when a built-in plugin is added.
+/// `radarflow` package itself would build candle for every target. The root
+/// package's e2e test `cli::the_fuzz_registry_has_every_built_in_plugin_crate`
+/// fails when a plugin crate is added there and not here.
 pub fn registry() -> radarflow_core::PluginRegistry {
     let mut r = radarflow_core::PluginRegistry::new();
-    r.register::<radarflow_plugin_tensor_source::TensorSource>()
-        .register::<radarflow_plugin_affine::Affine>()
-        .register::<radarflow_plugin_stats_sink::StatsSink>()
-        .register::<radarflow_plugin_coloradar::ColoradarSource>()
-        .register::<radarflow_plugin_lidar_depth::LidarDepth>()
-        .register::<radarflow_plugin_cascade_dsp::CascadeDsp>()
-        .register::<radarflow_plugin_render::RenderSink>()
-        .register::<radarflow_plugin_render::DepthPictures>()
-        .register::<radarflow_plugin_sim::SimSource>()
-        .register::<radarflow_plugin_cfar::CfarNode>()
-        .register::<radarflow_plugin_depth_eval::DepthEval>()
-        .register::<radarflow_plugin_occupancy_mapper::OccupancyMapper>()
-        .register::<radarflow_plugin_occupancy_mapper::MapEval>()
-        .register::<radarflow_plugin_doppler_velocity::DopplerVelocity>()
-        .register::<radarflow_plugin_doppler_velocity::DopplerVelocityImu>()
-        .register::<radarflow_plugin_velocity_eval::VelocityEval>()
-        .register::<radarflow_plugin_velocity_eval::PoseVelocity>()
-        .register::<radarflow_plugin_noisy_odometry::NoisyOdometry>()
-        .register::<radarflow_plugin_plane_slam::PlaneSlamPlugin>()
-        .register::<radarflow_plugin_plane_slam::PlaneDopplerSlamPlugin>()
-        .register::<radarflow_plugin_trajectory_eval::TrajectoryEval>();
+    radarflow_plugin_affine::register(&mut r);
+    radarflow_plugin_cascade_dsp::register(&mut r);
+    radarflow_plugin_cfar::register(&mut r);
+    radarflow_plugin_coloradar::register(&mut r);
+    radarflow_plugin_depth_eval::register(&mut r);
+    radarflow_plugin_doppler_velocity::register(&mut r);
+    radarflow_plugin_lidar_depth::register(&mut r);
+    radarflow_plugin_noisy_odometry::register(&mut r);
+    radarflow_plugin_occupancy_mapper::register(&mut r);
+    radarflow_plugin_plane_slam::register(&mut r);
+    radarflow_plugin_render::register(&mut r);
+    radarflow_plugin_sim::register(&mut r);
+    radarflow_plugin_stats_sink::register(&mut r);
+    radarflow_plugin_tensor_source::register(&mut r);
+    radarflow_plugin_trajectory_eval::register(&mut r);
+    radarflow_plugin_velocity_eval::register(&mut r);
     #[cfg(feature = "weights")]
-    r.register::<radarflow_plugin_depth_net::DepthNetNode>()
-        .register::<radarflow_plugin_depth_net::RangeClassifierNode>();
+    radarflow_plugin_depth_net::register(&mut r);
     r
 }
 

@@ -674,3 +674,48 @@ fn a_plugin_path_folder_given_on_the_command_line_must_exist() {
         "{err}"
     );
 }
+
+/// Registering a built-in plugin is one line in the root `Cargo.toml`
+/// (build.rs registers each `radarflow-plugin-*` dependency). The fuzz crate,
+/// which cannot link the root package, keeps its own list: every plugin crate
+/// of the root manifest must be in it (the learned-depth one behind its
+/// `weights` feature), and every plugin in the registry must come from one.
+#[test]
+fn the_fuzz_registry_has_every_built_in_plugin_crate() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let manifest: toml::Table = std::fs::read_to_string(root.join("Cargo.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let crates: Vec<String> = manifest["dependencies"]
+        .as_table()
+        .unwrap()
+        .keys()
+        .filter(|k| k.starts_with("radarflow-plugin-"))
+        .map(|k| k.replace('-', "_"))
+        .collect();
+    assert!(crates.len() >= 17, "{crates:?}");
+    let fuzz = std::fs::read_to_string(root.join("fuzz/src/lib.rs")).unwrap();
+    for c in &crates {
+        assert!(
+            fuzz.contains(&format!("{c}::register(&mut r);")),
+            "fuzz/src/lib.rs `registry()` lacks `{c}::register(&mut r);`"
+        );
+    }
+    // Every folder under plugins/ is built in (the workspace glob makes it a
+    // member; without the dependency line it would be built but not usable).
+    for entry in std::fs::read_dir(root.join("plugins")).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        let c = format!("radarflow_plugin_{}", name.replace('-', "_"));
+        assert!(
+            crates.contains(&c),
+            "plugins/{name} is not in the root [dependencies]"
+        );
+    }
+    let listed = radarflow::builtin_registry().all().len();
+    assert!(
+        listed >= crates.len(),
+        "{listed} plugins from {} crates",
+        crates.len()
+    );
+}

@@ -56,6 +56,13 @@ impl Stage for Affine {
     }
 }
 
+/// Registers this crate's plugins (`Affine`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<Affine>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -454,6 +454,13 @@ impl Stage for CascadeDsp {
     }
 }
 
+/// Registers this crate's plugins (`CascadeDsp`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<CascadeDsp>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -242,6 +242,13 @@ impl Stage for CfarNode {
     }
 }
 
+/// Registers this crate's plugins (`CfarNode`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<CfarNode>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,3 +7,10 @@
 pub mod source;
 
 pub use source::ColoradarSource;
+
+/// Registers this crate's plugins (`ColoradarSource`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<ColoradarSource>();
+}

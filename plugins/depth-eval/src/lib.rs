@@ -489,6 +489,13 @@ impl Stage for DepthEval {
     }
 }
 
+/// Registers this crate's plugins (`DepthEval`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<DepthEval>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

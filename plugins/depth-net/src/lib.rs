@@ -41,3 +41,12 @@ pub use error::{DatasetError, TrainError, WeightsError};
 pub use network::DepthNet;
 pub use range_classifier_plugin::RangeClassifierNode;
 pub use train::{TrainOptions, train};
+
+/// Registers this crate's plugins (`DepthNetNode`, `RangeClassifierNode`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry
+        .register::<DepthNetNode>()
+        .register::<RangeClassifierNode>();
+}

@@ -31,3 +31,12 @@ pub use convention::DopplerConvention;
 pub use estimator::{EstimatorConfig, LsqCovariance, Mode, VelocityEstimator};
 pub use measurement::Measurement;
 pub use plugin::{DopplerVelocity, DopplerVelocityImu};
+
+/// Registers this crate's plugins (`DopplerVelocity`, `DopplerVelocityImu`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry
+        .register::<DopplerVelocity>()
+        .register::<DopplerVelocityImu>();
+}

@@ -100,6 +100,13 @@ impl Stage for LidarDepth {
     }
 }
 
+/// Registers this crate's plugins (`LidarDepth`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<LidarDepth>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

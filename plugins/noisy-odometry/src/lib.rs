@@ -111,6 +111,13 @@ impl Stage for NoisyOdometry {
     }
 }
 
+/// Registers this crate's plugins (`NoisyOdometry`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<NoisyOdometry>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

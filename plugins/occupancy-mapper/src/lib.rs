@@ -38,3 +38,10 @@ pub use radarflow_kinds::occupancy::{
     KeyConverter, Leaf, MapError, MapStats, OccupancyMap, ScanIntegrator, ScanStats, SensorModel,
     VoxelKey,
 };
+
+/// Registers this crate's plugins (`OccupancyMapper`, `MapEval`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<OccupancyMapper>().register::<MapEval>();
+}

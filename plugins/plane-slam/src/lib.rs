@@ -35,3 +35,12 @@ pub use frontend::{
 };
 pub use plugin::{PlaneDopplerSlamPlugin, PlaneSlamPlugin};
 pub use tools::{graph_export, input_log};
+
+/// Registers this crate's plugins (`PlaneSlamPlugin`, `PlaneDopplerSlamPlugin`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry
+        .register::<PlaneSlamPlugin>()
+        .register::<PlaneDopplerSlamPlugin>();
+}

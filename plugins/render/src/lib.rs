@@ -299,6 +299,15 @@ pub fn render_sequence(seq_dir: &Path, out_dir: &Path, frames: usize) -> Result<
     Ok(n)
 }
 
+/// Registers this crate's plugins (`RenderSink`, `DepthPictures`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry
+        .register::<RenderSink>()
+        .register::<DepthPictures>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -20,3 +20,10 @@ pub use plugin::SimSource;
 pub use scene::SceneKind;
 pub use simulator::{SimOptions, Simulator};
 pub use writer::{SimReport, simulate};
+
+/// Registers this crate's plugins (`SimSource`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<SimSource>();
+}

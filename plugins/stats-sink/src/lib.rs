@@ -210,6 +210,13 @@ impl Stage for StatsSink {
     }
 }
 
+/// Registers this crate's plugins (`StatsSink`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<StatsSink>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

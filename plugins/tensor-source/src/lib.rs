@@ -111,3 +111,10 @@ impl Stage for TensorSource {
         (self.p.frames != 0).then_some(self.p.frames)
     }
 }
+
+/// Registers this crate's plugins (`TensorSource`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<TensorSource>();
+}

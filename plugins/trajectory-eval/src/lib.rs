@@ -137,6 +137,13 @@ impl Stage for TrajectoryEval {
     }
 }
 
+/// Registers this crate's plugins (`TrajectoryEval`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry.register::<TrajectoryEval>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -19,3 +19,12 @@ pub mod rmse;
 pub use plugin::VelocityEval;
 pub use pose_velocity::PoseVelocity;
 pub use rmse::{FrameRecord, Rmse, rmse};
+
+/// Registers this crate's plugins (`VelocityEval`, `PoseVelocity`) in `registry`: what the
+/// `radarflow` binary's `builtin_registry` calls for every plugin crate in its
+/// `[dependencies]`.
+pub fn register(registry: &mut radarflow_core::PluginRegistry) {
+    registry
+        .register::<VelocityEval>()
+        .register::<PoseVelocity>();
+}
