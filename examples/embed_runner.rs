@@ -14,16 +14,12 @@
 //! `out.jsonl`. In mixed mode only `scale` is a process. Exit status: 0
 //! when the run succeeded, 1 when a node failed, 2 when it could not run.
 
+use radarflow_core::PluginRegistry;
 use radarflow_core::executor::StopSignal;
-use radarflow_core::graph::{
-    Edge, Graph, GraphNode, QueueConfig, RestartPolicy, RuntimeConfig, RuntimeMode, SourceLocation,
-    SourceRate, SyncKey, SyncPolicy,
-};
+use radarflow_core::graph::{Graph, GraphBuilder, GraphErrors};
 use radarflow_core::prelude::*;
-use radarflow_core::{PluginFactory, PluginRegistry};
 use radarflow_ipc::runner::Runner;
 use std::process::ExitCode;
-use std::sync::Arc;
 
 /// `embed-scale`: `out = factor * in` on an f32 tensor `data`; linked only
 /// into this program.
@@ -95,111 +91,36 @@ fn registry() -> PluginRegistry {
     r
 }
 
-/// One node of a graph built in code: its plugin's defaults, then `params`;
-/// `inputs` are `(port, producer index, producer port)`.
-fn node(
-    nodes: &[GraphNode],
-    factory: Arc<dyn PluginFactory>,
-    id: &str,
-    params: &[(&str, ParamValue)],
-    inputs: &[(&str, usize, &str)],
-) -> GraphNode {
-    let mut p = Params::new();
-    for spec in &factory.descriptor().params {
-        if let Some(d) = &spec.default {
-            p.insert(&spec.name, d.clone());
-        }
-    }
-    for (k, v) in params {
-        p.insert(k, v.clone());
-    }
-    let mut input_schemas = PortSchemas::new();
-    let mut edges = Vec::new();
-    for (port, from, from_port) in inputs {
-        input_schemas.insert(
-            port.to_string(),
-            nodes[*from].output_schemas[*from_port].clone(),
-        );
-        edges.push(Edge {
-            port: port.to_string(),
-            from_node: *from,
-            from_port: from_port.to_string(),
-            queue: QueueConfig::default(),
-            timeout_ms: None,
-        });
-    }
-    let output_schemas = factory
-        .output_schemas(&p, &input_schemas)
-        .unwrap_or_else(|e| panic!("node `{id}`: {e}"));
-    GraphNode {
-        id: id.into(),
-        plugin_ref: factory.descriptor().name.clone(),
-        factory,
-        params: p,
-        inputs: edges,
-        input_schemas,
-        output_schemas,
-        rate: SourceRate::Unlimited,
-        sync: SyncPolicy::Exact(SyncKey::Sequence),
-        restart: RestartPolicy::Never,
-        isolate: false,
-        deadline: Default::default(),
-        location: SourceLocation::default(),
-    }
-}
-
-/// source -> scale -> sink, built in code.
-fn graph(reg: &PluginRegistry, mode: &str, out: &str, frames: i64) -> Graph {
-    let plugin = |name: &str| {
-        reg.resolve(name, std::path::Path::new(""))
-            .unwrap_or_else(|e| panic!("{e}"))
-    };
-    let mut nodes = Vec::new();
-    let source = node(
-        &nodes,
-        plugin("tensor-source"),
-        "source",
-        &[
-            ("shape", ParamValue::List(vec![ParamValue::Int(4)])),
-            ("frames", ParamValue::Int(frames)),
-            ("value", ParamValue::Float(1.0)),
-            ("ramp", ParamValue::Float(0.5)),
-        ],
-        &[],
-    );
-    nodes.push(source);
-    let mut scale = node(
-        &nodes,
-        plugin("embed-scale"),
-        "scale",
-        &[],
-        &[("in", 0, "tensor")],
-    );
-    scale.isolate = mode == "mixed";
-    nodes.push(scale);
-    let sink = node(
-        &nodes,
-        plugin("stats-sink"),
-        "sink",
-        &[("output", ParamValue::String(out.into()))],
-        &[("tensor", 1, "out")],
-    );
-    nodes.push(sink);
-    Graph {
-        name: "embed-runner".into(),
-        description: "a graph built in code".into(),
-        file: Default::default(),
-        runtime: RuntimeConfig {
-            mode: if mode == "processes" {
-                RuntimeMode::Processes
+/// source -> scale -> sink, built in code: the builder runs the graph
+/// loader's checks (params, inputs, schemas) as for a graph file.
+fn graph(
+    reg: &mut PluginRegistry,
+    mode: &str,
+    out: &str,
+    frames: i64,
+) -> Result<Graph, GraphErrors> {
+    GraphBuilder::new("embed-runner")
+        .description("a graph built in code")
+        .runtime(
+            "mode",
+            if mode == "processes" {
+                "processes"
             } else {
-                RuntimeMode::Threads
+                "threads"
             },
-            ..RuntimeConfig::default()
-        },
-        nodes,
-        topo_order: vec![0, 1, 2],
-    }
+        )
+        .node("source", "tensor-source")
+        .param("shape", vec![4])
+        .param("frames", frames)
+        .param("value", 1.0)
+        .param("ramp", 0.5)
+        .node("scale", "embed-scale")
+        .input("in", "source/tensor")
+        .set("isolate", mode == "mixed")
+        .node("sink", "stats-sink")
+        .input("tensor", "scale/out")
+        .param("output", out)
+        .build(reg)
 }
 
 fn main() -> ExitCode {
@@ -226,7 +147,13 @@ fn main() -> ExitCode {
     {
         runner = runner.child_program(program);
     }
-    let g = graph(runner.registry(), mode, out, frames);
+    let g = match graph(runner.registry_mut(), mode, out, frames) {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(2);
+        }
+    };
     match runner.run(&g, StopSignal::new()) {
         Ok(report) => {
             eprint!("{report}");

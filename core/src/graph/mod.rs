@@ -46,6 +46,7 @@
 //! plugins, params, connections, cycles, schemas) and returns either a
 //! [`Graph`] or [`GraphErrors`] with every problem, rendered like rustc's.
 
+mod builder;
 mod deadline;
 mod diagnostic;
 mod export;
@@ -60,6 +61,7 @@ mod serialize;
 #[cfg(test)]
 mod tests;
 
+pub use builder::GraphBuilder;
 pub use deadline::{DEADLINE_ACTIONS, DEFAULT_WATCHDOG_MS, DeadlineAction, NodeDeadline};
 pub use diagnostic::{Diagnostic, GraphErrors};
 pub use export::{to_dot, to_mermaid};

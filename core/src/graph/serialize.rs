@@ -16,7 +16,7 @@ fn int(n: u64) -> Value {
     Value::Integer(i64::try_from(n).unwrap_or(i64::MAX))
 }
 
-fn param(v: &ParamValue) -> Value {
+pub(super) fn param(v: &ParamValue) -> Value {
     match v {
         ParamValue::Bool(b) => Value::Boolean(*b),
         ParamValue::Int(n) => Value::Integer(*n),

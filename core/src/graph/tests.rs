@@ -1516,3 +1516,33 @@ fn to_toml_names_the_plugin_of_a_node_built_in_code_and_keeps_float_params_exact
         Some(&ParamValue::Float(0.1 + 0.2))
     );
 }
+
+#[test]
+fn a_graph_built_in_code_gets_the_loaders_defaults_checks_and_schemas() {
+    let mut reg = registry();
+    let g = GraphBuilder::new("built")
+        .node("src", "src")
+        .param("shape", vec![2, 3])
+        .node("sink", "any-sink")
+        .input("tensor", "src/tensor")
+        .build(&mut reg)
+        .unwrap();
+    assert_eq!(g.nodes.len(), 2);
+    assert_eq!(g.nodes[1].inputs[0].from_node, 0);
+    assert!(g.file.as_os_str().is_empty());
+    // Defaults are filled in as for a file, and the text loads back.
+    assert!(g.nodes[0].params.iter().any(|(k, _)| k == "frames"));
+    let again = load_graph_str(&to_toml(&g), Path::new("x.toml"), &mut reg, &[]).unwrap();
+    assert_eq!(again.nodes.len(), 2);
+    // A misspelt param and a dangling input are named, as in a file.
+    let e = GraphBuilder::new("bad")
+        .node("src", "src")
+        .param("shape", vec![2, 3])
+        .param("framez", 3)
+        .node("sink", "any-sink")
+        .input("tensor", "nowhere/tensor")
+        .build(&mut reg)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("framez") && e.contains("nowhere"), "{e}");
+}
