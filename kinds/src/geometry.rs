@@ -53,6 +53,22 @@ pub struct Velocity {
 }
 
 impl Velocity {
+    /// A velocity message of this estimate, for tests and tools.
+    pub fn message(&self, header: MessageHeader) -> Message {
+        crate::built(&Self::schema(), &[&[3], &[3, 3], &[2]], header, |o| {
+            o.tensor_mut::<f64>("velocity")?
+                .data_mut()
+                .copy_from_slice(&self.velocity);
+            o.tensor_mut::<f64>("covariance")?
+                .data_mut()
+                .copy_from_slice(self.covariance.as_flattened());
+            o.tensor_mut::<u32>("quality")?
+                .data_mut()
+                .copy_from_slice(&[self.inliers, self.quality as u32]);
+            Ok(())
+        })
+    }
+
     /// Lends a message on `port`, fills it with this estimate and `header`,
     /// and sends it.
     pub fn send(
@@ -117,6 +133,23 @@ pub struct PlaneSet<'a> {
 }
 
 impl<'a> PlaneSet<'a> {
+    /// A plane-set message of `(id, [nx, ny, nz, d])` planes, for tests and
+    /// tools.
+    pub fn message(header: MessageHeader, planes: &[(u32, [f64; 4])]) -> Message {
+        let n = planes.len();
+        crate::built(&Self::schema(None), &[&[n, 4], &[n]], header, |o| {
+            let mut p = o.tensor_mut::<f64>("planes")?;
+            for (row, (_, plane)) in p.data_mut().chunks_exact_mut(4).zip(planes) {
+                row.copy_from_slice(plane);
+            }
+            let mut ids = o.tensor_mut::<u32>("ids")?;
+            for (slot, (id, _)) in ids.data_mut().iter_mut().zip(planes) {
+                *slot = *id;
+            }
+            Ok(())
+        })
+    }
+
     /// The schema of a set of at most `max` planes (`None`: any, for inputs).
     pub fn schema(max: Option<usize>) -> PortSchema {
         let n = max.map_or(Dim::Any, Dim::UpTo);

@@ -45,6 +45,19 @@ impl Imu {
         })
     }
 
+    /// An IMU message of this sample, for tests and tools.
+    pub fn message(&self, header: MessageHeader) -> Message {
+        crate::built(&Self::schema(), &[&[3], &[3]], header, |o| {
+            o.tensor_mut::<f64>("accel")?
+                .data_mut()
+                .copy_from_slice(&self.accel);
+            o.tensor_mut::<f64>("gyro")?
+                .data_mut()
+                .copy_from_slice(&self.gyro);
+            Ok(())
+        })
+    }
+
     /// Lends a message on `port`, fills it with this sample and `header`, and
     /// sends it.
     pub fn send(

@@ -59,7 +59,10 @@ pub use pose::{POSE, Pose, slerp};
 pub use probability_volume::{ProbabilityVolume, RANGE_PROBABILITY};
 pub use radar_volume::{RADAR_VOLUME, RadarVolume};
 
-use radarflow_core::message::{Dim, MessageError, PortSchema, Shape};
+use radarflow_core::message::{
+    Dim, Message, MessageError, MessageHeader, MessageLayout, OutputMessage, PooledBuffer,
+    PortSchema, Shape, Storage,
+};
 
 /// `Shape` from optional fixed lengths (`None` = `*`).
 pub(crate) fn dims(d: &[Option<usize>]) -> Shape {
@@ -80,4 +83,85 @@ pub(crate) fn inconsistent(kind: &str, what: String) -> MessageError {
 pub(crate) fn table_len(schema: Option<&PortSchema>, tensor: &str) -> Option<usize> {
     let t = schema?.tensor(tensor)?;
     t.shape.concrete().and_then(|s| s.first().copied())
+}
+
+/// A frozen message of `schema` laid out with `shapes` (one per tensor, in
+/// schema order) and filled by `fill`: what the kinds' `message`
+/// constructors build for tests, tools and `radarflow_core::testing::run_once`.
+/// Panics when the shapes do not fit the schema (a caller's bug).
+pub(crate) fn built(
+    schema: &PortSchema,
+    shapes: &[&[usize]],
+    header: MessageHeader,
+    fill: impl FnOnce(&mut OutputMessage) -> Result<(), MessageError>,
+) -> Message {
+    let layout = std::sync::Arc::new(
+        MessageLayout::for_schema_with_shapes(schema, shapes)
+            .unwrap_or_else(|e| panic!("a message of {schema}: {e}")),
+    );
+    let mut out = OutputMessage::new(
+        header,
+        layout.clone(),
+        Storage::Pooled(PooledBuffer::unpooled(layout.total_bytes())),
+    );
+    fill(&mut out).unwrap_or_else(|e| panic!("a message of {schema}: {e}"));
+    out.freeze()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn h(seq: u64) -> MessageHeader {
+        MessageHeader {
+            sequence: seq,
+            stamp_ns: 1_000 * seq,
+            ..MessageHeader::default()
+        }
+    }
+
+    #[test]
+    fn every_kinds_builder_reads_back_through_its_view() {
+        let (az, el, rg) = ([-0.1f32, 0.1], [0.0f32], [1.0f32, 2.0, 3.0]);
+        let heat: Vec<f32> = (0..12).map(|i| i as f32).collect();
+        let m = RadarVolume::message(h(1), &heat, &az, &el, &rg);
+        let v = RadarVolume::view(&m).unwrap();
+        assert_eq!(v.dims(), (1, 2, 3));
+        assert_eq!((v.intensity(0, 1, 2), v.doppler(0, 1, 2)), (10.0, 11.0));
+        assert_eq!(m.header().sequence, 1);
+
+        let pts = [[1.0, 2.0, 3.0, 0.5], [4.0, 5.0, 6.0, 0.25]];
+        let m = PointCloud::message(h(2), &pts);
+        assert_eq!(
+            PointCloud::view(&m).unwrap().iter().collect::<Vec<_>>(),
+            pts
+        );
+
+        let prob = [0.25f32, 0.25, 0.5, 0.0, 0.5, 0.5];
+        let m = ProbabilityVolume::message(h(3), &prob, &rg, &az, &el);
+        let p = ProbabilityVolume::view(&m).unwrap();
+        assert_eq!((p.dims(), p.prob), ((3, 1, 2), &prob[..]));
+
+        let pose = Pose::from_array([1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 1.0]).unwrap();
+        assert_eq!(Pose::read(&pose.message(h(4))).unwrap(), pose);
+
+        let imu = Imu {
+            accel: [0.0, 0.0, 9.81],
+            gyro: [0.1, 0.0, -0.1],
+        };
+        assert_eq!(Imu::read(&imu.message(h(5))).unwrap(), imu);
+
+        let vel = Velocity {
+            velocity: [1.0, 0.0, 0.0],
+            covariance: [[0.01, 0.0, 0.0], [0.0, 0.02, 0.0], [0.0, 0.0, 0.03]],
+            inliers: 42,
+            quality: VelocityQuality::Degenerate,
+        };
+        assert_eq!(Velocity::read(&vel.message(h(6))).unwrap(), vel);
+
+        let planes = [(7, [0.0, 0.0, 1.0, -1.5]), (9, [1.0, 0.0, 0.0, 2.0])];
+        let m = PlaneSet::message(h(7), &planes);
+        let s = PlaneSet::view(&m).unwrap();
+        assert_eq!((s.len(), s.plane(1)), (2, planes[1]));
+    }
 }

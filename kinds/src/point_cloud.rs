@@ -17,6 +17,17 @@ pub struct PointCloud<'a> {
 }
 
 impl<'a> PointCloud<'a> {
+    /// A point-cloud message of `points` (x, y, z, intensity), for tests and
+    /// tools.
+    pub fn message(header: MessageHeader, points: &[[f32; 4]]) -> Message {
+        crate::built(&Self::schema(None), &[&[points.len(), 4]], header, |o| {
+            o.tensor_mut::<f32>("points")?
+                .data_mut()
+                .copy_from_slice(points.as_flattened());
+            Ok(())
+        })
+    }
+
     /// The schema of a cloud of at most `max_points` points (`None`: any
     /// number, for inputs).
     pub fn schema(max_points: Option<usize>) -> PortSchema {

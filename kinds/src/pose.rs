@@ -191,6 +191,16 @@ impl Pose {
         outputs.send(port, msg)
     }
 
+    /// A pose message of this pose, for tests and tools.
+    pub fn message(&self, header: MessageHeader) -> Message {
+        crate::built(&Self::schema(), &[&[7]], header, |o| {
+            o.tensor_mut::<f64>("pose")?
+                .data_mut()
+                .copy_from_slice(&self.to_array());
+            Ok(())
+        })
+    }
+
     /// The 7 values in message order.
     pub fn to_array(&self) -> [f64; 7] {
         let (t, q) = (self.translation, self.rotation);

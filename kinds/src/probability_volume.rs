@@ -24,6 +24,44 @@ pub struct ProbabilityVolume<'a> {
 }
 
 impl<'a> ProbabilityVolume<'a> {
+    /// A range-probability message of `prob` (`[range][elev][azim]`) over the
+    /// given bin tables, for tests and tools; panics when the lengths disagree.
+    pub fn message(
+        header: MessageHeader,
+        prob: &[f32],
+        range: &[f32],
+        azimuth: &[f32],
+        elevation: &[f32],
+    ) -> Message {
+        let (nr, na, ne) = (range.len(), azimuth.len(), elevation.len());
+        assert_eq!(
+            prob.len(),
+            nr * ne * na,
+            "prob over {nr} x {ne} x {na} bins"
+        );
+        let schema = Self::schema(None, None, None);
+        crate::built(
+            &schema,
+            &[&[nr, ne, na], &[nr], &[na], &[ne]],
+            header,
+            |o| {
+                o.tensor_mut::<f32>("prob")?
+                    .data_mut()
+                    .copy_from_slice(prob);
+                o.tensor_mut::<f32>("range")?
+                    .data_mut()
+                    .copy_from_slice(range);
+                o.tensor_mut::<f32>("azimuth")?
+                    .data_mut()
+                    .copy_from_slice(azimuth);
+                o.tensor_mut::<f32>("elevation")?
+                    .data_mut()
+                    .copy_from_slice(elevation);
+                Ok(())
+            },
+        )
+    }
+
     /// (range, elevation, azimuth) bins of a range-probability schema, each
     /// where the schema fixes it (from the bin tables).
     pub fn dims_of(schema: Option<&PortSchema>) -> (Option<usize>, Option<usize>, Option<usize>) {

@@ -22,6 +22,44 @@ pub struct RadarVolume<'a> {
 }
 
 impl<'a> RadarVolume<'a> {
+    /// A radar-volume message of `heat` (`[elev][azim][range][2]`) over the
+    /// given bin tables, for tests and tools; panics when the lengths disagree.
+    pub fn message(
+        header: radarflow_core::message::MessageHeader,
+        heat: &[f32],
+        azimuth: &[f32],
+        elevation: &[f32],
+        range: &[f32],
+    ) -> Message {
+        let (ne, na, nr) = (elevation.len(), azimuth.len(), range.len());
+        assert_eq!(
+            heat.len(),
+            ne * na * nr * 2,
+            "heat of a {ne} x {na} x {nr} volume"
+        );
+        let schema = Self::schema(None, None, None);
+        crate::built(
+            &schema,
+            &[&[ne, na, nr, 2], &[na], &[ne], &[nr]],
+            header,
+            |o| {
+                o.tensor_mut::<f32>("heat")?
+                    .data_mut()
+                    .copy_from_slice(heat);
+                o.tensor_mut::<f32>("azimuth")?
+                    .data_mut()
+                    .copy_from_slice(azimuth);
+                o.tensor_mut::<f32>("elevation")?
+                    .data_mut()
+                    .copy_from_slice(elevation);
+                o.tensor_mut::<f32>("range")?
+                    .data_mut()
+                    .copy_from_slice(range);
+                Ok(())
+            },
+        )
+    }
+
     /// (elevation, azimuth, range) bins of a radar-volume schema, each where
     /// the schema fixes it (from the bin tables), for a stage that sizes its
     /// outputs from its input's schema.

@@ -111,6 +111,33 @@ pub fn register(registry: &mut radarflow_core::PluginRegistry) {
 mod tests {
     use super::*;
 
+    #[test]
+    fn run_once_projects_a_built_cloud_over_a_built_volume() {
+        use radarflow_core::testing::run_once;
+        let (az, el) = ([-0.5f32, 0.0, 0.5], [0.0f32]);
+        let range: Vec<f32> = (1..=8).map(|i| i as f32).collect();
+        let header = MessageHeader {
+            sequence: 4,
+            ..MessageHeader::default()
+        };
+        let radar = RadarVolume::message(header, &[0.0; 3 * 8 * 2], &az, &el, &range);
+        let lidar = PointCloud::message(header, &[[3.0, 0.0, 0.0, 1.0], [2.0, -2.0, 0.0, 1.0]]);
+        let sent =
+            run_once::<LidarDepth>(&Params::new(), &[("lidar", lidar), ("radar", radar)]).unwrap();
+        assert_eq!(sent.len(), 1);
+        assert_eq!(sent[0].0, "depth");
+        let d = DepthImage::view(&sent[0].1).unwrap();
+        // Straight ahead at 3 m; 45 degrees to the right is beyond the table's
+        // last bin (-0.5 rad, half a bin more) and ignored; the empty pixels
+        // hold `empty_depth` (10 m, past the last range bin: invalid).
+        assert_eq!(
+            (d.at(0, 0), d.at(0, 1), d.at(0, 2)),
+            (None, Some(3.0), None)
+        );
+        assert_eq!(d.depth()[0], 10.0);
+        assert_eq!(sent[0].1.header().sequence, 4);
+    }
+
     fn tables() -> (Vec<f32>, Vec<f32>) {
         let c = radarflow_kinds::coloradar::Calibration::mmwcas_default();
         let az = c.heatmap.azimuth_bins.iter().map(|&x| x as f32).collect();
