@@ -58,6 +58,52 @@ impl Converted {
     }
 }
 
+/// A converted message in its wire form, for a writer that is not the SDK's
+/// (an MCAP recorder writing its own channels beside these).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Encoded {
+    /// The schema's name (`foxglove.RawImage`, ...).
+    pub schema_name: String,
+    /// The schema's encoding (`protobuf`).
+    pub schema_encoding: String,
+    /// The schema (a protobuf `FileDescriptorSet`).
+    pub schema: Vec<u8>,
+    /// The message encoding (`protobuf`).
+    pub message_encoding: String,
+    /// The message.
+    pub data: Vec<u8>,
+}
+
+fn encoded<T: foxglove::Encode>(m: &T) -> Encoded {
+    let schema = T::get_schema();
+    let mut data = Vec::with_capacity(m.encoded_len().unwrap_or(256));
+    // Encoding into a Vec only fails when the buffer cannot grow.
+    let _ = m.encode(&mut data);
+    Encoded {
+        schema_name: schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+        schema_encoding: schema
+            .as_ref()
+            .map(|s| s.encoding.clone())
+            .unwrap_or_default(),
+        schema: schema.map(|s| s.data.into_owned()).unwrap_or_default(),
+        message_encoding: T::get_message_encoding(),
+        data,
+    }
+}
+
+impl Converted {
+    /// The message in its wire form with its schema.
+    pub fn encode(&self) -> Encoded {
+        match self {
+            Converted::Image(m) => encoded(m),
+            Converted::Cloud(m) => encoded(m),
+            Converted::Pose(m) => encoded(m),
+            Converted::Transform(m) => encoded(m),
+            Converted::Scene(m) => encoded(m),
+        }
+    }
+}
+
 /// The Foxglove timestamp of `stamp_ns`.
 pub fn timestamp(stamp_ns: u64) -> Timestamp {
     let sec = u32::try_from(stamp_ns / 1_000_000_000).unwrap_or(u32::MAX);
@@ -386,6 +432,12 @@ mod tests {
             inliers: 9,
             quality: radarflow_kinds::VelocityQuality::Good,
         };
+        let e = out[0].encode();
+        assert_eq!(
+            (e.schema_name.as_str(), e.schema_encoding.as_str()),
+            ("foxglove.SceneUpdate", "protobuf")
+        );
+        assert!(!e.schema.is_empty() && !e.data.is_empty());
         let m = velocity.message(header("cascade"));
         assert!(convert(radarflow_kinds::VELOCITY, &m).unwrap().is_empty());
     }

@@ -14,5 +14,5 @@
 pub mod convert;
 pub mod live;
 
-pub use convert::{Converted, convert};
+pub use convert::{Converted, Encoded, convert};
 pub use live::{LiveError, LiveStats, LiveView};
