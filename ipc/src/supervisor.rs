@@ -921,5 +921,6 @@ fn merge(
         nodes,
         edges,
         failures,
+        recording: Vec::new(),
     }
 }

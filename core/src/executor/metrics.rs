@@ -184,6 +184,23 @@ pub struct RunReport {
     pub edges: Vec<EdgeMetrics>,
     /// Failures that ended nodes (restarted failures are in `nodes[].errors`).
     pub failures: Vec<NodeFailure>,
+    /// Per channel of the run's [`SendTap`](crate::executor::SendTap) (a
+    /// recorder), what it took and dropped; empty (and left out of the
+    /// JSON) without one.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub recording: Vec<TapChannelMetrics>,
+}
+
+/// What a [`SendTap`](crate::executor::SendTap) did with one channel.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub struct TapChannelMetrics {
+    /// The channel's name (a recorder's topic, `node/port`).
+    pub topic: String,
+    /// Messages the tap took.
+    pub taken: u64,
+    /// Messages it had to drop (its queue was full, or its writer had
+    /// stopped).
+    pub dropped: u64,
 }
 
 impl RunReport {
@@ -331,6 +348,16 @@ impl fmt::Display for RunReport {
                 if e.sequence_repeats == 1 { "" } else { "s" }
             )?;
         }
+        for r in self.recording.iter().filter(|r| r.dropped > 0) {
+            writeln!(
+                f,
+                "  record: {} dropped {} of {} message{} (the recorder fell behind; the graph did not wait)",
+                r.topic,
+                r.dropped,
+                r.taken + r.dropped,
+                if r.taken + r.dropped == 1 { "" } else { "s" }
+            )?;
+        }
         for fail in &self.failures {
             writeln!(f, "  FAILED: {fail}")?;
         }
@@ -387,6 +414,7 @@ mod tests {
             nodes: vec![node("src", None), node("stage", Some((12.5, 20.25)))],
             edges: Vec::new(),
             failures: Vec::new(),
+            recording: Vec::new(),
         };
         let text = report.to_string();
         let ages: Vec<&str> = text

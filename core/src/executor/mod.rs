@@ -17,12 +17,17 @@ mod node_thread;
 mod origin_stamp;
 mod reservoir;
 pub(crate) mod stop_signal;
+mod tap;
 mod thread_outputs;
 mod watchdog;
 
 pub use edge::EdgeStats;
-pub use metrics::{EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport};
+pub use metrics::{
+    EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport,
+    TapChannelMetrics,
+};
 pub use stop_signal::{CurrentRunGuard, StopSignal, run_has_failed};
+pub use tap::{RunOptions, SendTap};
 pub use watchdog::HungNode;
 
 use crate::graph::{Graph, RuntimeMode};
@@ -309,6 +314,7 @@ pub struct RunningGraph {
     edges: Vec<EdgeInfo>,
     stop: StopSignal,
     started: Instant,
+    tap: Option<Arc<dyn SendTap>>,
 }
 
 /// Starts every node of `graph` on its own thread.
@@ -318,10 +324,21 @@ pub struct RunningGraph {
 /// run as threads here too; `radarflow_ipc::runner::Runner` is the entry that
 /// picks threads, processes or a mixed run from the graph.
 pub fn start(graph: &Graph, stop: StopSignal) -> Result<RunningGraph, RunError> {
+    start_with_options(graph, stop, RunOptions::default())
+}
+
+/// [`start`] with [`RunOptions`]: a [`SendTap`] (a recorder) on the output
+/// ports. Threads mode only, as [`start`]; the nodes of a graph with
+/// `isolate = true` nodes all run as threads here, so all are tapped.
+pub fn start_with_options(
+    graph: &Graph,
+    stop: StopSignal,
+    options: RunOptions,
+) -> Result<RunningGraph, RunError> {
     if graph.runtime.mode != RuntimeMode::Threads {
         return Err(RunError::UnsupportedMode(graph.runtime.mode));
     }
-    start_nodes(graph, stop, None)
+    start_nodes(graph, stop, None, options.tap)
 }
 
 /// Output ports of an in-process node whose messages leave the process (a
@@ -358,13 +375,14 @@ pub fn start_with(
     stop: StopSignal,
     boundary: &mut dyn Boundary,
 ) -> Result<RunningGraph, RunError> {
-    start_nodes(graph, stop, Some(boundary))
+    start_nodes(graph, stop, Some(boundary), None)
 }
 
 fn start_nodes(
     graph: &Graph,
     stop: StopSignal,
     mut boundary: Option<&mut dyn Boundary>,
+    tap: Option<Arc<dyn SendTap>>,
 ) -> Result<RunningGraph, RunError> {
     // A graph from a file was checked when it loaded; one built in code
     // was not, and must not exhaust memory either.
@@ -432,6 +450,7 @@ fn start_nodes(
         edges,
         stop: stop.clone(),
         started: Instant::now(),
+        tap: tap.clone(),
     };
     let mut receivers = receivers.into_iter();
     let mut in_stats = in_stats.into_iter();
@@ -459,7 +478,13 @@ fn start_nodes(
                     .unwrap_or_else(|| p.schema.clone());
                 let tx = senders[i].remove(&p.name).unwrap_or_default();
                 let keep = pool_keep[i].get(&p.name).copied().unwrap_or(0) + 2;
-                OutputPort::new(&p.name, schema, tx, keep)
+                let port_tap = tap.as_ref().and_then(|t| {
+                    t.channel(&node.id, &p.name).map(|channel| tap::PortTap {
+                        tap: t.clone(),
+                        channel,
+                    })
+                });
+                OutputPort::new(&p.name, schema, tx, keep).with_tap(port_tap)
             })
             .collect();
         running
@@ -656,6 +681,8 @@ impl RunningGraph {
             })
             .collect();
         let interrupted = self.stop.is_requested() && failures.is_empty();
+        // Every node has ended: the tap has seen its last message.
+        let recording = self.tap.map(|t| t.report()).unwrap_or_default();
         RunReport {
             graph: self.name,
             wall_s: RunReport::wall(self.started.elapsed()),
@@ -663,6 +690,7 @@ impl RunningGraph {
             nodes,
             edges,
             failures,
+            recording,
         }
     }
 }

@@ -1077,3 +1077,56 @@ fn a_graph_built_in_code_is_held_to_the_memory_budget() {
         "within the default budget it runs"
     );
 }
+
+/// Keeps every message of the ports it takes (only `dbl/out`).
+#[derive(Default)]
+struct KeepTap {
+    seen: Mutex<Vec<(usize, Message)>>,
+}
+
+impl SendTap for KeepTap {
+    fn channel(&self, node: &str, port: &str) -> Option<usize> {
+        (node == "dbl" && port == "out").then_some(7)
+    }
+    fn on_send(&self, channel: usize, message: &Message) {
+        self.seen.lock().unwrap().push((channel, message.clone()));
+    }
+    fn report(&self) -> Vec<TapChannelMetrics> {
+        vec![TapChannelMetrics {
+            topic: "dbl/out".into(),
+            taken: self.seen.lock().unwrap().len() as u64,
+            dropped: 0,
+        }]
+    }
+}
+
+#[test]
+fn a_send_tap_sees_the_ports_it_takes_without_a_copy() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(3))], &[]);
+    b.add::<Doubler>("dbl", &[], &[("in", "src", "out", Q)]);
+    b.add::<Collect>(
+        "sink",
+        &[("key", ParamValue::String("tapped".into()))],
+        &[("a", "dbl", "out", Q)],
+    );
+    let tap = Arc::new(KeepTap::default());
+    let options = RunOptions {
+        tap: Some(tap.clone()),
+    };
+    let report = start_with_options(&b.graph(), StopSignal::new(), options)
+        .unwrap()
+        .wait();
+    assert!(report.succeeded(), "{report}");
+    let seen = tap.seen.lock().unwrap();
+    assert_eq!(seen.len(), 3, "only dbl/out is tapped");
+    let sink = collected("tapped");
+    for ((channel, m), s) in seen.iter().zip(&sink) {
+        assert_eq!(*channel, 7);
+        assert!(m.same_buffer(&s[0]), "the tap holds the sent buffer itself");
+    }
+    assert_eq!(report.recording.len(), 1);
+    assert_eq!(report.recording[0].taken, 3);
+    let json = serde_json::to_value(&report).unwrap();
+    assert_eq!(json["recording"][0]["topic"], "dbl/out");
+}

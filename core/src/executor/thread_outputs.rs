@@ -3,6 +3,7 @@
 
 use crate::executor::ExternalOutputs;
 use crate::executor::edge::EdgeSender;
+use crate::executor::tap::PortTap;
 use crate::message::{
     BufferPool, Message, MessageHeader, OutputMessage, PortLayouts, PortSchema, Storage,
 };
@@ -18,6 +19,8 @@ pub struct OutputPort {
     senders: Vec<EdgeSender>,
     /// Messages sent on this port.
     pub sent: Arc<AtomicU64>,
+    /// The run's tap, when it took this port.
+    tap: Option<PortTap>,
 }
 
 impl OutputPort {
@@ -28,7 +31,14 @@ impl OutputPort {
             pool: BufferPool::new(pool_keep),
             senders,
             sent: Arc::new(AtomicU64::new(0)),
+            tap: None,
         }
+    }
+
+    /// The same port, with every message it sends also shown to `tap`.
+    pub(crate) fn with_tap(mut self, tap: Option<PortTap>) -> Self {
+        self.tap = tap;
+        self
     }
 
     fn publish(&self, msg: Message) {
@@ -36,6 +46,9 @@ impl OutputPort {
             s.push(msg.clone());
         }
         self.sent.fetch_add(1, Ordering::Relaxed);
+        if let Some(t) = &self.tap {
+            t.tap.on_send(t.channel, &msg);
+        }
     }
 }
 

@@ -13,6 +13,8 @@
 //! log_level = "info"
 //! shm_budget = "512MiB"         # most shared memory for edges between processes
 //! memory_budget = "4GiB"        # most memory for queues between threads (default 4 GiB)
+//! record = "out/run.mcap"       # record the run to MCAP (threads mode; relative to this file)
+//! record_ports = ["radar/tensor"] # what to record (default: every output port)
 //!
 //! [[node]]
 //! id = "radar"                  # required, unique, [A-Za-z0-9_-]+

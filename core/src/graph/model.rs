@@ -208,6 +208,14 @@ pub struct RuntimeConfig {
     /// mode; in a mixed run, the edges between two threads) may take, in
     /// bytes; `None`: [`DEFAULT_MEMORY_BUDGET`].
     pub memory_budget: Option<u64>,
+    /// `[runtime] record`: the MCAP file to record the run to (resolved
+    /// against the graph's folder), if any. `radarflow run --record`
+    /// overrides it. Threads mode only, for now.
+    pub record: Option<PathBuf>,
+    /// `[runtime] record_ports`: the output ports to record, as
+    /// `node/port` (each checked to exist when the graph loads); empty:
+    /// every output port of every node.
+    pub record_ports: Vec<String>,
 }
 
 /// Default of `[runtime] memory_budget`: 4 GiB. A fixed figure rather than a
@@ -232,6 +240,8 @@ impl Default for RuntimeConfig {
             shm_budget: None,
             memory_budget: None,
             watchdog_ms: super::DEFAULT_WATCHDOG_MS,
+            record: None,
+            record_ports: Vec::new(),
         }
     }
 }

@@ -106,6 +106,10 @@ pub(crate) struct RawGraph {
     /// `memory_budget` and its span.
     pub memory_budget: Option<At<u64>>,
     pub watchdog_ms: Option<u64>,
+    /// `record` (a file path, as written) and its span.
+    pub record: Option<At<String>>,
+    /// `record_ports` entries (`"node/port"`) and their spans.
+    pub record_ports: Vec<At<String>>,
     pub nodes: Vec<RawNode>,
 }
 
@@ -505,6 +509,8 @@ impl<'m, 'f> Reader<'m, 'f> {
                 "shm_budget",
                 "memory_budget",
                 "watchdog_ms",
+                "record",
+                "record_ports",
             ],
             &scope,
         );
@@ -543,6 +549,35 @@ impl<'m, 'f> Reader<'m, 'f> {
         }
         raw.shm_budget = self.bytes(t, "shm_budget", &scope).map(|b| b.value);
         raw.memory_budget = self.bytes(t, "memory_budget", &scope);
+        if let Field::Ok(r) = self.string(t, "record", &scope) {
+            raw.record = Some(r);
+        }
+        if let Some(v) = t.get("record_ports") {
+            match v.get_ref() {
+                DeValue::Array(items) => {
+                    for item in items.iter() {
+                        match item.get_ref() {
+                            DeValue::String(s) => raw.record_ports.push(At {
+                                value: s.to_string(),
+                                span: item.span(),
+                            }),
+                            _ => self.wrong_type(
+                                item,
+                                "record_ports",
+                                &scope,
+                                "an output port as \"node/port\" (string)",
+                            ),
+                        }
+                    }
+                }
+                _ => self.wrong_type(
+                    v,
+                    "record_ports",
+                    &scope,
+                    "an array of output ports (\"node/port\")",
+                ),
+            }
+        }
     }
 
     /// A size in bytes: a positive integer or a string such as `"512MiB"`.

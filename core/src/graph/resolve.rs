@@ -80,6 +80,51 @@ fn list(names: &[String]) -> String {
         .join(", ")
 }
 
+/// `[runtime] record_ports`: each entry must name an output port of a node
+/// whose plugin was found (a node whose plugin is missing is reported
+/// already).
+fn record_ports(
+    r: &mut Resolver<'_, '_>,
+    entries: &[super::parse::At<String>],
+    nodes: &[super::parse::RawNode],
+    factories: &[Option<std::sync::Arc<dyn crate::node::PluginFactory>>],
+) {
+    if entries.is_empty() {
+        return;
+    }
+    let mut outputs = Vec::new();
+    let mut unresolved = Vec::new();
+    for (node, f) in nodes.iter().zip(factories) {
+        let Some(id) = &node.id else { continue };
+        match f {
+            Some(f) => outputs.extend(
+                f.descriptor()
+                    .outputs
+                    .iter()
+                    .map(|o| format!("{}/{}", id.value, o.name)),
+            ),
+            None => unresolved.push(id.value.as_str()),
+        }
+    }
+    for e in entries {
+        let node = e.value.split_once('/').map(|(n, _)| n);
+        if outputs.contains(&e.value) || node.is_some_and(|n| unresolved.contains(&n)) {
+            continue;
+        }
+        let help = super::diagnostic::did_you_mean(&e.value, outputs.iter().map(String::as_str))
+            .or_else(|| Some(format!("the output ports are: {}", list(&outputs))));
+        r.push(
+            e.span.clone(),
+            "runtime.record_ports".into(),
+            format!(
+                "[runtime]: record_ports entry {:?} is not an output port (\"node/port\")",
+                e.value
+            ),
+            help,
+        );
+    }
+}
+
 /// Checks everything that needs plugins and builds the graph when nothing is
 /// wrong. `diags` holds the problems of the first pass; the graph is built
 /// only when, at the end, there are none at all.
@@ -106,6 +151,7 @@ pub(crate) fn resolve(
     let params = node_params::params(&mut r, nodes, &factories, &ids, &overrides_of);
     plugins::check_source_rates(&mut r, nodes, &factories);
     let connections = connect::connect(&mut r, nodes, &factories, &ids);
+    record_ports(&mut r, &raw.record_ports, nodes, &factories);
     let in_cycle = cycles::report_cycles(&mut r, nodes, &connections);
     // Topological order (ties in file order); nodes on cycles never get in.
     let topo = cycles::topo_order(n, &connections.edges);
@@ -138,6 +184,8 @@ pub(crate) fn resolve(
             shm_budget: raw.shm_budget,
             memory_budget: raw.memory_budget.as_ref().map(|b| b.value),
             watchdog_ms: raw.watchdog_ms.unwrap_or(super::DEFAULT_WATCHDOG_MS),
+            record: raw.record.as_ref().map(|p| base_dir.join(&p.value)),
+            record_ports: raw.record_ports.iter().map(|p| p.value.clone()).collect(),
         },
         nodes: graph_nodes,
         topo_order: topo,

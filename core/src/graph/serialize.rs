@@ -150,6 +150,21 @@ pub fn to_toml(graph: &Graph) -> String {
         runtime.insert("memory_budget".into(), int(b));
     }
     runtime.insert("watchdog_ms".into(), int(rt.watchdog_ms));
+    if let Some(p) = &rt.record {
+        let p = std::path::absolute(p).unwrap_or_else(|_| p.clone());
+        runtime.insert(
+            "record".into(),
+            Value::String(p.to_string_lossy().into_owned()),
+        );
+    }
+    if !rt.record_ports.is_empty() {
+        let ports = rt
+            .record_ports
+            .iter()
+            .map(|p| Value::String(p.clone()))
+            .collect();
+        runtime.insert("record_ports".into(), Value::Array(ports));
+    }
 
     let mut root = Table::new();
     root.insert("graph".into(), Value::Table(head));

@@ -1516,3 +1516,42 @@ fn to_toml_names_the_plugin_of_a_node_built_in_code_and_keeps_float_params_exact
         Some(&ParamValue::Float(0.1 + 0.2))
     );
 }
+
+#[test]
+fn record_settings_resolve_against_the_graph_file_and_ports_are_checked() {
+    let nodes = "\n[[node]]\nid = \"radar\"\nplugin = \"src\"\n\n[[node]]\nid = \"sink\"\nplugin = \"any-sink\"\ninputs = { tensor = \"radar/tensor\" }\n";
+    let text = format!(
+        "{HEAD}[runtime]\nrecord = \"out/run.mcap\"\nrecord_ports = [\"radar/tensor\"]\n{nodes}"
+    );
+    let g = load(&text).unwrap();
+    assert_eq!(
+        g.runtime.record.as_deref(),
+        Some(Path::new("graphs/out/run.mcap"))
+    );
+    assert_eq!(g.runtime.record_ports, vec!["radar/tensor".to_string()]);
+    // Written back, it loads the same.
+    let again = load_graph_str(&to_toml(&g), Path::new(FILE), &mut registry(), &[]).unwrap();
+    assert_eq!(again.runtime.record_ports, g.runtime.record_ports);
+    assert!(
+        again
+            .runtime
+            .record
+            .unwrap()
+            .ends_with("graphs/out/run.mcap")
+    );
+
+    let bad = format!("{HEAD}[runtime]\nrecord_ports = [\"radar/tensr\", 3]\n{nodes}");
+    let e = errors(&bad);
+    let d = find(
+        &e,
+        "record_ports entry \"radar/tensr\" is not an output port",
+    );
+    assert_at(d, 4, 17, "runtime.record_ports");
+    assert_eq!(
+        d.help.as_deref(),
+        Some("did you mean `radar/tensor`?"),
+        "{d}"
+    );
+    assert!(e.to_string().contains("record_ports"), "{e}");
+    assert_eq!(e.len(), 2, "{e}");
+}
