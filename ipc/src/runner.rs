@@ -35,7 +35,7 @@ use crate::child::ChildArgs;
 use crate::error::SuperviseError;
 use crate::supervisor::{Launch, PID_DIR_ENV, run_processes};
 use radarflow_core::PluginRegistry;
-use radarflow_core::executor::{self, Progress, RunReport, StopSignal};
+use radarflow_core::executor::{self, Progress, RunReport, SendTap, StopSignal};
 use radarflow_core::graph::{self, Graph, GraphErrors, ParamOverride};
 use std::ffi::OsString;
 use std::fmt;
@@ -148,6 +148,10 @@ pub enum RunError {
     /// The program to start as a node's process could not be found
     /// (`std::env::current_exe` failed and none was configured).
     ChildProgram(std::io::Error),
+    /// A [`Runner::send_tap`] (a recorder) was given for a graph that does
+    /// not run in threads mode: taps see in-process sends only, so
+    /// recording a processes-mode or mixed run is not built yet.
+    TapNeedsThreads(Mode),
     /// The run ended, but its metrics could not be written
     /// ([`Runner::metrics_file`]); the report is here.
     Metrics {
@@ -169,6 +173,7 @@ impl fmt::Display for RunError {
                 f,
                 "cannot find this program to start node processes with: {e}"
             ),
+            RunError::TapNeedsThreads(mode) => write!(f, "{}", tap_refusal(*mode)),
             RunError::Metrics { path, source, .. } => {
                 write!(f, "cannot write metrics to {}: {source}", path.display())
             }
@@ -182,6 +187,7 @@ impl std::error::Error for RunError {
             RunError::Threads(e) => Some(e),
             RunError::Processes(e) => Some(e),
             RunError::ChildProgram(e) => Some(e),
+            RunError::TapNeedsThreads(_) => None,
             RunError::Metrics { source, .. } => Some(source),
         }
     }
@@ -197,6 +203,18 @@ impl From<SuperviseError> for RunError {
     fn from(e: SuperviseError) -> RunError {
         RunError::Processes(e)
     }
+}
+
+/// Why a graph of `mode` cannot be recorded (or tapped) yet: the sentence
+/// the CLI prints for `--record` on a processes-mode or mixed graph.
+pub fn tap_refusal(mode: Mode) -> String {
+    let what = match mode {
+        Mode::Processes => "[runtime] mode = \"processes\"",
+        _ => "threads mode with `isolate = true` nodes (a mixed run)",
+    };
+    format!(
+        "recording (--record, [runtime] record) works in threads mode only for now; this graph runs in {what}: recording across processes is not built yet (run it with mode = \"threads\" and no isolated node to record it)"
+    )
 }
 
 type ProgressFn = Box<dyn Fn(Progress) + Send + Sync>;
@@ -222,6 +240,7 @@ pub struct Runner {
     metrics: Option<PathBuf>,
     progress: Option<ProgressFn>,
     on_child_start: Option<ChildStartFn>,
+    tap: Option<Arc<dyn SendTap>>,
 }
 
 impl fmt::Debug for Runner {
@@ -252,6 +271,7 @@ impl Runner {
             metrics: None,
             progress: None,
             on_child_start: None,
+            tap: None,
         }
     }
 
@@ -306,6 +326,15 @@ impl Runner {
         self
     }
 
+    /// A tap on every send of the run's output ports (a recorder, see
+    /// [`executor::SendTap`]). Threads mode only for now: [`Runner::run`]
+    /// refuses a processes-mode or mixed graph with
+    /// [`RunError::TapNeedsThreads`].
+    pub fn send_tap(mut self, tap: Arc<dyn SendTap>) -> Runner {
+        self.tap = Some(tap);
+        self
+    }
+
     /// Called in a node's process once its graph is loaded, before the node
     /// starts (to set up logging at the graph's `log_level`, say).
     pub fn on_child_start(mut self, f: impl Fn(&Graph) + 'static) -> Runner {
@@ -340,7 +369,11 @@ impl Runner {
     /// report. `stop` stops the sources and lets everything in flight
     /// drain; [`Runner::abort_handle`] kills node processes at once.
     pub fn run(&self, graph: &Graph, stop: StopSignal) -> Result<RunReport, RunError> {
-        let report = match Plan::of(graph).mode() {
+        let mode = Plan::of(graph).mode();
+        if self.tap.is_some() && mode != Mode::Threads {
+            return Err(RunError::TapNeedsThreads(mode));
+        }
+        let report = match mode {
             Mode::Threads => self.run_threads(graph, stop)?,
             Mode::Processes | Mode::Mixed => {
                 let program = match &self.program {
@@ -373,7 +406,10 @@ impl Runner {
     }
 
     fn run_threads(&self, graph: &Graph, stop: StopSignal) -> Result<RunReport, RunError> {
-        let running = executor::start(graph, stop)?;
+        let options = executor::RunOptions {
+            tap: self.tap.clone(),
+        };
+        let running = executor::start_with_options(graph, stop, options)?;
         if let Some(progress) = &self.progress {
             while !running.is_finished() {
                 progress(running.progress());
