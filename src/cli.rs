@@ -55,6 +55,20 @@ pub enum Command {
         /// No progress bar.
         #[arg(long)]
         no_progress: bool,
+        /// Record the run to this MCAP file (threads mode only for now;
+        /// overrides `[runtime] record`).
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<PathBuf>,
+        /// The output ports to record, `node/port,...` (default: `[runtime]
+        /// record_ports`, else every output port of every node).
+        #[arg(long, value_name = "NODE/PORT,...", value_delimiter = ',')]
+        record_ports: Vec<String>,
+    },
+    /// Recordings: `record info FILE.mcap`.
+    Record {
+        /// What to do with a recording.
+        #[command(subcommand)]
+        command: RecordCommand,
     },
     /// Validate a graph: print every problem, or the resolved graph and the
     /// memory each edge needs.
@@ -170,6 +184,18 @@ pub enum Command {
     },
 }
 
+/// Subcommands of `record`.
+#[derive(Subcommand, Debug)]
+pub enum RecordCommand {
+    /// Channels (topic, schema, messages), time span, size and compression
+    /// of an MCAP file; a file cut short is read up to its last complete
+    /// chunk, and said to be.
+    Info {
+        /// The MCAP file.
+        file: PathBuf,
+    },
+}
+
 /// The progress bar, when one is shown, so log lines can be printed above it.
 static PROGRESS: OnceLock<ProgressBar> = OnceLock::new();
 
@@ -269,7 +295,31 @@ pub fn main_with(cli: Cli) -> ExitCode {
             set,
             metrics,
             no_progress,
-        } => run(&cli, graph, set, metrics.as_deref(), *no_progress),
+            record,
+            record_ports,
+        } => run(
+            &cli,
+            graph,
+            set,
+            metrics.as_deref(),
+            *no_progress,
+            Record {
+                file: record.clone(),
+                ports: record_ports.clone(),
+            },
+        ),
+        Command::Record {
+            command: RecordCommand::Info { file },
+        } => match radarflow_record::info(file) {
+            Ok(i) => {
+                print!("{i}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {}", error_chain(&e));
+                ExitCode::from(1)
+            }
+        },
         Command::Check { graph, set } => match load(&cli, graph, set) {
             Ok(g) => {
                 print!("{}", graph::check_report(&g));
@@ -438,12 +488,68 @@ fn plugins(cli: &Cli, name: Option<&str>) -> ExitCode {
     }
 }
 
+/// `--record` and `--record-ports` as given.
+struct Record {
+    file: Option<PathBuf>,
+    ports: Vec<String>,
+}
+
+/// An error and its sources, `: `-joined.
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text.push_str(&format!(": {s}"));
+        source = s.source();
+    }
+    text
+}
+
+/// The recorder a run asks for (`--record`, else `[runtime] record`), if
+/// any; refused (exit 2) for a graph not run in threads mode or a port that
+/// is not there.
+fn recorder(
+    g: &Graph,
+    record: &Record,
+) -> Result<Option<(radarflow_record::Recorder, radarflow_record::RecordCloser)>, ExitCode> {
+    let Some(file) = record.file.clone().or_else(|| g.runtime.record.clone()) else {
+        if !record.ports.is_empty() {
+            eprintln!("error: --record-ports needs --record FILE.mcap (or [runtime] record)");
+            return Err(ExitCode::from(2));
+        }
+        return Ok(None);
+    };
+    if radarflow_record::unsupported_mode(g).is_some() {
+        eprintln!(
+            "error: {}",
+            radarflow_ipc::runner::tap_refusal(Plan::of(g).mode())
+        );
+        return Err(ExitCode::from(2));
+    }
+    let options = radarflow_record::RecordOptions {
+        ports: if record.ports.is_empty() {
+            g.runtime.record_ports.clone()
+        } else {
+            record.ports.clone()
+        },
+        ..Default::default()
+    };
+    match radarflow_record::Recorder::create_with_closer(&file, g, &options) {
+        Ok(r) => Ok(Some(r)),
+        Err(e) => {
+            eprintln!("error: {}", error_chain(&e));
+            Err(ExitCode::from(2))
+        }
+    }
+}
+
 fn run(
     cli: &Cli,
     path: &Path,
     set: &[String],
     metrics: Option<&Path>,
     no_progress: bool,
+    record: Record,
 ) -> ExitCode {
     if let Err(code) = check_plugin_paths(cli) {
         return code;
@@ -472,6 +578,14 @@ fn run(
         }
     };
     init_logging(cli.log.as_deref(), &g.runtime.log_level);
+    let (recording, closer) = match recorder(&g, &record) {
+        Ok(Some((r, c))) => (Some(r), Some(c)),
+        Ok(None) => (None, None),
+        Err(code) => return code,
+    };
+    if let Some(r) = &recording {
+        runner = runner.send_tap(r.tap());
+    }
     let stop = StopSignal::new();
     let on_signal = stop.clone();
     // Processes mode, or threads mode with isolated nodes (mixed): the
@@ -490,6 +604,10 @@ fn run(
             eprintln!("aborting");
             on_abort.store(true, Ordering::SeqCst);
         } else {
+            // The recording gets its summary (what is queued is skipped).
+            if let Some(c) = &closer {
+                c.close_now(std::time::Duration::from_secs(2));
+            }
             eprintln!("aborted");
             std::process::exit(i32::from(radarflow_ipc::signals::interrupted_exit_code(
                 sig,
@@ -504,8 +622,32 @@ fn run(
     if let Some(pb) = PROGRESS.get() {
         pb.finish_and_clear();
     }
+    // Finished whatever the run's outcome (a failed node, Ctrl-C).
+    let recorded = recording.map(|r| r.finish());
+    let record_failed = match &recorded {
+        Some(Ok(summary)) if summary.dropped() > 0 => {
+            tracing::warn!("{summary}");
+            false
+        }
+        Some(Ok(summary)) => {
+            tracing::info!("{summary}");
+            false
+        }
+        Some(Err(e)) => {
+            eprintln!("error: recording: {}", error_chain(e));
+            true
+        }
+        None => false,
+    };
     match result {
-        Ok(report) => finish(&report, abort.load(Ordering::SeqCst)),
+        Ok(report) => {
+            let code = finish(&report, abort.load(Ordering::SeqCst));
+            if record_failed {
+                ExitCode::from(1)
+            } else {
+                code
+            }
+        }
         Err(RunError::Metrics {
             path,
             source,

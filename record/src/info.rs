@@ -110,6 +110,11 @@ pub fn info(path: &Path) -> Result<FileInfo, RecordError> {
             )?;
             Ok(out)
         }
+        Err(_) if !buf.ends_with(mcap::MAGIC) => {
+            let why = "it has no summary (the file does not end with MCAP's footer: its writer did not finish)";
+            scan(&buf, &mut out, why)?;
+            Ok(out)
+        }
         Err(e) => {
             scan(&buf, &mut out, &format!("its summary cannot be read ({e})"))?;
             Ok(out)

@@ -24,6 +24,7 @@ mod pipeline;
 mod plane_slam_pipeline;
 mod processes;
 mod radar_slam_pipeline;
+mod record;
 mod replay_coloradar;
 mod runner_embed;
 mod sim_pipeline;
