@@ -113,7 +113,7 @@ pub fn encode_message(message: &Message, out: &mut Vec<u8>) {
         out.extend_from_slice(&(name.len() as u16).to_le_bytes());
         out.extend_from_slice(name.as_bytes());
     }
-    while (out.len() - start) % 8 != 0 {
+    while !(out.len() - start).is_multiple_of(8) {
         out.push(0);
     }
     let d = (out.len() - start) as u64;

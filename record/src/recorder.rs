@@ -435,10 +435,10 @@ impl Recorder {
 
 impl Drop for Recorder {
     fn drop(&mut self) {
-        if self.writer.is_some() {
-            if let Err(e) = self.finish_inner() {
-                tracing::warn!("recording {}: {e}", self.path.display());
-            }
+        if self.writer.is_some()
+            && let Err(e) = self.finish_inner()
+        {
+            tracing::warn!("recording {}: {e}", self.path.display());
         }
     }
 }
