@@ -3,15 +3,16 @@
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use radarflow_core::PluginRegistry;
-use radarflow_core::executor::{self, StopSignal};
+use radarflow_core::executor::{self, SendTap, StopSignal, TapSet};
 use radarflow_core::graph::{self, Graph, ParamOverride};
+use radarflow_foxglove::{LiveTap, LiveView};
 use radarflow_ipc::child::ChildArgs;
 use radarflow_ipc::runner::{Mode, Plan, RunError, Runner};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::OnceLock;
 use std::sync::atomic::Ordering;
+use std::sync::{Arc, OnceLock};
 
 /// Run, check, draw and document radarflow dataflow graphs.
 #[derive(Parser, Debug)]
@@ -63,6 +64,12 @@ pub enum Command {
         /// record_ports`, else every output port of every node).
         #[arg(long, value_name = "NODE/PORT,...", value_delimiter = ',')]
         record_ports: Vec<String>,
+        /// Serve the run live to Foxglove over its WebSocket protocol
+        /// (threads mode only for now): depth images, points, poses and
+        /// planes, one topic per port. `--live` alone listens on
+        /// 127.0.0.1:8765; port 0 picks a free one.
+        #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        live: Option<String>,
     },
     /// Recordings: `record info FILE.mcap`.
     Record {
@@ -297,6 +304,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
             no_progress,
             record,
             record_ports,
+            live,
         } => run(
             &cli,
             graph,
@@ -307,6 +315,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
                 file: record.clone(),
                 ports: record_ports.clone(),
             },
+            live.as_deref(),
         ),
         Command::Record {
             command: RecordCommand::Info { file },
@@ -494,6 +503,43 @@ struct Record {
     ports: Vec<String>,
 }
 
+/// The live view of `--live HOST:PORT`, started; refused (exit 2) for a run
+/// that is not all in threads, or an address that cannot be served.
+fn live_view(g: &Graph, addr: &str) -> Result<Arc<LiveTap>, ExitCode> {
+    let mode = Plan::of(g).mode();
+    if mode != Mode::Threads {
+        let what = if mode == Mode::Processes {
+            "[runtime] mode = \"processes\""
+        } else {
+            "threads mode with `isolate = true` nodes (a mixed run)"
+        };
+        eprintln!(
+            "error: --live works in threads mode only for now; this graph runs in {what} (run it with mode = \"threads\" and no isolated node to watch it live)"
+        );
+        return Err(ExitCode::from(2));
+    }
+    let Some((host, port)) = addr
+        .rsplit_once(':')
+        .and_then(|(h, p)| Some((h, p.parse::<u16>().ok()?)))
+    else {
+        eprintln!("error: --live {addr:?}: expected HOST:PORT, e.g. 127.0.0.1:8765");
+        return Err(ExitCode::from(2));
+    };
+    match LiveView::start(host, port, radarflow_foxglove::live::DEFAULT_QUEUE, 256) {
+        Ok(view) => {
+            eprintln!(
+                "live view: ws://{host}:{} (in Foxglove: Open connection, Foxglove WebSocket)",
+                view.port()
+            );
+            Ok(Arc::new(LiveTap::new(g, view)))
+        }
+        Err(e) => {
+            eprintln!("error: {}", error_chain(&e));
+            Err(ExitCode::from(2))
+        }
+    }
+}
+
 /// An error and its sources, `: `-joined.
 fn error_chain(e: &dyn std::error::Error) -> String {
     let mut text = e.to_string();
@@ -550,6 +596,7 @@ fn run(
     metrics: Option<&Path>,
     no_progress: bool,
     record: Record,
+    live: Option<&str>,
 ) -> ExitCode {
     if let Err(code) = check_plugin_paths(cli) {
         return code;
@@ -583,8 +630,19 @@ fn run(
         Ok(None) => (None, None),
         Err(code) => return code,
     };
-    if let Some(r) = &recording {
-        runner = runner.send_tap(r.tap());
+    let live = match live.map(|addr| live_view(&g, addr)).transpose() {
+        Ok(l) => l,
+        Err(code) => return code,
+    };
+    let taps: Vec<Arc<dyn SendTap>> = recording
+        .iter()
+        .map(|r| r.tap())
+        .chain(live.iter().map(|l| l.clone() as Arc<dyn SendTap>))
+        .collect();
+    match taps.len() {
+        0 => {}
+        1 => runner = runner.send_tap(taps[0].clone()),
+        _ => runner = runner.send_tap(Arc::new(TapSet::new(taps))),
     }
     let stop = StopSignal::new();
     let on_signal = stop.clone();
@@ -621,6 +679,20 @@ fn run(
     let result = runner.run(&g, stop);
     if let Some(pb) = PROGRESS.get() {
         pb.finish_and_clear();
+    }
+    if let Some(l) = &live {
+        let s = l.live().finish();
+        tracing::info!(
+            offered = s.offered,
+            dropped = s.dropped,
+            published = s.published,
+            unwatched = s.unwatched,
+            "live view: {} of {} messages shown ({} dropped, {} with nobody watching)",
+            s.published,
+            s.offered,
+            s.dropped,
+            s.unwatched
+        );
     }
     // Finished whatever the run's outcome (a failed node, Ctrl-C).
     let recorded = recording.map(|r| r.finish());

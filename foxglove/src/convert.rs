@@ -35,8 +35,10 @@ pub const RADAR_DYNAMIC_RANGE_DB: f32 = 20.0;
 pub enum Converted {
     /// A depth image.
     Image(RawImage),
-    /// Points.
+    /// Points (a point cloud's, a radar volume's cells).
     Cloud(FoxCloud),
+    /// The valid pixels of a depth image as points, beside its image.
+    DepthPoints(FoxCloud),
     /// A pose in its parent frame.
     Pose(PoseInFrame),
     /// The same pose as a transform, for the 3D view's frame tree.
@@ -51,8 +53,11 @@ impl Converted {
     /// `<port>/points`, a pose's transform on `<port>/tf`.
     pub fn suffix(&self) -> &'static str {
         match self {
-            Converted::Image(_) | Converted::Pose(_) | Converted::Scene(_) => "",
-            Converted::Cloud(_) => "/points",
+            Converted::Image(_)
+            | Converted::Cloud(_)
+            | Converted::Pose(_)
+            | Converted::Scene(_) => "",
+            Converted::DepthPoints(_) => "/points",
             Converted::Transform(_) => "/tf",
         }
     }
@@ -96,7 +101,7 @@ impl Converted {
     pub fn encode(&self) -> Encoded {
         match self {
             Converted::Image(m) => encoded(m),
-            Converted::Cloud(m) => encoded(m),
+            Converted::Cloud(m) | Converted::DepthPoints(m) => encoded(m),
             Converted::Pose(m) => encoded(m),
             Converted::Transform(m) => encoded(m),
             Converted::Scene(m) => encoded(m),
@@ -136,7 +141,7 @@ pub fn convert(kind: &str, msg: &Message) -> Result<Vec<Converted>, MessageError
             let points: Vec<[f32; 4]> = d.points().map(|p| [p[0], p[1], p[2], 1.0]).collect();
             vec![
                 Converted::Image(image),
-                Converted::Cloud(cloud(stamp, frame, &points, &["x", "y", "z", "intensity"])),
+                Converted::DepthPoints(cloud(stamp, frame, &points, &["x", "y", "z", "intensity"])),
             ]
         }
         POINT_CLOUD => {
@@ -368,7 +373,7 @@ mod tests {
         assert_eq!(floats(&img.data), [2.0, 3.0, 0.0], "invalid pixels are 0");
         assert_eq!(img.frame_id, "cascade");
         assert_eq!(img.timestamp, Some(Timestamp::new(2, 500_000_000)));
-        let Converted::Cloud(c) = &out[1] else {
+        let Converted::DepthPoints(c) = &out[1] else {
             panic!("{out:?}")
         };
         assert_eq!(out[1].suffix(), "/points");

@@ -13,6 +13,8 @@
 
 pub mod convert;
 pub mod live;
+pub mod tap;
 
 pub use convert::{Converted, Encoded, convert};
 pub use live::{LiveError, LiveStats, LiveView};
+pub use tap::LiveTap;

@@ -16,8 +16,8 @@ use foxglove::messages::{FrameTransform, PointCloud, PoseInFrame, RawImage, Scen
 use foxglove::{Channel, Context, WebSocketServer, WebSocketServerHandle};
 use radarflow_core::message::Message;
 use std::collections::HashMap;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
 /// Why the live view could not start.
@@ -81,12 +81,21 @@ struct Item {
     msg: Message,
 }
 
+/// What the worker takes from the queue.
+enum Work {
+    Show(Item),
+    /// Publish nothing more: the run has ended.
+    Stop,
+}
+
 /// A running live view: see the [module docs](self).
 pub struct LiveView {
-    queue: Option<Sender<Item>>,
+    queue: Sender<Work>,
     counters: Arc<Counters>,
-    worker: Option<JoinHandle<()>>,
-    server: Option<WebSocketServerHandle>,
+    /// Taken by [`LiveView::finish`] (it may be called through a shared
+    /// reference, from whoever holds the view when the run ends).
+    worker: Mutex<Option<JoinHandle<()>>>,
+    server: Mutex<Option<WebSocketServerHandle>>,
     port: u16,
 }
 
@@ -124,10 +133,10 @@ impl LiveView {
             .map_err(LiveError::Thread)?;
         tracing::info!(port, "live view: connect Foxglove to ws://{host}:{port}");
         Ok(LiveView {
-            queue: Some(tx),
+            queue: tx,
             counters,
-            worker: Some(worker),
-            server: Some(server),
+            worker: Mutex::new(Some(worker)),
+            server: Mutex::new(Some(server)),
             port,
         })
     }
@@ -141,16 +150,12 @@ impl LiveView {
     /// it was dropped (the queue was full). Never blocks.
     pub fn offer(&self, topic: &str, kind: &str, msg: &Message) -> bool {
         self.counters.offered.fetch_add(1, Ordering::Relaxed);
-        let Some(q) = &self.queue else {
-            self.counters.dropped.fetch_add(1, Ordering::Relaxed);
-            return false;
-        };
-        let item = Item {
+        let item = Work::Show(Item {
             topic: topic.to_string(),
             kind: kind.to_string(),
             msg: msg.clone(),
-        };
-        match q.try_send(item) {
+        });
+        match self.queue.try_send(item) {
             Ok(()) => true,
             Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
                 self.counters.dropped.fetch_add(1, Ordering::Relaxed);
@@ -170,26 +175,27 @@ impl LiveView {
         }
     }
 
-    /// Publishes what is queued, stops the server and returns the counts.
-    pub fn stop(mut self) -> LiveStats {
-        self.shut_down();
-        self.stats()
-    }
-
-    fn shut_down(&mut self) {
-        self.queue = None;
-        if let Some(w) = self.worker.take() {
+    /// Publishes what is queued, stops the server and returns the counts;
+    /// later offers are dropped (and counted). Calling it again only returns
+    /// the counts.
+    pub fn finish(&self) -> LiveStats {
+        let worker = self.worker.lock().unwrap_or_else(|e| e.into_inner()).take();
+        if let Some(w) = worker {
+            // The worker is running, so the queue has room soon.
+            let _ = self.queue.send(Work::Stop);
             let _ = w.join();
         }
-        if let Some(s) = self.server.take() {
+        let server = self.server.lock().unwrap_or_else(|e| e.into_inner()).take();
+        if let Some(s) = server {
             s.stop().wait_blocking();
         }
+        self.stats()
     }
 }
 
 impl Drop for LiveView {
     fn drop(&mut self) {
-        self.shut_down();
+        self.finish();
     }
 }
 
@@ -217,7 +223,9 @@ impl TopicChannels {
         let name = format!("{topic}{}", c.suffix());
         match c {
             Converted::Image(m) => chan(&mut self.image, ctx, name).log_with_time(&m, stamp_ns),
-            Converted::Cloud(m) => chan(&mut self.cloud, ctx, name).log_with_time(&m, stamp_ns),
+            Converted::Cloud(m) | Converted::DepthPoints(m) => {
+                chan(&mut self.cloud, ctx, name).log_with_time(&m, stamp_ns)
+            }
             Converted::Pose(m) => chan(&mut self.pose, ctx, name).log_with_time(&m, stamp_ns),
             Converted::Transform(m) => {
                 chan(&mut self.transform, ctx, name).log_with_time(&m, stamp_ns)
@@ -235,9 +243,14 @@ fn chan<'a, T: foxglove::Encode>(
     slot.get_or_insert_with(|| ctx.channel_builder(topic).build::<T>())
 }
 
-fn work(ctx: Arc<Context>, rx: Receiver<Item>, counters: Arc<Counters>) {
+fn work(ctx: Arc<Context>, rx: Receiver<Work>, counters: Arc<Counters>) {
     let mut topics: HashMap<String, TopicChannels> = HashMap::new();
-    for item in rx {
+    for work in rx {
+        let Work::Show(item) = work else {
+            // Offers after the stop find no worker: their queue slots fill
+            // and they count as dropped.
+            break;
+        };
         let known = topics.contains_key(&item.topic);
         let channels = topics.entry(item.topic.clone()).or_default();
         // A topic seen before is converted only while someone watches it; the
@@ -278,7 +291,7 @@ mod tests {
             .filter(|_| live.offer("/pose", POSE, &m))
             .count();
         assert!(start.elapsed() < std::time::Duration::from_secs(2));
-        let s = live.stop();
+        let s = live.finish();
         assert_eq!(s.offered, 10_000);
         assert_eq!(s.dropped as usize, 10_000 - accepted);
         assert!(s.dropped > 0, "a one-message queue overflows: {s:?}");

@@ -18,6 +18,7 @@ mod cli;
 mod doppler_velocity;
 mod learned_depth;
 mod library_plugin;
+mod live;
 mod mixed;
 mod occupancy_pipeline;
 mod pipeline;

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """A Foxglove WebSocket client for radarflow's live view tests.
 
-Connects to URL (protocol foxglove.websocket.v1), subscribes to every
+Connects to URL (protocol foxglove.sdk.v1, formerly foxglove.websocket.v1), subscribes to every
 advertised channel, and counts the messages each channel delivers for
 SECONDS (or until every channel in --want has at least --min messages).
 With --slow S it sleeps S seconds after each message, as a slow viewer does.
@@ -27,7 +27,7 @@ async def run(args):
     want = [t for t in (args.want or "").split(",") if t]
     deadline = time.monotonic() + args.seconds
     async with websockets.connect(
-        args.url, subprotocols=["foxglove.websocket.v1"], max_size=None
+        args.url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], max_size=None
     ) as ws:
         next_id = 1
         while time.monotonic() < deadline:
@@ -35,6 +35,8 @@ async def run(args):
                 raw = await asyncio.wait_for(ws.recv(), timeout=0.5)
             except asyncio.TimeoutError:
                 continue
+            except websockets.exceptions.ConnectionClosed:
+                break  # the run ended
             if isinstance(raw, str):
                 msg = json.loads(raw)
                 if msg.get("op") == "advertise":

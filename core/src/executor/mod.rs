@@ -27,7 +27,7 @@ pub use metrics::{
     TapChannelMetrics,
 };
 pub use stop_signal::{CurrentRunGuard, StopSignal, run_has_failed};
-pub use tap::{RunOptions, SendTap};
+pub use tap::{RunOptions, SendTap, TapSet};
 pub use watchdog::HungNode;
 
 use crate::graph::{Graph, RuntimeMode};

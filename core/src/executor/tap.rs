@@ -54,3 +54,51 @@ pub(crate) struct PortTap {
     pub(crate) tap: Arc<dyn SendTap>,
     pub(crate) channel: usize,
 }
+
+/// Several taps on one run (a recorder and a live view, say): each is asked
+/// for each port, and a port any of them takes is delivered to those that
+/// took it.
+pub struct TapSet {
+    taps: Vec<Arc<dyn SendTap>>,
+    /// Per channel of the set: (tap, that tap's channel) for each tap that
+    /// took the port. Written while the run starts, read on every send.
+    routes: std::sync::RwLock<Vec<Vec<(usize, usize)>>>,
+}
+
+impl TapSet {
+    /// A tap made of `taps`.
+    pub fn new(taps: Vec<Arc<dyn SendTap>>) -> TapSet {
+        TapSet {
+            taps,
+            routes: std::sync::RwLock::new(Vec::new()),
+        }
+    }
+}
+
+impl SendTap for TapSet {
+    fn channel(&self, node: &str, port: &str) -> Option<usize> {
+        let takers: Vec<(usize, usize)> = self
+            .taps
+            .iter()
+            .enumerate()
+            .filter_map(|(i, t)| t.channel(node, port).map(|c| (i, c)))
+            .collect();
+        if takers.is_empty() {
+            return None;
+        }
+        let mut routes = self.routes.write().unwrap_or_else(|e| e.into_inner());
+        routes.push(takers);
+        Some(routes.len() - 1)
+    }
+
+    fn on_send(&self, channel: usize, message: &Message) {
+        let routes = self.routes.read().unwrap_or_else(|e| e.into_inner());
+        for &(tap, c) in routes.get(channel).into_iter().flatten() {
+            self.taps[tap].on_send(c, message);
+        }
+    }
+
+    fn report(&self) -> Vec<TapChannelMetrics> {
+        self.taps.iter().flat_map(|t| t.report()).collect()
+    }
+}

@@ -1130,3 +1130,63 @@ fn a_send_tap_sees_the_ports_it_takes_without_a_copy() {
     let json = serde_json::to_value(&report).unwrap();
     assert_eq!(json["recording"][0]["topic"], "dbl/out");
 }
+
+/// Takes every port of node `node`, counting what it sees per port.
+struct NodeTap {
+    node: &'static str,
+    ports: Mutex<Vec<String>>,
+    seen: Mutex<Vec<usize>>,
+}
+
+impl SendTap for NodeTap {
+    fn channel(&self, node: &str, port: &str) -> Option<usize> {
+        (node == self.node).then(|| {
+            let mut p = self.ports.lock().unwrap();
+            p.push(port.to_string());
+            p.len() - 1
+        })
+    }
+    fn on_send(&self, channel: usize, _: &Message) {
+        self.seen.lock().unwrap().push(channel);
+    }
+}
+
+#[test]
+fn a_tap_set_delivers_each_port_to_the_taps_that_took_it() {
+    let mut b = Builder::new();
+    b.add::<Counter>("src", &[("frames", ParamValue::Int(4))], &[]);
+    b.add::<Doubler>("dbl", &[], &[("in", "src", "out", Q)]);
+    b.add::<Collect>(
+        "sink",
+        &[("key", ParamValue::String("tapset".into()))],
+        &[("a", "dbl", "out", Q)],
+    );
+    let keep = Arc::new(KeepTap::default());
+    let src = Arc::new(NodeTap {
+        node: "src",
+        ports: Mutex::default(),
+        seen: Mutex::default(),
+    });
+    let set = Arc::new(crate::executor::TapSet::new(vec![
+        keep.clone(),
+        src.clone(),
+    ]));
+    let options = RunOptions { tap: Some(set) };
+    let report = start_with_options(&b.graph(), StopSignal::new(), options)
+        .unwrap()
+        .wait();
+    assert!(report.succeeded(), "{report}");
+    assert_eq!(
+        keep.seen.lock().unwrap().len(),
+        4,
+        "dbl/out to the first tap"
+    );
+    assert!(keep.seen.lock().unwrap().iter().all(|(c, _)| *c == 7));
+    assert_eq!(*src.ports.lock().unwrap(), ["out"]);
+    assert_eq!(
+        *src.seen.lock().unwrap(),
+        [0, 0, 0, 0],
+        "src/out to the second"
+    );
+    assert_eq!(report.recording.len(), 1, "the reports of both taps");
+}
