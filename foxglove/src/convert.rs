@@ -96,6 +96,46 @@ fn encoded<T: foxglove::Encode>(m: &T) -> Encoded {
     }
 }
 
+/// A Foxglove channel a kind's messages go to: the sub-topic beside the
+/// port's topic and the schema, for a writer that declares its channels
+/// before the first message (an MCAP recorder).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChannelSpec {
+    /// Appended to the port's topic (see [`Converted::suffix`]).
+    pub suffix: &'static str,
+    /// The schema and encodings (`data` is empty).
+    pub wire: Encoded,
+}
+
+fn spec<T: foxglove::Encode>(suffix: &'static str) -> ChannelSpec {
+    let schema = T::get_schema();
+    ChannelSpec {
+        suffix,
+        wire: Encoded {
+            schema_name: schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+            schema_encoding: schema
+                .as_ref()
+                .map(|s| s.encoding.clone())
+                .unwrap_or_default(),
+            schema: schema.map(|s| s.data.into_owned()).unwrap_or_default(),
+            message_encoding: T::get_message_encoding(),
+            data: Vec::new(),
+        },
+    }
+}
+
+/// The Foxglove channels [`convert`] fills for messages of `kind`, in the
+/// order it returns them; empty for a kind it does not convert.
+pub fn channels_of(kind: &str) -> Vec<ChannelSpec> {
+    match kind {
+        DEPTH_IMAGE => vec![spec::<RawImage>(""), spec::<FoxCloud>("/points")],
+        POINT_CLOUD | RADAR_VOLUME => vec![spec::<FoxCloud>("")],
+        POSE => vec![spec::<PoseInFrame>(""), spec::<FrameTransform>("/tf")],
+        PLANE_SET => vec![spec::<SceneUpdate>("")],
+        _ => Vec::new(),
+    }
+}
+
 impl Converted {
     /// The message in its wire form with its schema.
     pub fn encode(&self) -> Encoded {
@@ -437,6 +477,10 @@ mod tests {
             inliers: 9,
             quality: radarflow_kinds::VelocityQuality::Good,
         };
+        let specs = channels_of(PLANE_SET);
+        assert_eq!(specs.len(), out.len());
+        assert_eq!(specs[0].wire.schema_name, "foxglove.SceneUpdate");
+        assert_eq!(channels_of(DEPTH_IMAGE)[1].suffix, "/points");
         let e = out[0].encode();
         assert_eq!(
             (e.schema_name.as_str(), e.schema_encoding.as_str()),

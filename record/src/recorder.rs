@@ -33,6 +33,10 @@ pub struct RecordOptions {
     /// Messages the queue to the writer thread holds; past that, messages
     /// are dropped (and counted). At least 1.
     pub queue_depth: usize,
+    /// Also write, for every recorded port of a kind with a Foxglove schema,
+    /// the Foxglove channels the live view shows (`/node/port`, ...), so the
+    /// file opens in Foxglove; converted on the writer thread.
+    pub foxglove: bool,
 }
 
 impl Default for RecordOptions {
@@ -40,6 +44,7 @@ impl Default for RecordOptions {
         RecordOptions {
             ports: Vec::new(),
             queue_depth: DEFAULT_QUEUE_DEPTH,
+            foxglove: true,
         }
     }
 }
@@ -294,6 +299,8 @@ impl Recorder {
             .map_err(mcap_err)?;
         let mut channels = Vec::new();
         let mut index = BTreeMap::new();
+        // Per recorded channel: its kind and its Foxglove channels (suffix, id).
+        let mut foxglove = Vec::new();
         for &i in &wanted {
             let (node, plugin, port, schema) = &all[i];
             let schema_id = writer
@@ -313,6 +320,23 @@ impl Recorder {
             let mcap_id = writer
                 .add_channel(schema_id, &topic, MESSAGE_ENCODING, &metadata)
                 .map_err(mcap_err)?;
+            let mut fox = Vec::new();
+            if options.foxglove
+                && let Some(kind) = schema.kind.as_deref()
+            {
+                for spec in radarflow_foxglove::channels_of(kind) {
+                    let w = &spec.wire;
+                    let sid = writer
+                        .add_schema(&w.schema_name, &w.schema_encoding, &w.schema)
+                        .map_err(mcap_err)?;
+                    let fox_topic = format!("/{topic}{}", spec.suffix);
+                    let id = writer
+                        .add_channel(sid, &fox_topic, &w.message_encoding, &metadata)
+                        .map_err(mcap_err)?;
+                    fox.push((spec.suffix, id));
+                }
+            }
+            foxglove.push((schema.kind.clone().unwrap_or_default(), fox));
             index.insert(topic.clone(), channels.len());
             channels.push(Channel {
                 topic,
@@ -351,6 +375,7 @@ impl Recorder {
             writer,
             rx,
             ids,
+            foxglove,
             abort: abort.clone(),
             done: done.clone(),
             path: path.to_path_buf(),
@@ -443,16 +468,53 @@ impl Drop for Recorder {
     }
 }
 
+/// A recorded channel's kind and its Foxglove channels (suffix, MCAP id).
+type FoxgloveChannels = (String, Vec<(&'static str, u16)>);
+
 struct WriterJob {
     writer: mcap::Writer<BufWriter<File>>,
     rx: Receiver<Item>,
     ids: Vec<u16>,
+    foxglove: Vec<FoxgloveChannels>,
     abort: Arc<AtomicBool>,
     done: Arc<AtomicBool>,
     path: PathBuf,
 }
 
 impl WriterJob {
+    /// The Foxglove messages of `message` (recorded on `channel`), on their
+    /// channels, with the raw record's times.
+    fn write_foxglove(
+        &mut self,
+        channel: usize,
+        message: &Message,
+        raw: &mcap::records::MessageHeader,
+    ) -> Result<(), mcap::McapError> {
+        let (kind, fox) = &self.foxglove[channel];
+        if fox.is_empty() {
+            return Ok(());
+        }
+        let converted = match radarflow_foxglove::convert(kind, message) {
+            Ok(c) => c,
+            Err(e) => {
+                tracing::warn!("recording: no Foxglove view of a {kind} message: {e}");
+                return Ok(());
+            }
+        };
+        for c in converted {
+            let Some(&(_, id)) = fox.iter().find(|(s, _)| *s == c.suffix()) else {
+                continue;
+            };
+            let header = mcap::records::MessageHeader {
+                channel_id: id,
+                ..*raw
+            };
+            self.writer
+                .write_to_known_channel(&header, &c.encode().data)?;
+        }
+        Ok(())
+    }
+
     fn run(mut self) -> WriterResult {
         let r = self.write_all();
         self.done.store(true, Ordering::Release);
@@ -483,11 +545,14 @@ impl WriterJob {
                 log_time: message.header().stamp_ns,
                 publish_time: publish_ns,
             };
-            drop(message);
             match self.writer.write_to_known_channel(&header, &scratch) {
                 Ok(()) => written[channel] += 1,
                 Err(e) => failure = Some(e),
             }
+            if let Err(e) = self.write_foxglove(channel, &message, &header) {
+                failure = Some(e);
+            }
+            drop(message);
         }
         let path = self.path.clone();
         let mcap_err = |source| RecordError::Mcap { path, source };

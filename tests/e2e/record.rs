@@ -57,7 +57,25 @@ fn expected(graph: &Path, text: &str, counts: &serde_json::Value, only: &[&str])
             );
         }
     }
-    serde_json::json!({ "graph": g.name, "channels": channels }).to_string()
+    // The Foxglove channels beside them, by the kinds' table in the README.
+    let mut foxglove = serde_json::Map::new();
+    for (topic, c) in &channels {
+        let kind = c["schema_name"].as_str().unwrap().trim_start_matches("radarflow.");
+        let views: &[(&str, &str)] = match kind {
+            "depth-image" => &[("", "foxglove.RawImage"), ("/points", "foxglove.PointCloud")],
+            "point-cloud" | "radar-volume" => &[("", "foxglove.PointCloud")],
+            "pose" => &[("", "foxglove.PoseInFrame"), ("/tf", "foxglove.FrameTransform")],
+            "plane-set" => &[("", "foxglove.SceneUpdate")],
+            _ => &[],
+        };
+        for (suffix, schema) in views {
+            foxglove.insert(
+                format!("/{topic}{suffix}"),
+                serde_json::json!({ "count": c["count"], "schema_name": schema }),
+            );
+        }
+    }
+    serde_json::json!({ "graph": g.name, "channels": channels, "foxglove": foxglove }).to_string()
 }
 
 /// Runs the official Python reader on `file`; `import mcap` failing fails
@@ -130,11 +148,14 @@ fn a_recorded_sim_run_reads_back_with_our_reader_and_python_mcap() {
     assert!(o.status.success(), "{err}");
     assert!(out.contains("status: complete"), "{out}");
     assert!(out.contains("compression: zstd"), "{out}");
+    // The raw channels, and the Foxglove views of radar, LiDAR and pose
+    // (the pose's twice: PoseInFrame and FrameTransform).
+    let fox = 4;
     assert!(
         out.contains(&format!(
             "messages: {} on {} channels",
-            3 * counts.len(),
-            counts.len()
+            3 * (counts.len() + fox),
+            counts.len() + fox
         )),
         "{out}"
     );
