@@ -201,6 +201,14 @@ pub enum RecordCommand {
         /// The MCAP file.
         file: PathBuf,
     },
+    /// Writes a well-formed copy (summary, index) of what a damaged
+    /// recording holds up to its last complete chunk.
+    Recover {
+        /// The damaged recording (memory-mapped, not changed).
+        input: PathBuf,
+        /// The file to write.
+        output: PathBuf,
+    },
 }
 
 /// The progress bar, when one is shown, so log lines can be printed above it.
@@ -322,6 +330,18 @@ pub fn main_with(cli: Cli) -> ExitCode {
         } => match radarflow_record::info(file) {
             Ok(i) => {
                 print!("{i}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {}", error_chain(&e));
+                ExitCode::from(1)
+            }
+        },
+        Command::Record {
+            command: RecordCommand::Recover { input, output },
+        } => match radarflow_record::recover(input, output) {
+            Ok(r) => {
+                println!("recovered {r}");
                 ExitCode::SUCCESS
             }
             Err(e) => {

@@ -15,11 +15,13 @@
 pub mod format;
 pub mod info;
 pub mod recorder;
+pub mod recover;
 
 pub use info::{FileInfo, info};
 pub use recorder::{
     ChannelSummary, DEFAULT_QUEUE_DEPTH, RecordCloser, RecordOptions, RecordSummary, Recorder,
 };
+pub use recover::{Recovered, recover};
 
 use radarflow_core::graph::{Graph, RuntimeMode};
 use std::fmt;

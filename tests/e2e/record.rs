@@ -60,11 +60,20 @@ fn expected(graph: &Path, text: &str, counts: &serde_json::Value, only: &[&str])
     // The Foxglove channels beside them, by the kinds' table in the README.
     let mut foxglove = serde_json::Map::new();
     for (topic, c) in &channels {
-        let kind = c["schema_name"].as_str().unwrap().trim_start_matches("radarflow.");
+        let kind = c["schema_name"]
+            .as_str()
+            .unwrap()
+            .trim_start_matches("radarflow.");
         let views: &[(&str, &str)] = match kind {
-            "depth-image" => &[("", "foxglove.RawImage"), ("/points", "foxglove.PointCloud")],
+            "depth-image" => &[
+                ("", "foxglove.RawImage"),
+                ("/points", "foxglove.PointCloud"),
+            ],
             "point-cloud" | "radar-volume" => &[("", "foxglove.PointCloud")],
-            "pose" => &[("", "foxglove.PoseInFrame"), ("/tf", "foxglove.FrameTransform")],
+            "pose" => &[
+                ("", "foxglove.PoseInFrame"),
+                ("/tf", "foxglove.FrameTransform"),
+            ],
             "plane-set" => &[("", "foxglove.SceneUpdate")],
             _ => &[],
         };
@@ -321,4 +330,96 @@ params = { output = "stats.jsonl" }
     );
     assert!(!file.exists(), "nothing recorded, no file left");
     assert!(!dir.path().join("stats.jsonl").exists(), "nothing ran");
+}
+
+/// A run killed with SIGKILL while it records leaves a file without its
+/// summary; `record info` reads it up to its last complete chunk, and
+/// `record recover` writes a well-formed file from it, which the official
+/// Python reader opens with a summary and reads message by message.
+#[test]
+fn a_recording_cut_by_kill_9_is_read_and_recovered() {
+    let _h = heavy();
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("sim.toml");
+    // Endless at 20 Hz: killed mid-run, about 4 MiB of radar a frame.
+    let text_ = SIM.replace("frames = 3 }", "frames = 100000 }\nrate_hz = 20");
+    std::fs::write(&graph, text_).unwrap();
+    let file = dir.path().join("run.mcap");
+    let mut child = radarflow()
+        .arg("run")
+        .arg(&graph)
+        .args(["--no-progress", "--record"])
+        .arg(&file)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait for a few chunks' worth of data, then kill it hard.
+    let t0 = std::time::Instant::now();
+    while std::fs::metadata(&file).map_or(0, |m| m.len()) < 12 << 20
+        && t0.elapsed() < std::time::Duration::from_secs(90)
+    {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+
+    let o = radarflow()
+        .args(["record", "info"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains("CUT SHORT"), "{out}");
+
+    let fixed = dir.path().join("fixed.mcap");
+    let o = radarflow()
+        .args(["record", "recover"])
+        .arg(&file)
+        .arg(&fixed)
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        out.starts_with("recovered ") && out.contains("the input stops"),
+        "{out}"
+    );
+    let o = radarflow()
+        .args(["record", "info"])
+        .arg(&fixed)
+        .output()
+        .unwrap();
+    let (info, _) = text(&o);
+    assert!(info.contains("status: complete"), "{info}");
+    let script = r#"
+import sys
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as f:
+    r = make_reader(f)
+    s = r.get_summary()
+    assert s is not None and s.statistics.message_count > 0, s
+    n = sum(1 for _ in r.iter_messages())
+    assert n == s.statistics.message_count, (n, s.statistics.message_count)
+    topics = sorted({c.topic for c in s.channels.values()})
+    print(n, " ".join(topics))
+"#;
+    let o = Command::new("python3")
+        .args(["-c", script])
+        .arg(&fixed)
+        .output()
+        .unwrap();
+    let (py, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let n: u64 = py.split_whitespace().next().unwrap().parse().unwrap();
+    assert!(n >= 4, "a few frames survive: {py}");
+    assert!(py.contains("sim/radar") && py.contains("/sim/pose"), "{py}");
+    // The same messages as `record info` counted on the cut file.
+    let cut_messages = out
+        .split_whitespace()
+        .nth(2)
+        .and_then(|x| x.parse::<u64>().ok())
+        .unwrap();
+    assert_eq!(cut_messages, n, "{out}");
 }
