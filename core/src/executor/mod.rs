@@ -26,7 +26,7 @@ pub use metrics::{
     EdgeMetrics, LatencySummary, NodeFailure, NodeMetrics, NodeOutcome, RunReport,
     TapChannelMetrics,
 };
-pub use stop_signal::{CurrentRunGuard, StopSignal, run_has_failed};
+pub use stop_signal::{CurrentRunGuard, StopSignal, run_has_failed, run_stop_requested};
 pub use tap::{RunOptions, SendTap, TapSet};
 pub use watchdog::HungNode;
 

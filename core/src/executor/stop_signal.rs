@@ -118,6 +118,16 @@ pub fn run_has_failed() -> bool {
     CURRENT_RUN.with(|c| c.borrow().as_ref().is_some_and(StopSignal::has_failed))
 }
 
+/// Whether the calling node's run has been asked to stop (Ctrl-C, a failed
+/// node), asked from a plugin's `process` that waits on its own: a source
+/// that paces itself (a replay at recorded speed) sleeps in short slices and
+/// asks this between them, so a stop is not held up by its wait. False
+/// outside a node's thread, and in a plugin loaded from a shared library
+/// (as [`run_has_failed`]).
+pub fn run_stop_requested() -> bool {
+    CURRENT_RUN.with(|c| c.borrow().as_ref().is_some_and(StopSignal::is_requested))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -153,7 +163,11 @@ mod tests {
         assert!(b.has_failed(), "the other process's signal sees the marker");
         assert!(!b.is_requested());
         assert!(!run_has_failed(), "no run on this thread");
+        assert!(!run_stop_requested(), "no run on this thread");
         let _g = CurrentRunGuard::new(&b);
         assert!(run_has_failed());
+        assert!(!run_stop_requested(), "b was not asked to stop");
+        b.request();
+        assert!(run_stop_requested());
     }
 }
