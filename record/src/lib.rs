@@ -5,7 +5,9 @@
 //! `radarflow.message.v1` encoding of [`format`]), never stalling the graph:
 //! when its queue is full a message is dropped and counted. [`info`] reads a
 //! file back, a complete one from its summary, one cut short (a killed run)
-//! up to its last complete chunk.
+//! up to its last complete chunk. [`replay`] reads a finished recording back
+//! and [`replay_node`] replays nodes of a graph from it (`radarflow
+//! replay`), the rest of the graph running live.
 //!
 //! The file format itself (records, chunks, zstd, summary, index) is the
 //! `mcap` crate's; this crate adds only the message and schema encodings.
@@ -15,11 +17,15 @@
 pub mod format;
 pub mod info;
 pub mod recorder;
+pub mod replay;
+pub mod replay_node;
 
 pub use info::{FileInfo, info};
 pub use recorder::{
     ChannelSummary, DEFAULT_QUEUE_DEPTH, RecordCloser, RecordOptions, RecordSummary, Recorder,
 };
+pub use replay::{Recording, ReplayError};
+pub use replay_node::{Pacing, ReplaceError, replace_nodes};
 
 use radarflow_core::graph::{Graph, RuntimeMode};
 use std::fmt;
