@@ -71,6 +71,36 @@ pub enum Command {
         #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
         live: Option<String>,
     },
+    /// Run a graph with some of its nodes replaced by a recording: the
+    /// replaced nodes (default: every source) emit what the file recorded
+    /// on their output ports, frame by frame, and the rest runs live.
+    Replay {
+        /// The recording (`radarflow run GRAPH --record FILE.mcap`).
+        file: PathBuf,
+        /// The graph file.
+        graph: PathBuf,
+        /// The nodes to replace, `node,...` (default: every node without
+        /// inputs). Every output port of each must be in the file, with the
+        /// schema this graph resolves for it.
+        #[arg(long, value_name = "NODE,...", value_delimiter = ',')]
+        replace: Vec<String>,
+        /// Emit frames at this factor of the recorded pace (default 1: the
+        /// recorded stamps in real time).
+        #[arg(long, value_name = "X", conflicts_with = "fast")]
+        speed: Option<f64>,
+        /// Emit frames as fast as the graph takes them.
+        #[arg(long)]
+        fast: bool,
+        /// Override a node parameter, as for `run`.
+        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+        set: Vec<String>,
+        /// Write the run's metrics as JSON, as for `run`.
+        #[arg(long, value_name = "FILE")]
+        metrics: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        no_progress: bool,
+    },
     /// Recordings: `record info FILE.mcap`.
     Record {
         /// What to do with a recording.
@@ -316,7 +346,48 @@ pub fn main_with(cli: Cli) -> ExitCode {
                 ports: record_ports.clone(),
             },
             live.as_deref(),
+            None,
         ),
+        Command::Replay {
+            file,
+            graph,
+            replace,
+            speed,
+            fast,
+            set,
+            metrics,
+            no_progress,
+        } => {
+            let pacing = match (fast, speed) {
+                (true, _) => radarflow_record::Pacing::Fast,
+                (false, None) => radarflow_record::Pacing::Recorded { speed: 1.0 },
+                (false, Some(x)) if x.is_finite() && *x > 0.0 => {
+                    radarflow_record::Pacing::Recorded { speed: *x }
+                }
+                (false, Some(x)) => {
+                    eprintln!("error: --speed {x}: must be a number above 0 (or use --fast)");
+                    return ExitCode::from(2);
+                }
+            };
+            let replay = Replay {
+                file: file.clone(),
+                replace: replace.clone(),
+                pacing,
+            };
+            run(
+                &cli,
+                graph,
+                set,
+                metrics.as_deref(),
+                *no_progress,
+                Record {
+                    file: None,
+                    ports: Vec::new(),
+                },
+                None,
+                Some(&replay),
+            )
+        }
         Command::Record {
             command: RecordCommand::Info { file },
         } => match radarflow_record::info(file) {
@@ -589,6 +660,50 @@ fn recorder(
     }
 }
 
+/// `radarflow replay`'s arguments: the file, the nodes to replace, pacing.
+struct Replay {
+    file: PathBuf,
+    replace: Vec<String>,
+    pacing: radarflow_record::Pacing,
+}
+
+/// The graph of `radarflow replay`: `g` with the nodes of `replay` replaced
+/// by the recording. Refused (exit 2, before anything runs) for a graph not
+/// run in threads mode, a file that is not a finished radarflow recording,
+/// a port missing from it or recorded with another schema, and a graph
+/// that would record over the file it replays.
+fn replayed(mut g: Graph, replay: &Replay) -> Result<Graph, ExitCode> {
+    let refuse = |e: &dyn std::error::Error| {
+        eprintln!("error: {}", error_chain(e));
+        ExitCode::from(2)
+    };
+    if let Some(mode) = radarflow_record::unsupported_mode(&g) {
+        eprintln!("error: replay works in threads mode only for now; this graph runs in {mode}");
+        return Err(ExitCode::from(2));
+    }
+    if let Some(target) = &g.runtime.record
+        && let (Ok(a), Ok(b)) = (target.canonicalize(), replay.file.canonicalize())
+        && a == b
+    {
+        eprintln!(
+            "error: the graph's [runtime] record = {} is the file being replayed: it would be overwritten",
+            target.display()
+        );
+        return Err(ExitCode::from(2));
+    }
+    let recording = radarflow_record::Recording::open(&replay.file).map_err(|e| refuse(&e))?;
+    let recording = Arc::new(recording);
+    let ids = radarflow_record::replace_nodes(&mut g, &recording, &replay.replace, replay.pacing)
+        .map_err(|e| refuse(&e))?;
+    tracing::info!(
+        "replaying {} from {}",
+        ids.join(", "),
+        replay.file.display()
+    );
+    Ok(g)
+}
+
+#[allow(clippy::too_many_arguments)]
 fn run(
     cli: &Cli,
     path: &Path,
@@ -597,6 +712,7 @@ fn run(
     no_progress: bool,
     record: Record,
     live: Option<&str>,
+    replay: Option<&Replay>,
 ) -> ExitCode {
     if let Err(code) = check_plugin_paths(cli) {
         return code;
@@ -625,6 +741,13 @@ fn run(
         }
     };
     init_logging(cli.log.as_deref(), &g.runtime.log_level);
+    let g = match replay {
+        None => g,
+        Some(r) => match replayed(g, r) {
+            Ok(g) => g,
+            Err(code) => return code,
+        },
+    };
     let (recording, closer) = match recorder(&g, &record) {
         Ok(Some((r, c))) => (Some(r), Some(c)),
         Ok(None) => (None, None),
