@@ -98,7 +98,7 @@ impl fmt::Display for ReplaceError {
                 f.write_str("the graph has no source (node without inputs) to replay; name the nodes with --replace")
             }
             ReplaceError::Port { node, port, .. } => {
-                write!(f, "cannot replay output `{node}/{port}`")
+                write!(f, "replaying node `{node}` (its output `{port}`)")
             }
         }
     }

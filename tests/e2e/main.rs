@@ -26,6 +26,7 @@ mod plane_slam_pipeline;
 mod processes;
 mod radar_slam_pipeline;
 mod record;
+mod replay;
 mod replay_coloradar;
 mod runner_embed;
 mod sim_pipeline;
