@@ -79,6 +79,19 @@ dd if=/dev/zero of="$WORK/dd.bin" bs=1M count=$((bytes / 1048576 + 1)) conv=fdat
 dd_out=$(python3 -c "import sys; print(float(sys.argv[2]) - float(sys.argv[1]))" "$dd_start" "$(date +%s.%N)")
 rm -f "$WORK/dd.bin"
 
+# Reading back: the same 150 frames of radar (and LiDAR, pose, IMU) from
+# the heatmap folder (the coloradar reader, as fast as it goes) and from the
+# `record` run's file (`radarflow replay --fast`, the reader replaced).
+sed -e 's#rate = "fast", frames = 0 }#elevation_bins = [8, 24], rate = "fast", frames = 0 }#' \
+    "$WORK/graphs/radar_only.toml" > "$WORK/graphs/read.toml"
+echo "read the folder, then replay the recording, as fast as possible ..." >&2
+start=$(date +%s.%N)
+"$BIN" run "$WORK/graphs/read.toml" --no-progress >"$WORK/log_read_folder.txt" 2>&1
+echo "$start $(date +%s.%N)" > "$WORK/read_folder_times"
+start=$(date +%s.%N)
+"$BIN" replay "$WORK/all.mcap" "$WORK/graphs/read.toml" --replace radar --fast --no-progress >"$WORK/log_read_mcap.txt" 2>&1
+echo "$start $(date +%s.%N)" > "$WORK/read_mcap_times"
+
 python3 - "$WORK" "$dd_out" <<'PY'
 import json, os, sys
 work, dd_s = sys.argv[1], float(sys.argv[2].strip().splitlines()[-1])
@@ -106,4 +119,8 @@ f = json.load(open(f"{work}/metrics_fast.json"))
 tdrop = sum(t["dropped"] for t in f.get("recording", []))
 print(f"radar only, as fast as possible: {size / 1e6:.0f} MB in {e - s:.1f} s = {size / 1e6 / (e - s):.0f} MB/s "
       f"(recorder dropped {tdrop}); dd of the same size with fdatasync: {size / 1e6 / dd_s:.0f} MB/s")
+for name, what in (("read_folder", "heatmap folder (coloradar, fast)"), ("read_mcap", "recording (replay --fast)")):
+    s, e = map(float, open(f"{work}/{name}_times").read().split())
+    print(f"{what}: 150 frames in {e - s:.1f} s = {150 / (e - s):.0f} frames/s, "
+          f"{30.0 / (e - s):.0f}x the recorded 5 Hz (whole process, start-up included)")
 PY
