@@ -231,6 +231,17 @@ pub enum RecordCommand {
         /// The MCAP file.
         file: PathBuf,
     },
+    /// A top-down PNG of a recording: the trajectory of its first pose
+    /// channel over the points of its first point-cloud channel.
+    Picture {
+        /// The recording.
+        file: PathBuf,
+        /// The PNG to write.
+        output: PathBuf,
+        /// About this many pixels across.
+        #[arg(long, default_value_t = 900)]
+        size: usize,
+    },
     /// Writes a well-formed copy (summary, index) of what a damaged
     /// recording holds up to its last complete chunk.
     Recover {
@@ -401,6 +412,30 @@ pub fn main_with(cli: Cli) -> ExitCode {
         } => match radarflow_record::info(file) {
             Ok(i) => {
                 print!("{i}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {}", error_chain(&e));
+                ExitCode::from(1)
+            }
+        },
+        Command::Record {
+            command: RecordCommand::Picture { file, output, size },
+        } => match radarflow_record::picture(file, output, *size) {
+            Ok(d) => {
+                println!(
+                    "{}: {} poses of {} over {} points of {}{}",
+                    output.display(),
+                    d.poses,
+                    d.poses_topic,
+                    d.points,
+                    d.points_topic,
+                    if d.unplaced > 0 {
+                        format!(" ({} clouds without a pose of their frame)", d.unplaced)
+                    } else {
+                        String::new()
+                    }
+                );
                 ExitCode::SUCCESS
             }
             Err(e) => {

@@ -16,12 +16,14 @@
 
 pub mod format;
 pub mod info;
+pub mod picture;
 pub mod recorder;
 pub mod recover;
 pub mod replay;
 pub mod replay_node;
 
 pub use info::{FileInfo, info};
+pub use picture::{Drawn, PictureError, picture};
 pub use recorder::{
     ChannelSummary, DEFAULT_QUEUE_DEPTH, RecordCloser, RecordOptions, RecordSummary, Recorder,
 };

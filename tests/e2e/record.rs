@@ -185,6 +185,22 @@ fn a_recorded_sim_run_reads_back_with_our_reader_and_python_mcap() {
     );
     assert!(py.trim_end().ends_with("ok"), "{py}");
 
+    // A picture of it: the three poses over the three LiDAR clouds.
+    let png = dir.path().join("run.png");
+    let o = radarflow()
+        .args(["record", "picture"])
+        .arg(&file)
+        .arg(&png)
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        out.contains(" 3 poses of sim/pose over ") && out.contains("points of sim/lidar"),
+        "{out}"
+    );
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+
     // A file cut short (a run killed hard) is read up to its last complete chunk.
     let bytes = std::fs::read(&file).unwrap();
     let cut = dir.path().join("cut.mcap");
