@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 fn main() {
     println!("cargo:rerun-if-changed=Cargo.toml");
+    revision();
     let manifest = std::fs::read_to_string("Cargo.toml").expect("read Cargo.toml");
     let doc: toml::Table = manifest.parse().expect("Cargo.toml is TOML");
     let deps = doc
@@ -28,4 +29,21 @@ fn main() {
     code.push_str("}\n");
     let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     std::fs::write(out.join("builtin_plugins.rs"), code).expect("write builtin_plugins.rs");
+}
+
+/// `RADARFLOW_GIT_REVISION`, the commit this is built from, when built in
+/// a git checkout with git on the PATH: recordings name it in their
+/// metadata. Unset otherwise. (Uncommitted changes are not marked.)
+fn revision() {
+    println!("cargo:rerun-if-changed=.git/HEAD");
+    println!("cargo:rerun-if-changed=.git/refs/heads");
+    let rev = std::process::Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    if let Some(rev) = rev.filter(|r| !r.is_empty()) {
+        println!("cargo:rustc-env=RADARFLOW_GIT_REVISION={rev}");
+    }
 }

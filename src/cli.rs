@@ -704,6 +704,7 @@ fn recorder(
         } else {
             record.ports.clone()
         },
+        revision: option_env!("RADARFLOW_GIT_REVISION").map(str::to_string),
         ..Default::default()
     };
     match radarflow_record::Recorder::create_with_closer(&file, g, &options) {

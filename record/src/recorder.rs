@@ -37,6 +37,9 @@ pub struct RecordOptions {
     /// the Foxglove channels the live view shows (`/node/port`, ...), so the
     /// file opens in Foxglove; converted on the writer thread.
     pub foxglove: bool,
+    /// The source revision of the program recording (a git commit), for
+    /// the file's and each channel's metadata (`revision`), if known.
+    pub revision: Option<String>,
 }
 
 impl Default for RecordOptions {
@@ -45,6 +48,7 @@ impl Default for RecordOptions {
             ports: Vec::new(),
             queue_depth: DEFAULT_QUEUE_DEPTH,
             foxglove: true,
+            revision: None,
         }
     }
 }
@@ -311,12 +315,15 @@ impl Recorder {
                 )
                 .map_err(mcap_err)?;
             let topic = format!("{node}/{port}");
-            let metadata = BTreeMap::from([
+            let mut metadata = BTreeMap::from([
                 ("graph".to_string(), graph.name.clone()),
                 ("node".to_string(), node.clone()),
                 ("plugin".to_string(), plugin.clone()),
                 ("port".to_string(), port.clone()),
             ]);
+            if let Some(r) = &options.revision {
+                metadata.insert("revision".to_string(), r.clone());
+            }
             let mcap_id = writer
                 .add_channel(schema_id, &topic, MESSAGE_ENCODING, &metadata)
                 .map_err(mcap_err)?;
@@ -350,15 +357,24 @@ impl Recorder {
         writer
             .write_metadata(&mcap::records::Metadata {
                 name: "radarflow".into(),
-                metadata: BTreeMap::from([
-                    ("graph".to_string(), graph.name.clone()),
-                    ("graph_file".to_string(), graph.file.display().to_string()),
-                    ("message_encoding".to_string(), MESSAGE_ENCODING.into()),
-                    (
-                        "radarflow_version".to_string(),
-                        env!("CARGO_PKG_VERSION").into(),
+                metadata: BTreeMap::from_iter(
+                    [
+                        ("graph".to_string(), graph.name.clone()),
+                        ("graph_file".to_string(), graph.file.display().to_string()),
+                        ("message_encoding".to_string(), MESSAGE_ENCODING.into()),
+                        (
+                            "radarflow_version".to_string(),
+                            env!("CARGO_PKG_VERSION").into(),
+                        ),
+                    ]
+                    .into_iter()
+                    .chain(
+                        options
+                            .revision
+                            .clone()
+                            .map(|r| ("revision".to_string(), r)),
                     ),
-                ]),
+                ),
             })
             .map_err(mcap_err)?;
         let (tx, rx) = bounded(options.queue_depth.max(1));
