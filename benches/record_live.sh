@@ -5,6 +5,7 @@
 # run three times, as the robot would run it:
 #   plain   no recording, no live view;
 #   record  --record of every output port (raw and Foxglove channels);
+#   live, no viewer   --live with nobody connected;
 #   live    --live with one Foxglove client subscribed to every channel
 #           (tests/python/foxglove_ws_client.py; pip install websockets).
 # For each: end-to-end age p50/p99 of the last stages' outputs (source send
@@ -42,6 +43,8 @@ start=$(date +%s.%N)
 run record --record "$WORK/all.mcap"
 end=$(date +%s.%N)
 echo "$start $end" > "$WORK/record_times"
+echo "live, no viewer ..." >&2
+run live_idle --live 127.0.0.1:0
 echo "live ..." >&2
 "$BIN" run "$WORK/graphs/replay.toml" --no-progress --metrics "$WORK/metrics_live.json" \
     --set "radar.frames=$FRAMES" --live 127.0.0.1:0 >"$WORK/log_live.txt" 2>"$WORK/err_live.txt" &
@@ -99,7 +102,7 @@ ms = lambda us: us / 1000.0
 print()
 print("| run | e2e p50 (ms) | e2e p99 (ms) | edge drops | tap taken | tap dropped | wall (s) |")
 print("|---|---|---|---|---|---|---|")
-for name in ("plain", "record", "live"):
+for name in ("plain", "record", "live_idle", "live"):
     r = json.load(open(f"{work}/metrics_{name}.json"))
     sinks = [n for n in r["nodes"] if n["completion_age"]["count"] > 0]
     p50 = max(ms(n["completion_age"]["p50_us"]) for n in sinks)
@@ -107,7 +110,8 @@ for name in ("plain", "record", "live"):
     drops = sum(e["dropped_full"] + e["dropped_unmatched"] for e in r["edges"])
     taken = sum(t["taken"] for t in r.get("recording", []))
     tdrop = sum(t["dropped"] for t in r.get("recording", []))
-    print(f"| {name} | {p50:.0f} | {p99:.0f} | {drops} | {taken} | {tdrop} | {r['wall_s']:.1f} |")
+    label = {"live_idle": "live, no viewer", "live": "live, one viewer"}.get(name, name)
+    print(f"| {label} | {p50:.0f} | {p99:.0f} | {drops} | {taken} | {tdrop} | {r['wall_s']:.1f} |")
 c = json.load(open(f"{work}/client_live.json"))
 print(f"\nlive client received {sum(c['counts'].values())} messages on {len(c['counts'])} channels")
 s, e = map(float, open(f"{work}/record_times").read().split())
