@@ -6,7 +6,7 @@
 //! | `depth-image` | `foxglove.RawImage` (`32FC1` metres, invalid pixels 0) and `foxglove.PointCloud` of the valid pixels, in the sensor frame |
 //! | `point-cloud` | `foxglove.PointCloud` (x, y, z, intensity float32) |
 //! | `radar-volume` | `foxglove.PointCloud` of the cells within [`RADAR_DYNAMIC_RANGE_DB`] of the frame's peak (x, y, z, intensity, doppler) |
-//! | `pose` | `foxglove.PoseInFrame` in the parent frame and `foxglove.FrameTransform` parent -> `header.frame_id` |
+//! | `pose` | `foxglove.PoseInFrame` in the parent frame and `foxglove.FrameTransform` parent -> `header.frame_id`; with a [`Converter`], also `foxglove.PosesInFrame`, the trajectory so far (at most [`MAX_PATH_POSES`], evenly thinned) |
 //! | `plane-set` | `foxglove.SceneUpdate`: one thin square per plane around its foot point |
 //!
 //! The parent frame of poses is [`WORLD_FRAME`]. Other kinds convert to
@@ -14,8 +14,8 @@
 
 use foxglove::messages::{
     Color, CubePrimitive, FrameTransform, PackedElementField, PointCloud as FoxCloud,
-    Pose as FoxPose, PoseInFrame, Quaternion, RawImage, SceneEntity, SceneUpdate, Timestamp,
-    Vector3, packed_element_field::NumericType,
+    Pose as FoxPose, PoseInFrame, PosesInFrame, Quaternion, RawImage, SceneEntity, SceneUpdate,
+    Timestamp, Vector3, packed_element_field::NumericType,
 };
 use radarflow_core::message::{Message, MessageError};
 use radarflow_kinds::{
@@ -41,6 +41,8 @@ pub enum Converted {
     DepthPoints(FoxCloud),
     /// A pose in its parent frame.
     Pose(PoseInFrame),
+    /// The trajectory of a pose port so far (see [`Converter`]).
+    Path(PosesInFrame),
     /// The same pose as a transform, for the 3D view's frame tree.
     Transform(FrameTransform),
     /// Planes as scene entities.
@@ -58,6 +60,7 @@ impl Converted {
             | Converted::Pose(_)
             | Converted::Scene(_) => "",
             Converted::DepthPoints(_) => "/points",
+            Converted::Path(_) => "/path",
             Converted::Transform(_) => "/tf",
         }
     }
@@ -130,7 +133,11 @@ pub fn channels_of(kind: &str) -> Vec<ChannelSpec> {
     match kind {
         DEPTH_IMAGE => vec![spec::<RawImage>(""), spec::<FoxCloud>("/points")],
         POINT_CLOUD | RADAR_VOLUME => vec![spec::<FoxCloud>("")],
-        POSE => vec![spec::<PoseInFrame>(""), spec::<FrameTransform>("/tf")],
+        POSE => vec![
+            spec::<PoseInFrame>(""),
+            spec::<FrameTransform>("/tf"),
+            spec::<PosesInFrame>("/path"),
+        ],
         PLANE_SET => vec![spec::<SceneUpdate>("")],
         _ => Vec::new(),
     }
@@ -143,6 +150,7 @@ impl Converted {
             Converted::Image(m) => encoded(m),
             Converted::Cloud(m) | Converted::DepthPoints(m) => encoded(m),
             Converted::Pose(m) => encoded(m),
+            Converted::Path(m) => encoded(m),
             Converted::Transform(m) => encoded(m),
             Converted::Scene(m) => encoded(m),
         }
@@ -153,6 +161,76 @@ impl Converted {
 pub fn timestamp(stamp_ns: u64) -> Timestamp {
     let sec = u32::try_from(stamp_ns / 1_000_000_000).unwrap_or(u32::MAX);
     Timestamp::new(sec, (stamp_ns % 1_000_000_000) as u32)
+}
+
+/// Most poses a trajectory ([`Converted::Path`]) holds: past that, every
+/// other kept pose is dropped and half as many are kept from then on, so a
+/// path of an hour-long run stays this long, evenly spread over the run.
+pub const MAX_PATH_POSES: usize = 1024;
+
+/// The trajectory of one pose port.
+#[derive(Debug, Default)]
+struct Path {
+    kept: Vec<FoxPose>,
+    /// Keep one pose in `stride`.
+    stride: usize,
+    seen: usize,
+}
+
+impl Path {
+    fn push(&mut self, p: FoxPose) -> Vec<FoxPose> {
+        self.stride = self.stride.max(1);
+        if self.seen.is_multiple_of(self.stride) {
+            if self.kept.len() == MAX_PATH_POSES {
+                self.kept = self.kept.iter().step_by(2).cloned().collect();
+                self.stride *= 2;
+            }
+            self.kept.push(p);
+        }
+        self.seen += 1;
+        let mut poses = self.kept.clone();
+        if poses.last() != Some(&p) {
+            poses.push(p); // the latest always ends the path
+        }
+        poses
+    }
+}
+
+/// [`convert`] with the state some views need: the trajectory of each pose
+/// topic ([`Converted::Path`] after a pose's `PoseInFrame` and transform).
+#[derive(Debug, Default)]
+pub struct Converter {
+    paths: std::collections::HashMap<String, Path>,
+}
+
+impl Converter {
+    /// A converter with no history.
+    pub fn new() -> Converter {
+        Converter::default()
+    }
+
+    /// The Foxglove messages of `msg` (kind `kind`) on topic `topic`.
+    pub fn convert(
+        &mut self,
+        topic: &str,
+        kind: &str,
+        msg: &Message,
+    ) -> Result<Vec<Converted>, MessageError> {
+        let mut out = convert(kind, msg)?;
+        let latest = out.iter().find_map(|c| match c {
+            Converted::Pose(p) => Some((p.timestamp, p.pose)),
+            _ => None,
+        });
+        if let Some((timestamp, Some(pose))) = latest {
+            let poses = self.paths.entry(topic.to_string()).or_default().push(pose);
+            out.push(Converted::Path(PosesInFrame {
+                timestamp,
+                frame_id: WORLD_FRAME.into(),
+                poses,
+            }));
+        }
+        Ok(out)
+    }
 }
 
 /// The Foxglove messages of `msg`, a message of kind `kind` (the port's
@@ -439,6 +517,39 @@ mod tests {
             Some((1.0, 2.0, 3.0))
         );
         assert!(matches!(&out[0], Converted::Pose(p) if p.frame_id == "world"));
+    }
+
+    #[test]
+    fn a_paths_length_stays_bounded_and_ends_at_the_latest_pose() {
+        let mut c = Converter::new();
+        let n = 5 * MAX_PATH_POSES + 3;
+        let mut last = Vec::new();
+        for i in 0..n {
+            let p = Pose::from_array([i as f64, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).unwrap();
+            last = c
+                .convert("/sim/pose", POSE, &p.message(header("cascade")))
+                .unwrap();
+        }
+        assert_eq!(last.len(), 3, "pose, transform, path");
+        assert_eq!(last[2].suffix(), "/path");
+        let Converted::Path(path) = &last[2] else {
+            panic!("{last:?}")
+        };
+        let xs: Vec<f64> = path.poses.iter().map(|p| p.position.unwrap().x).collect();
+        assert!(xs.len() <= MAX_PATH_POSES + 1, "{}", xs.len());
+        assert!(xs.len() > MAX_PATH_POSES / 2, "{}", xs.len());
+        assert_eq!(xs[0], 0.0, "it starts at the first pose");
+        assert_eq!(
+            *xs.last().unwrap(),
+            (n - 1) as f64,
+            "and ends at the latest"
+        );
+        assert!(xs.windows(2).all(|w| w[0] < w[1]), "in order, each once");
+        // Another topic has its own path.
+        let other = c
+            .convert("/slam/pose", POSE, &Pose::IDENTITY.message(header("x")))
+            .unwrap();
+        assert!(matches!(&other[2], Converted::Path(p) if p.poses.len() == 1));
     }
 
     #[test]

@@ -15,6 +15,6 @@ pub mod convert;
 pub mod live;
 pub mod tap;
 
-pub use convert::{ChannelSpec, Converted, Encoded, channels_of, convert};
+pub use convert::{ChannelSpec, Converted, Converter, Encoded, channels_of, convert};
 pub use live::{LiveError, LiveStats, LiveView};
 pub use tap::LiveTap;

@@ -10,9 +10,11 @@
 //! per-client queue ([`LiveView::start`]'s `backlog`); neither ever blocks the
 //! caller of `offer`.
 
-use crate::convert::{Converted, convert};
+use crate::convert::{Converted, Converter};
 use crossbeam_channel::{Receiver, Sender, TrySendError, bounded};
-use foxglove::messages::{FrameTransform, PointCloud, PoseInFrame, RawImage, SceneUpdate};
+use foxglove::messages::{
+    FrameTransform, PointCloud, PoseInFrame, PosesInFrame, RawImage, SceneUpdate,
+};
 use foxglove::{Channel, Context, WebSocketServer, WebSocketServerHandle};
 use radarflow_core::message::Message;
 use std::collections::HashMap;
@@ -206,6 +208,7 @@ struct TopicChannels {
     image: Option<Channel<RawImage>>,
     cloud: Option<Channel<PointCloud>>,
     pose: Option<Channel<PoseInFrame>>,
+    path: Option<Channel<PosesInFrame>>,
     transform: Option<Channel<FrameTransform>>,
     scene: Option<Channel<SceneUpdate>>,
 }
@@ -215,6 +218,7 @@ impl TopicChannels {
         self.image.as_ref().is_some_and(|c| c.has_sinks())
             || self.cloud.as_ref().is_some_and(|c| c.has_sinks())
             || self.pose.as_ref().is_some_and(|c| c.has_sinks())
+            || self.path.as_ref().is_some_and(|c| c.has_sinks())
             || self.transform.as_ref().is_some_and(|c| c.has_sinks())
             || self.scene.as_ref().is_some_and(|c| c.has_sinks())
     }
@@ -227,6 +231,7 @@ impl TopicChannels {
                 chan(&mut self.cloud, ctx, name).log_with_time(&m, stamp_ns)
             }
             Converted::Pose(m) => chan(&mut self.pose, ctx, name).log_with_time(&m, stamp_ns),
+            Converted::Path(m) => chan(&mut self.path, ctx, name).log_with_time(&m, stamp_ns),
             Converted::Transform(m) => {
                 chan(&mut self.transform, ctx, name).log_with_time(&m, stamp_ns)
             }
@@ -245,6 +250,7 @@ fn chan<'a, T: foxglove::Encode>(
 
 fn work(ctx: Arc<Context>, rx: Receiver<Work>, counters: Arc<Counters>) {
     let mut topics: HashMap<String, TopicChannels> = HashMap::new();
+    let mut converter = Converter::new();
     for work in rx {
         let Work::Show(item) = work else {
             // Offers after the stop find no worker: their queue slots fill
@@ -254,12 +260,14 @@ fn work(ctx: Arc<Context>, rx: Receiver<Work>, counters: Arc<Counters>) {
         let known = topics.contains_key(&item.topic);
         let channels = topics.entry(item.topic.clone()).or_default();
         // A topic seen before is converted only while someone watches it; the
-        // first message is converted anyway, to advertise its channels.
-        if known && !channels.watched() {
+        // first message is converted anyway, to advertise its channels. Poses
+        // are always taken (they are small), so a viewer that connects later
+        // gets the whole trajectory.
+        if known && !channels.watched() && item.kind != radarflow_kinds::POSE {
             counters.unwatched.fetch_add(1, Ordering::Relaxed);
             continue;
         }
-        match convert(&item.kind, &item.msg) {
+        match converter.convert(&item.topic, &item.kind, &item.msg) {
             Ok(converted) => {
                 let stamp = item.msg.header().stamp_ns;
                 let any = !converted.is_empty();
@@ -279,16 +287,16 @@ fn work(ctx: Arc<Context>, rx: Receiver<Work>, counters: Arc<Counters>) {
 mod tests {
     use super::*;
     use radarflow_core::message::MessageHeader;
-    use radarflow_kinds::{POSE, Pose};
+    use radarflow_kinds::{POINT_CLOUD, POSE, PointCloud, Pose};
 
     #[test]
     fn a_full_queue_drops_and_counts_and_never_blocks() {
         let live = LiveView::start("127.0.0.1", 0, 1, 4).unwrap();
         assert_ne!(live.port(), 0);
-        let m = Pose::IDENTITY.message(MessageHeader::default());
+        let m = PointCloud::message(MessageHeader::default(), &[[1.0, 2.0, 3.0, 0.5]]);
         let start = std::time::Instant::now();
         let accepted = (0..10_000)
-            .filter(|_| live.offer("/pose", POSE, &m))
+            .filter(|_| live.offer("/cloud", POINT_CLOUD, &m))
             .count();
         assert!(start.elapsed() < std::time::Duration::from_secs(2));
         let s = live.finish();
@@ -298,5 +306,15 @@ mod tests {
         // Without a viewer, only the first message of the topic is converted.
         assert_eq!(s.published, 1, "{s:?}");
         assert_eq!(s.unwatched as usize, accepted - 1);
+        // Poses are always converted (the path of a viewer that connects later).
+        let live = LiveView::start("127.0.0.1", 0, 64, 4).unwrap();
+        let p = Pose::IDENTITY.message(MessageHeader::default());
+        for _ in 0..10 {
+            while !live.offer("/pose", POSE, &p) {
+                std::thread::yield_now();
+            }
+        }
+        let s = live.finish();
+        assert_eq!((s.published, s.unwatched), (10, 0), "{s:?}");
     }
 }

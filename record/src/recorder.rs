@@ -379,6 +379,7 @@ impl Recorder {
             .map_err(mcap_err)?;
         let (tx, rx) = bounded(options.queue_depth.max(1));
         let ids: Vec<u16> = channels.iter().map(|c| c.mcap_id).collect();
+        let topics: Vec<String> = channels.iter().map(|c| c.topic.clone()).collect();
         let tap = Arc::new(Tap {
             channels,
             index,
@@ -392,6 +393,8 @@ impl Recorder {
             rx,
             ids,
             foxglove,
+            topics,
+            converter: radarflow_foxglove::Converter::new(),
             abort: abort.clone(),
             done: done.clone(),
             path: path.to_path_buf(),
@@ -492,6 +495,10 @@ struct WriterJob {
     rx: Receiver<Item>,
     ids: Vec<u16>,
     foxglove: Vec<FoxgloveChannels>,
+    /// The raw topic of each recorded channel (the converter's paths are
+    /// per topic).
+    topics: Vec<String>,
+    converter: radarflow_foxglove::Converter,
     abort: Arc<AtomicBool>,
     done: Arc<AtomicBool>,
     path: PathBuf,
@@ -510,7 +517,7 @@ impl WriterJob {
         if fox.is_empty() {
             return Ok(());
         }
-        let converted = match radarflow_foxglove::convert(kind, message) {
+        let converted = match self.converter.convert(&self.topics[channel], kind, message) {
             Ok(c) => c,
             Err(e) => {
                 tracing::warn!("recording: no Foxglove view of a {kind} message: {e}");

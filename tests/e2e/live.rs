@@ -97,11 +97,12 @@ fn client(port: u16, args: &[&str]) -> serde_json::Value {
     serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"))
 }
 
-const TOPICS: [(&str, &str); 6] = [
+const TOPICS: [(&str, &str); 7] = [
     ("/sim/radar", "foxglove.PointCloud"),
     ("/sim/lidar", "foxglove.PointCloud"),
     ("/sim/pose", "foxglove.PoseInFrame"),
     ("/sim/pose/tf", "foxglove.FrameTransform"),
+    ("/sim/pose/path", "foxglove.PosesInFrame"),
     ("/depth/depth", "foxglove.RawImage"),
     ("/depth/depth/points", "foxglove.PointCloud"),
 ];
@@ -146,7 +147,7 @@ fn a_slow_client_loses_messages_but_never_slows_the_run() {
     let frames = 40;
     let started = Instant::now();
     let (mut child, port, mut err) = start(&graph(dir.path(), frames, 10));
-    // Half a second per message: at 10 Hz and 6 channels it falls far behind.
+    // Half a second per message: at 10 Hz and 7 channels it falls far behind.
     let got = client(port, &["--seconds", "8", "--slow", "0.5"]);
     let status = wait_timeout(&mut child, Duration::from_secs(60));
     let mut rest = String::new();
@@ -165,7 +166,7 @@ fn a_slow_client_loses_messages_but_never_slows_the_run() {
         .map(|v| v.as_u64().unwrap())
         .sum();
     assert!(
-        received < 6 * frames as u64,
+        received < 7 * frames as u64,
         "a slow client sees less: {got}"
     );
     let lines = std::fs::read_to_string(dir.path().join("pose.jsonl")).unwrap();

@@ -73,6 +73,7 @@ fn expected(graph: &Path, text: &str, counts: &serde_json::Value, only: &[&str])
             "pose" => &[
                 ("", "foxglove.PoseInFrame"),
                 ("/tf", "foxglove.FrameTransform"),
+                ("/path", "foxglove.PosesInFrame"),
             ],
             "plane-set" => &[("", "foxglove.SceneUpdate")],
             _ => &[],
@@ -158,8 +159,8 @@ fn a_recorded_sim_run_reads_back_with_our_reader_and_python_mcap() {
     assert!(out.contains("status: complete"), "{out}");
     assert!(out.contains("compression: zstd"), "{out}");
     // The raw channels, and the Foxglove views of radar, LiDAR and pose
-    // (the pose's twice: PoseInFrame and FrameTransform).
-    let fox = 4;
+    // (the pose's three times: PoseInFrame, FrameTransform, PosesInFrame).
+    let fox = 5;
     assert!(
         out.contains(&format!(
             "messages: {} on {} channels",

@@ -44,6 +44,8 @@ def check_foxglove(schema_name, log_time, m):
         assert m.frame_id == "world", m.frame_id
         q = m.pose.orientation
         assert abs(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w - 1) < 1e-6, q
+    elif schema_name == "foxglove.PosesInFrame":
+        assert m.frame_id == "world" and len(m.poses) >= 1, m
     elif schema_name == "foxglove.FrameTransform":
         assert m.parent_frame_id == "world" and m.child_frame_id, m
     elif schema_name == "foxglove.SceneUpdate":
