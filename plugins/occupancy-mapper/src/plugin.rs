@@ -20,7 +20,7 @@ use crate::scan::ScanIntegrator;
 use crate::sensor_model::SensorModel;
 use radarflow_core::output_path::ensure_writable_dir;
 use radarflow_core::prelude::*;
-use radarflow_kinds::{DepthImage, Pose};
+use radarflow_kinds::{DepthImage, PointCloud, Pose};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -50,7 +50,12 @@ pub struct OccupancyMapper {
     scale: u32,
     points: Vec<[f32; 3]>,
     frames: u64,
+    publish_every: u64,
 }
+
+/// Most occupied voxel centres one `occupied` message carries; a larger map
+/// is sent evenly thinned to this many.
+pub const MAX_PUBLISHED_VOXELS: usize = 200_000;
 
 fn stats_schema() -> PortSchema {
     PortSchema::tensors(vec![TensorSchema::new(
@@ -99,6 +104,10 @@ pub struct MapperParams {
     /// top-down PNG: pixels per voxel edge
     #[param(default = 4, range = 1..=64)]
     pixels_per_voxel: u32,
+    /// every this many frames, send the occupied voxel centres on `occupied`
+    /// (world frame, for recordings and the live view); 0: never
+    #[param(default = 0, range = 0..=1000000)]
+    publish_every: u32,
 }
 
 /// Ports of `occupancy-mapper`.
@@ -113,6 +122,10 @@ pub struct MapperPorts {
     /// map statistics per frame
     #[output(schema = stats_schema())]
     stats: Port,
+    /// occupied voxel centres (x, y, z, 1) in the world frame, every
+    /// `publish_every` frames
+    #[output(schema = PointCloud::schema(Some(MAX_PUBLISHED_VOXELS)))]
+    occupied: Port,
 }
 const IO: MapperPorts = MapperPorts::PORTS;
 
@@ -198,6 +211,36 @@ impl MapperConfig {
 }
 
 impl OccupancyMapper {
+    /// Sends the occupied voxel centres on `occupied`, evenly thinned to
+    /// [`MAX_PUBLISHED_VOXELS`]; a map past the export cap is skipped (and
+    /// logged), not walked.
+    fn send_occupied(
+        &self,
+        outputs: &mut Outputs,
+        mut header: MessageHeader,
+    ) -> Result<(), PluginError> {
+        let mut centres = Vec::new();
+        if let Err(e) = crate::export::for_each_occupied_centre(&self.map, |c| centres.push(c)) {
+            tracing::warn!("occupied voxels not sent: {e}");
+            return Ok(());
+        }
+        let step = centres.len().div_ceil(MAX_PUBLISHED_VOXELS).max(1);
+        let n = centres.len().div_ceil(step);
+        header.frame_id = FrameId::new("world").unwrap_or_default();
+        let mut out = PointCloud::lend(outputs, IO.occupied, header, n)?;
+        {
+            let mut pts = out.tensor_mut::<f32>("points")?;
+            for (o, c) in pts
+                .data_mut()
+                .chunks_exact_mut(4)
+                .zip(centres.iter().step_by(step))
+            {
+                o.copy_from_slice(&[c[0] as f32, c[1] as f32, c[2] as f32, 1.0]);
+            }
+        }
+        outputs.send(IO.occupied, out)
+    }
+
     /// The map built so far.
     pub fn map(&self) -> &OccupancyMap {
         &self.map
@@ -239,7 +282,9 @@ impl Stage for OccupancyMapper {
              max-range truncation) into hashed 8x8x8 leaf blocks, rays cast on `threads` threads. \
              `pose` is T_world<-cascade, `extrinsics` T_cascade<-sensor. Output `stats`: f64 \
              [frame, points, free_updates, occupied_updates, known_voxels, occupied_voxels, blocks, \
-             memory_bytes, insert_ms]. At end of stream, with `out_dir` set: <name>.bt (opens in \
+             memory_bytes, insert_ms]. With `publish_every` = N > 0, every N frames output `occupied`: \
+             the occupied voxel centres in the world frame (a point cloud, at most 200000, evenly \
+             thinned), which a recording or the live view shows in Foxglove. At end of stream, with `out_dir` set: <name>.bt (opens in \
              octovis), <name>.ply, <name>_topdown.png.";
     const VERSION: &'static str = env!("CARGO_PKG_VERSION");
     type Params = MapperParams;
@@ -272,6 +317,7 @@ impl Stage for OccupancyMapper {
             scale: p.pixels_per_voxel,
             points: Vec::new(),
             frames: 0,
+            publish_every: u64::from(p.publish_every),
         })
     }
 
@@ -319,6 +365,10 @@ impl Stage for OccupancyMapper {
             ]);
         outputs.send(IO.stats, out)?;
         self.frames += 1;
+        if self.publish_every > 0 && self.frames.is_multiple_of(self.publish_every) {
+            let header = *inputs.require(IO.depth)?.header();
+            self.send_occupied(outputs, header)?;
+        }
         Ok(Flow::Continue)
     }
 
@@ -335,6 +385,41 @@ impl Stage for OccupancyMapper {
 pub(crate) mod tests {
     use super::*;
     use std::f32::consts::FRAC_PI_2;
+
+    #[test]
+    fn publish_every_sends_the_occupied_voxels_in_the_world_frame() {
+        use radarflow_core::testing::run_once;
+        let header = MessageHeader {
+            sequence: 1,
+            frame_id: FrameId::new("cascade").unwrap(),
+            ..MessageHeader::default()
+        };
+        // One pixel straight ahead at 2 m, the sensor at x = 10.
+        let depth = DepthImage::message(header, &[0.0], &[0.0], &[2.0], &[1]);
+        let pose = Pose::from_array([10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+            .unwrap()
+            .message(header);
+        let mut params = Params::new();
+        params.insert("publish_every", ParamValue::Int(1));
+        let sent = run_once::<OccupancyMapper>(
+            &params,
+            &[("depth", depth.clone()), ("pose", pose.clone())],
+        )
+        .unwrap();
+        let (_, occupied) = sent.iter().find(|(p, _)| p == "occupied").expect("sent");
+        assert_eq!(occupied.header().frame_id.as_str(), "world");
+        let cloud = PointCloud::view(occupied).unwrap();
+        assert_eq!(cloud.len(), 1, "one occupied voxel");
+        let p = cloud.point(0);
+        assert!(
+            (p[0] - 12.0).abs() <= 0.1 && p[1].abs() <= 0.1 && p[2].abs() <= 0.1,
+            "{p:?}"
+        );
+        // Off by default: statistics only.
+        let sent = run_once::<OccupancyMapper>(&Params::new(), &[("depth", depth), ("pose", pose)])
+            .unwrap();
+        assert!(sent.iter().all(|(p, _)| p == "stats"), "{:?}", sent.len());
+    }
 
     #[test]
     fn valid_pixels_go_to_the_world_through_pose_and_extrinsics() {
