@@ -634,13 +634,9 @@ struct Record {
 fn live_view(g: &Graph, addr: &str) -> Result<Arc<LiveTap>, ExitCode> {
     let mode = Plan::of(g).mode();
     if mode != Mode::Threads {
-        let what = if mode == Mode::Processes {
-            "[runtime] mode = \"processes\""
-        } else {
-            "threads mode with `isolate = true` nodes (a mixed run)"
-        };
         eprintln!(
-            "error: --live works in threads mode only for now; this graph runs in {what} (run it with mode = \"threads\" and no isolated node to watch it live)"
+            "error: {}",
+            radarflow_ipc::runner::tap_refusal_for("the live view (--live)", "watch it live", mode)
         );
         return Err(ExitCode::from(2));
     }

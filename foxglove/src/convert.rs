@@ -82,11 +82,9 @@ pub struct Encoded {
     pub data: Vec<u8>,
 }
 
-fn encoded<T: foxglove::Encode>(m: &T) -> Encoded {
+/// The schema and encodings of `T`, with no message.
+fn wire<T: foxglove::Encode>() -> Encoded {
     let schema = T::get_schema();
-    let mut data = Vec::with_capacity(m.encoded_len().unwrap_or(256));
-    // Encoding into a Vec only fails when the buffer cannot grow.
-    let _ = m.encode(&mut data);
     Encoded {
         schema_name: schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
         schema_encoding: schema
@@ -95,8 +93,16 @@ fn encoded<T: foxglove::Encode>(m: &T) -> Encoded {
             .unwrap_or_default(),
         schema: schema.map(|s| s.data.into_owned()).unwrap_or_default(),
         message_encoding: T::get_message_encoding(),
-        data,
+        data: Vec::new(),
     }
+}
+
+fn encoded<T: foxglove::Encode>(m: &T) -> Encoded {
+    let mut e = wire::<T>();
+    e.data.reserve(m.encoded_len().unwrap_or(256));
+    // Encoding into a Vec only fails when the buffer cannot grow.
+    let _ = m.encode(&mut e.data);
+    e
 }
 
 /// A Foxglove channel a kind's messages go to: the sub-topic beside the
@@ -111,19 +117,9 @@ pub struct ChannelSpec {
 }
 
 fn spec<T: foxglove::Encode>(suffix: &'static str) -> ChannelSpec {
-    let schema = T::get_schema();
     ChannelSpec {
         suffix,
-        wire: Encoded {
-            schema_name: schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-            schema_encoding: schema
-                .as_ref()
-                .map(|s| s.encoding.clone())
-                .unwrap_or_default(),
-            schema: schema.map(|s| s.data.into_owned()).unwrap_or_default(),
-            message_encoding: T::get_message_encoding(),
-            data: Vec::new(),
-        },
+        wire: wire::<T>(),
     }
 }
 

@@ -78,8 +78,8 @@ struct Counters {
 }
 
 struct Item {
-    topic: String,
-    kind: String,
+    topic: Arc<str>,
+    kind: &'static str,
     msg: Message,
 }
 
@@ -149,12 +149,13 @@ impl LiveView {
     }
 
     /// Offers `msg`, a message of kind `kind`, for topic `topic`; false when
-    /// it was dropped (the queue was full). Never blocks.
-    pub fn offer(&self, topic: &str, kind: &str, msg: &Message) -> bool {
+    /// it was dropped (the queue was full). Never blocks, and allocates
+    /// nothing (the topic and the message are reference counts).
+    pub fn offer(&self, topic: &Arc<str>, kind: &'static str, msg: &Message) -> bool {
         self.counters.offered.fetch_add(1, Ordering::Relaxed);
         let item = Work::Show(Item {
-            topic: topic.to_string(),
-            kind: kind.to_string(),
+            topic: topic.clone(),
+            kind,
             msg: msg.clone(),
         });
         match self.queue.try_send(item) {
@@ -249,7 +250,7 @@ fn chan<'a, T: foxglove::Encode>(
 }
 
 fn work(ctx: Arc<Context>, rx: Receiver<Work>, counters: Arc<Counters>) {
-    let mut topics: HashMap<String, TopicChannels> = HashMap::new();
+    let mut topics: HashMap<Arc<str>, TopicChannels> = HashMap::new();
     let mut converter = Converter::new();
     for work in rx {
         let Work::Show(item) = work else {
@@ -267,7 +268,7 @@ fn work(ctx: Arc<Context>, rx: Receiver<Work>, counters: Arc<Counters>) {
             counters.unwatched.fetch_add(1, Ordering::Relaxed);
             continue;
         }
-        match converter.convert(&item.topic, &item.kind, &item.msg) {
+        match converter.convert(&item.topic, item.kind, &item.msg) {
             Ok(converted) => {
                 let stamp = item.msg.header().stamp_ns;
                 let any = !converted.is_empty();
@@ -296,7 +297,7 @@ mod tests {
         let m = PointCloud::message(MessageHeader::default(), &[[1.0, 2.0, 3.0, 0.5]]);
         let start = std::time::Instant::now();
         let accepted = (0..10_000)
-            .filter(|_| live.offer("/cloud", POINT_CLOUD, &m))
+            .filter(|_| live.offer(&"/cloud".into(), POINT_CLOUD, &m))
             .count();
         assert!(start.elapsed() < std::time::Duration::from_secs(2));
         let s = live.finish();
@@ -310,7 +311,7 @@ mod tests {
         let live = LiveView::start("127.0.0.1", 0, 64, 4).unwrap();
         let p = Pose::IDENTITY.message(MessageHeader::default());
         for _ in 0..10 {
-            while !live.offer("/pose", POSE, &p) {
+            while !live.offer(&"/pose".into(), POSE, &p) {
                 std::thread::yield_now();
             }
         }

@@ -14,8 +14,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 pub const SHOWN_KINDS: [&str; 5] = [DEPTH_IMAGE, POINT_CLOUD, RADAR_VOLUME, POSE, PLANE_SET];
 
 struct Port {
-    topic: String,
-    kind: String,
+    topic: std::sync::Arc<str>,
+    kind: &'static str,
     taken: AtomicU64,
     dropped: AtomicU64,
 }
@@ -24,7 +24,7 @@ struct Port {
 pub struct LiveTap {
     live: LiveView,
     /// By `(node, port)`: the kind of each output port of a shown kind.
-    kinds: HashMap<(String, String), String>,
+    kinds: HashMap<(String, String), &'static str>,
     ports: std::sync::RwLock<Vec<Port>>,
 }
 
@@ -35,10 +35,12 @@ impl LiveTap {
         let mut kinds = HashMap::new();
         for node in &graph.nodes {
             for (port, schema) in &node.output_schemas {
-                if let Some(kind) = schema.kind.as_deref()
-                    && SHOWN_KINDS.contains(&kind)
+                if let Some(kind) = schema
+                    .kind
+                    .as_deref()
+                    .and_then(|k| SHOWN_KINDS.iter().find(|s| **s == k))
                 {
-                    kinds.insert((node.id.clone(), port.clone()), kind.to_string());
+                    kinds.insert((node.id.clone(), port.clone()), *kind);
                 }
             }
         }
@@ -57,11 +59,11 @@ impl LiveTap {
 
 impl SendTap for LiveTap {
     fn channel(&self, node: &str, port: &str) -> Option<usize> {
-        let kind = self.kinds.get(&(node.to_string(), port.to_string()))?;
+        let kind = *self.kinds.get(&(node.to_string(), port.to_string()))?;
         let mut ports = self.ports.write().unwrap_or_else(|e| e.into_inner());
         ports.push(Port {
-            topic: format!("/{node}/{port}"),
-            kind: kind.clone(),
+            topic: format!("/{node}/{port}").into(),
+            kind,
             taken: AtomicU64::new(0),
             dropped: AtomicU64::new(0),
         });
@@ -71,7 +73,7 @@ impl SendTap for LiveTap {
     fn on_send(&self, channel: usize, message: &Message) {
         let ports = self.ports.read().unwrap_or_else(|e| e.into_inner());
         if let Some(p) = ports.get(channel) {
-            if self.live.offer(&p.topic, &p.kind, message) {
+            if self.live.offer(&p.topic, p.kind, message) {
                 p.taken.fetch_add(1, Ordering::Relaxed);
             } else {
                 p.dropped.fetch_add(1, Ordering::Relaxed);

@@ -208,12 +208,18 @@ impl From<SuperviseError> for RunError {
 /// Why a graph of `mode` cannot be recorded (or tapped) yet: the sentence
 /// the CLI prints for `--record` on a processes-mode or mixed graph.
 pub fn tap_refusal(mode: Mode) -> String {
+    tap_refusal_for("recording (--record, [runtime] record)", "record it", mode)
+}
+
+/// The same refusal for another user of the send tap: `feature` works in
+/// threads mode only, `to_do` says what the user wanted ("watch it live").
+pub fn tap_refusal_for(feature: &str, to_do: &str, mode: Mode) -> String {
     let what = match mode {
         Mode::Processes => "[runtime] mode = \"processes\"",
         _ => "threads mode with `isolate = true` nodes (a mixed run)",
     };
     format!(
-        "recording (--record, [runtime] record) works in threads mode only for now; this graph runs in {what}: recording across processes is not built yet (run it with mode = \"threads\" and no isolated node to record it)"
+        "{feature} works in threads mode only for now; this graph runs in {what}: tapping ports across processes is not built yet (run it with mode = \"threads\" and no isolated node to {to_do})"
     )
 }
 

@@ -154,6 +154,43 @@ impl Decoded<'_> {
         let t = self.tensors.iter().find(|t| t.name == name)?;
         self.buffer.get(t.offset..t.offset + t.len)
     }
+
+    /// The message as it was sent, in a buffer of its own (the record's
+    /// bytes copied once), for readers that use the kinds' typed views;
+    /// refused when this runtime lays the recorded tensors out otherwise.
+    pub fn to_message(&self) -> Result<Message, DecodeError> {
+        let parts: Vec<(&str, DType, &[usize])> = self
+            .tensors
+            .iter()
+            .map(|t| (t.name.as_str(), t.dtype, t.shape.as_slice()))
+            .collect();
+        let layout = radarflow_core::message::MessageLayout::try_new(&parts)
+            .map_err(|e| DecodeError::Invalid(e.to_string()))?;
+        let same = layout.total_bytes() == self.buffer.len()
+            && layout
+                .tensors()
+                .iter()
+                .zip(&self.tensors)
+                .all(|(l, t)| (l.offset, l.len) == (t.offset, t.len));
+        if !same {
+            return Err(DecodeError::Invalid(format!(
+                "message {} is not laid out as this runtime lays out its tensors",
+                self.header.sequence
+            )));
+        }
+        let total = layout.total_bytes();
+        let mut m = radarflow_core::message::OutputMessage::new(
+            self.header,
+            std::sync::Arc::new(layout),
+            radarflow_core::message::Storage::Pooled(
+                radarflow_core::message::PooledBuffer::unpooled(total),
+            ),
+        );
+        m.bytes_mut()
+            .map_err(|e| DecodeError::Invalid(e.to_string()))?
+            .copy_from_slice(self.buffer);
+        Ok(m.freeze())
+    }
 }
 
 /// Why a record is not a `radarflow.message.v1` message.

@@ -4,7 +4,8 @@
 //! chunk index). A file without a summary, or cut short (a run killed
 //! hard, a full disk), is scanned from the start instead, up to its last
 //! complete chunk, and says so: what it reports then is what can be read.
-//! The file is read into memory whole.
+//! The file is memory-mapped, not read into memory; a chunk is
+//! decompressed only up to [`crate::replay::MAX_CHUNK_BYTES`].
 
 use crate::RecordError;
 use mcap::read::{ChunkReader, LinearReader, Options};
@@ -66,10 +67,17 @@ impl FileInfo {
 /// Describes the MCAP file at `path` (see the module's docs). Fails only
 /// when the file cannot be read or is not MCAP at all.
 pub fn info(path: &Path) -> Result<FileInfo, RecordError> {
-    let buf = std::fs::read(path).map_err(|source| RecordError::Read {
+    let read_err = |source| RecordError::Read {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let file = std::fs::File::open(path).map_err(read_err)?;
+    // SAFETY: the map is read only and lives in this function. A file that
+    // another process truncates meanwhile can fault the read (as with any
+    // mapped file); one still being written only shows fewer complete
+    // chunks, which the walk handles.
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(read_err)?;
+    let buf: &[u8] = &map;
     let mcap_err = |source| RecordError::Mcap {
         path: path.to_path_buf(),
         source,
@@ -88,7 +96,7 @@ pub fn info(path: &Path) -> Result<FileInfo, RecordError> {
     // The header: the first record (this also refuses a file that is not
     // MCAP at all).
     let mut records =
-        LinearReader::new_with_options(&buf, Options::IgnoreEndMagic.into()).map_err(mcap_err)?;
+        LinearReader::new_with_options(buf, Options::IgnoreEndMagic.into()).map_err(mcap_err)?;
     match records.next() {
         Some(Ok(Record::Header(h))) => {
             out.profile = h.profile;
@@ -97,14 +105,14 @@ pub fn info(path: &Path) -> Result<FileInfo, RecordError> {
         Some(Err(e)) => return Err(mcap_err(e)),
         _ => {}
     }
-    match mcap::read::Summary::read(&buf) {
+    match mcap::read::Summary::read(buf) {
         Ok(Some(summary)) if summary.stats.is_some() => {
             from_summary(&summary, &mut out);
             Ok(out)
         }
         Ok(_) => {
             scan(
-                &buf,
+                buf,
                 &mut out,
                 "the file has no summary (its writer did not finish)",
             )?;
@@ -112,11 +120,11 @@ pub fn info(path: &Path) -> Result<FileInfo, RecordError> {
         }
         Err(_) if !buf.ends_with(mcap::MAGIC) => {
             let why = "it has no summary (the file does not end with MCAP's footer: its writer did not finish)";
-            scan(&buf, &mut out, why)?;
+            scan(buf, &mut out, why)?;
             Ok(out)
         }
         Err(e) => {
-            scan(&buf, &mut out, &format!("its summary cannot be read ({e})"))?;
+            scan(buf, &mut out, &format!("its summary cannot be read ({e})"))?;
             Ok(out)
         }
     }
@@ -159,87 +167,126 @@ fn from_summary(s: &mcap::read::Summary, out: &mut FileInfo) {
     }
 }
 
-/// Reads the file from its start, chunk by chunk, until it ends or breaks;
-/// only complete chunks count.
+/// What [`walk`] read of a file.
+pub(crate) struct Walk {
+    /// Complete chunks.
+    pub chunks: u64,
+    /// Their compressions, each once.
+    pub compression: Vec<String>,
+    /// Where and why the walk stopped before the data end; `None` when it
+    /// reached it.
+    pub stopped: Option<String>,
+}
+
+/// Reads `buf`, an MCAP file that may be cut short, from its start: every
+/// record outside chunks and every record of each complete chunk goes to
+/// `each`, in file order. Stops at the data end, at a damaged or cut record
+/// or chunk (a chunk counts only if all of it reads), and at a chunk that
+/// says it decompresses to more than [`crate::replay::MAX_CHUNK_BYTES`].
+/// Fails only when `buf` does not start as MCAP, or when `each` fails.
+pub(crate) fn walk<E: From<mcap::McapError>>(
+    buf: &[u8],
+    mut each: impl FnMut(Record<'_>) -> Result<(), E>,
+) -> Result<Walk, E> {
+    let mut w = Walk {
+        chunks: 0,
+        compression: Vec::new(),
+        stopped: None,
+    };
+    let records = LinearReader::new_with_options(buf, Options::IgnoreEndMagic.into())?;
+    for r in records {
+        match r {
+            Ok(Record::Chunk { header, data }) => {
+                if header.uncompressed_size > crate::replay::MAX_CHUNK_BYTES as u64 {
+                    w.stopped = Some(format!(
+                        "chunk {} would decompress to {} bytes, more than {} are read",
+                        w.chunks + 1,
+                        header.uncompressed_size,
+                        crate::replay::MAX_CHUNK_BYTES
+                    ));
+                    return Ok(w);
+                }
+                let compression = header.compression.clone();
+                let inner: Result<Vec<Record<'_>>, _> =
+                    ChunkReader::new(header, data.as_ref()).and_then(|c| c.collect());
+                match inner {
+                    Ok(inner) => {
+                        for r in inner {
+                            each(r.into_owned())?;
+                        }
+                        w.chunks += 1;
+                        if !w.compression.contains(&compression) {
+                            w.compression.push(compression);
+                        }
+                    }
+                    Err(e) => {
+                        w.stopped = Some(format!("chunk {} is damaged ({e})", w.chunks + 1));
+                        return Ok(w);
+                    }
+                }
+            }
+            Ok(Record::DataEnd(_)) => return Ok(w),
+            Ok(r) => each(r)?,
+            Err(e) => {
+                w.stopped = Some(format!(
+                    "it is cut short after {} complete chunks ({e})",
+                    w.chunks
+                ));
+                return Ok(w);
+            }
+        }
+    }
+    w.stopped = Some(format!("it has no data end after {} chunks", w.chunks));
+    Ok(w)
+}
+
+/// Reads the file from its start ([`walk`]); only complete chunks count.
 fn scan(buf: &[u8], out: &mut FileInfo, why: &str) -> Result<(), RecordError> {
     let mut channels: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
     let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
     let mut span: Option<(u64, u64)> = None;
-    let mut broke = None;
-    let records = match LinearReader::new_with_options(buf, Options::IgnoreEndMagic.into()) {
-        Ok(r) => r,
+    let see = |r: Record<'_>| -> Result<(), mcap::McapError> {
+        match r {
+            Record::Schema { header, .. } => {
+                schemas.insert(header.id, header.name);
+            }
+            Record::Channel(c) => {
+                channels.entry(c.id).or_insert_with(|| ChannelInfo {
+                    id: c.id,
+                    topic: c.topic,
+                    schema: schemas.get(&c.schema_id).cloned().unwrap_or_default(),
+                    message_encoding: c.message_encoding,
+                    messages: 0,
+                    metadata: c.metadata,
+                });
+            }
+            Record::Message { header, .. } => {
+                if let Some(c) = channels.get_mut(&header.channel_id) {
+                    c.messages += 1;
+                }
+                let t = header.log_time;
+                span = Some(span.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
+            }
+            _ => {}
+        }
+        Ok(())
+    };
+    let w = match walk(buf, see) {
+        Ok(w) => w,
         Err(e) => {
             out.cut_short = Some(format!("{why}; {e}"));
             return Ok(());
         }
     };
-    let mut see = |r: Record<'_>,
-                   channels: &mut BTreeMap<u16, ChannelInfo>,
-                   span: &mut Option<(u64, u64)>| match r {
-        Record::Schema { header, .. } => {
-            schemas.insert(header.id, header.name);
-        }
-        Record::Channel(c) => {
-            channels.entry(c.id).or_insert_with(|| ChannelInfo {
-                id: c.id,
-                topic: c.topic,
-                schema: schemas.get(&c.schema_id).cloned().unwrap_or_default(),
-                message_encoding: c.message_encoding,
-                messages: 0,
-                metadata: c.metadata,
-            });
-        }
-        Record::Message { header, .. } => {
-            if let Some(c) = channels.get_mut(&header.channel_id) {
-                c.messages += 1;
-            }
-            let t = header.log_time;
-            *span = Some(span.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
-        }
-        _ => {}
-    };
-    for r in records {
-        match r {
-            Ok(Record::Chunk { header, data }) => {
-                let compression = header.compression.clone();
-                // A chunk counts only if all of it reads.
-                let inner: Result<Vec<Record<'_>>, _> =
-                    match ChunkReader::new(header, data.as_ref()) {
-                        Ok(c) => c.collect(),
-                        Err(e) => Err(e),
-                    };
-                match inner {
-                    Ok(inner) => {
-                        for r in inner {
-                            see(r.into_owned(), &mut channels, &mut span);
-                        }
-                        out.chunks += 1;
-                        if !out.compression.contains(&compression) {
-                            out.compression.push(compression);
-                        }
-                    }
-                    Err(e) => {
-                        broke = Some(format!("chunk {} is damaged ({e})", out.chunks + 1));
-                        break;
-                    }
-                }
-            }
-            Ok(Record::DataEnd(_)) => break,
-            Ok(r) => see(r, &mut channels, &mut span),
-            Err(e) => {
-                broke = Some(format!(
-                    "it is cut short after {} complete chunks ({e})",
-                    out.chunks
-                ));
-                break;
-            }
-        }
-    }
+    out.chunks = w.chunks;
+    out.compression = w.compression;
     out.channels = channels.into_values().collect();
     out.span_ns = span;
-    out.cut_short = Some(match broke {
-        Some(b) => format!("{why}; {b}"),
-        None => why.to_string(),
+    // A file without a summary that still reached its data end is not cut
+    // inside, only unfinished.
+    out.cut_short = Some(match w.stopped {
+        Some(b) if !b.starts_with("it has no data end") => format!("{why}; {b}"),
+        _ => why.to_string(),
     });
     Ok(())
 }

@@ -7,13 +7,18 @@
 //! frame, the pose is `T_world<-cascade`).
 
 use crate::replay::{Recording, ReplayError};
-use radarflow_kinds::Pose;
 use radarflow_kinds::picture::{Canvas, CanvasError};
+use radarflow_kinds::{PointCloud, Pose};
 use std::collections::BTreeMap;
 use std::path::Path;
 
 /// At most this many points per cloud are drawn (evenly taken).
 pub const POINTS_PER_CLOUD: usize = 4000;
+
+/// At most this many points are held for the whole picture: a long
+/// recording draws fewer points of each cloud, so the memory the picture
+/// takes does not grow with the recording.
+pub const MAX_POINTS: usize = 2_000_000;
 
 /// Why a picture could not be made.
 #[derive(Debug)]
@@ -70,17 +75,6 @@ pub struct Drawn {
     pub unplaced: usize,
 }
 
-fn f32s(b: &[u8]) -> impl Iterator<Item = f32> + '_ {
-    b.chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-}
-
-fn f64s(b: &[u8]) -> Vec<f64> {
-    b.chunks_exact(8)
-        .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-        .collect()
-}
-
 /// Draws the recording at `path` into `out` (about `size` pixels across).
 pub fn picture(path: &Path, out: &Path, size: usize) -> Result<Drawn, PictureError> {
     let rec = Recording::open(path).map_err(PictureError::Read)?;
@@ -96,6 +90,10 @@ pub fn picture(path: &Path, out: &Path, size: usize) -> Result<Drawn, PictureErr
             })
     };
     let (pose_topic, cloud_topic) = (first_of("pose")?, first_of("point-cloud")?);
+    let clouds_in_file = rec
+        .channel(&cloud_topic)
+        .map_or(1, |c| c.messages.max(1) as usize);
+    let per_cloud = (MAX_POINTS / clouds_in_file).clamp(1, POINTS_PER_CLOUD);
     let mut poses: BTreeMap<u64, Pose> = BTreeMap::new();
     let mut clouds: BTreeMap<u64, Vec<[f64; 3]>> = BTreeMap::new();
     let mut messages = rec
@@ -104,20 +102,23 @@ pub fn picture(path: &Path, out: &Path, size: usize) -> Result<Drawn, PictureErr
     while messages
         .next_with(|which, m| {
             let seq = m.header.sequence;
+            // A message the kinds' views refuse is left out of the picture.
+            let Ok(msg) = m.to_message() else {
+                return;
+            };
             if which == 0 {
-                let p = m.tensor_bytes("pose").map(f64s).unwrap_or_default();
-                if let Ok(a) = <[f64; 7]>::try_from(p.as_slice())
-                    && let Some(pose) = Pose::from_array(a)
+                if let Some(pose) = Pose::read(&msg)
+                    .ok()
+                    .and_then(|p| Pose::from_array(p.to_array()))
                 {
                     poses.insert(seq, pose);
                 }
-            } else if let Some(b) = m.tensor_bytes("points") {
-                let v: Vec<f32> = f32s(b).collect();
-                let n = v.len() / 4;
-                let step = n.div_ceil(POINTS_PER_CLOUD).max(1);
-                let pts = (0..n)
+            } else if let Ok(cloud) = PointCloud::view(&msg) {
+                let step = cloud.len().div_ceil(per_cloud).max(1);
+                let pts = cloud
+                    .iter()
                     .step_by(step)
-                    .map(|i| [v[4 * i] as f64, v[4 * i + 1] as f64, v[4 * i + 2] as f64])
+                    .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
                     .filter(|p| p.iter().all(|x| x.is_finite()))
                     .collect();
                 clouds.insert(seq, pts);

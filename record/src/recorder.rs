@@ -520,7 +520,10 @@ impl WriterJob {
         let converted = match self.converter.convert(&self.topics[channel], kind, message) {
             Ok(c) => c,
             Err(e) => {
-                tracing::warn!("recording: no Foxglove view of a {kind} message: {e}");
+                tracing::warn!(
+                    "recording {}: no Foxglove view of this {kind} message: {e}",
+                    self.topics[channel]
+                );
                 return Ok(());
             }
         };

@@ -10,7 +10,6 @@
 //! is memory-mapped, not read into memory.
 
 use crate::RecordError;
-use mcap::read::{ChunkReader, LinearReader, Options};
 use mcap::records::Record;
 use std::fs::File;
 use std::io::BufWriter;
@@ -96,44 +95,13 @@ pub fn recover(input: &Path, out: &Path) -> Result<Recovered, RecordError> {
         path: out.to_path_buf(),
         source,
     };
-    let records =
-        LinearReader::new_with_options(&map, Options::IgnoreEndMagic.into()).map_err(mcap_in)?;
     let mut w: Option<Out> = None;
-    let mut chunks = 0u64;
-    let mut stopped = None;
-    let mut ended = false;
-    for r in records {
-        match r {
-            Ok(Record::Chunk { header, data }) => {
-                let inner: Result<Vec<Record<'_>>, _> =
-                    ChunkReader::new(header, data.as_ref()).and_then(|c| c.collect());
-                match inner {
-                    Ok(inner) => {
-                        for r in inner {
-                            take(&mut w, r, out).map_err(mcap_out)?;
-                        }
-                        chunks += 1;
-                    }
-                    Err(e) => {
-                        stopped = Some(format!("chunk {} is damaged ({e})", chunks + 1));
-                        break;
-                    }
-                }
-            }
-            Ok(Record::DataEnd(_)) => {
-                ended = true;
-                break;
-            }
-            Ok(r) => take(&mut w, r, out).map_err(mcap_out)?,
-            Err(e) => {
-                stopped = Some(format!("cut short after {chunks} complete chunks ({e})"));
-                break;
-            }
-        }
-    }
-    if !ended && stopped.is_none() {
-        stopped = Some(format!("no data end after {chunks} chunks"));
-    }
+    let walked = crate::info::walk(&map, |r| take(&mut w, r, out)).map_err(|e| match e {
+        // Before the first record: the input is not MCAP; later, writing failed.
+        Taken::Read(source) => mcap_in(source),
+        Taken::Write(source) => mcap_out(source),
+    })?;
+    let (chunks, stopped) = (walked.chunks, walked.stopped);
     let mut o = match w {
         Some(o) => o,
         None => open(out, String::new()).map_err(mcap_out)?,
@@ -164,8 +132,25 @@ fn open(path: &Path, profile: String) -> mcap::McapResult<Out> {
     })
 }
 
+/// A failure of the copy: reading the input (it is not MCAP) or writing
+/// the output.
+enum Taken {
+    Read(mcap::McapError),
+    Write(mcap::McapError),
+}
+
+impl From<mcap::McapError> for Taken {
+    fn from(e: mcap::McapError) -> Taken {
+        Taken::Read(e)
+    }
+}
+
 /// Copies one record into the output (opened at the input's header).
-fn take(w: &mut Option<Out>, r: Record<'_>, path: &Path) -> mcap::McapResult<()> {
+fn take(w: &mut Option<Out>, r: Record<'_>, path: &Path) -> Result<(), Taken> {
+    copy(w, r, path).map_err(Taken::Write)
+}
+
+fn copy(w: &mut Option<Out>, r: Record<'_>, path: &Path) -> mcap::McapResult<()> {
     if let Record::Header(h) = &r {
         if w.is_none() {
             *w = Some(open(path, h.profile.clone())?);
